@@ -60,6 +60,19 @@ def test_training_changes_weights_and_ema(tiny_store, tmp_path):
     assert any(not torch.equal(fresh[k], got[k]) for k in fresh)
 
 
+def test_ema_averages_parameters_and_copies_buffers():
+    from genexplore.predictors.train import _Ema
+
+    model = torch.nn.BatchNorm1d(2)
+    ema = _Ema(model, decay=0.5)
+    with torch.no_grad():
+        model.weight.fill_(3.0)           # parameter: 1 -> 3
+        model.running_mean.fill_(4.0)     # float buffer: 0 -> 4
+    ema.update(model)
+    assert torch.allclose(ema.state["weight"], torch.full((2,), 2.0))
+    assert torch.equal(ema.state["running_mean"], torch.full((2,), 4.0))
+
+
 def test_resume_refusals(tiny_store, tmp_path):
     out = tmp_path / "run"
     train("lama", tiny_store, out, TrainConfig(steps=1, **FAST), model_config=TINY_LAMA)

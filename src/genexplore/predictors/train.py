@@ -176,18 +176,20 @@ def _to_device(batch: dict[str, Any], device: str) -> dict[str, Any]:
 
 
 class _Ema:
-    """Exponential moving average of a module's floating-point state."""
+    """Exponential moving average of a module's parameters; buffers (running statistics,
+    measured constants) are copied from the live model, never averaged."""
 
     def __init__(self, model, decay: float) -> None:
         self.decay = decay
         self.state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        self.parameter_names = {name for name, _ in model.named_parameters()}
 
     def update(self, model) -> None:
         import torch
 
         with torch.no_grad():
             for k, v in model.state_dict().items():
-                if v.dtype.is_floating_point:
+                if k in self.parameter_names and v.dtype.is_floating_point:
                     self.state[k].mul_(self.decay).add_(v.detach(), alpha=1.0 - self.decay)
                 else:
                     self.state[k].copy_(v)
