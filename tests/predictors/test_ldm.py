@@ -102,6 +102,12 @@ def test_stages_train_only_their_part_and_reduce_their_loss(tiny):
     for k, v in tiny.model["vae"].state_dict().items():
         torch.testing.assert_close(v, vae_before[k])
 
+    # training the VAE again (e.g. a run initialised from a finished checkpoint) invalidates
+    # the measured scale, so the next stage-"unet" batch measures it for the new VAE
+    tiny.set_training_stage("vae")
+    tiny.training_loss(batch, generator=0)
+    assert tiny.scale == 1.0
+
 
 def test_v_prediction_objective_trains():
     pred = LatentDiffusionPredictor(LatentDiffusionConfig(**TINY, prediction_type="v_prediction"),

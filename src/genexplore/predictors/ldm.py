@@ -211,6 +211,10 @@ class LatentDiffusionPredictor(TorchPredictor):
         import torch
         import torch.nn.functional as F
 
+        # a VAE that changes invalidates the latent scale measured for the old one: the next
+        # stage-"unet" batch measures it again
+        if int(self.model.latent_scale_micro) != 0:
+            self.model.latent_scale_micro.zero_()
         x = torch.cat([target_to_signed(target), image_to_signed(image)])
         posterior = self.model["vae"].encode(x).latent_dist
         recon = self.model["vae"].decode(posterior.sample(generator=g)).sample
