@@ -158,3 +158,14 @@ def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
     par, ser = load_logs(tmp_path / "par", cfg), load_logs(tmp_path / "ser", cfg)
     assert len(par["constant"]) == 2
     assert all(a.equals(b) for a, b in zip(par["constant"], ser["constant"]))
+
+
+@pytest.mark.slow
+def test_ray_backend_gives_the_same_trials(tmp_path):
+    pytest.importorskip("ray")
+    cfg = _config(rewards=("constant",), mission=dataclasses.replace(_config().mission, time_cap_s=5.0))
+    run_experiment(cfg, tmp_path / "ray", workers=2, backend="ray", progress=False)
+    run_experiment(cfg, tmp_path / "ser", workers=1, progress=False)
+    ray_logs, ser = load_logs(tmp_path / "ray", cfg), load_logs(tmp_path / "ser", cfg)
+    assert len(ray_logs["constant"]) == 2
+    assert all(a.equals(b) for a, b in zip(ray_logs["constant"], ser["constant"]))

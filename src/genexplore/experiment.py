@@ -27,16 +27,16 @@ import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
 from genexplore.config import check_choice, from_dict, to_dict
 from genexplore.fileio import atomic_write_text
 from genexplore.mission import REWARDS, MissionConfig, TrialLog, run_trial
+from genexplore.parallel import check_backend, run_jobs
 from genexplore.town import TownConfig
 
-BACKENDS = ("local", "ray")
 EXPERIMENT_FORMAT = "genexplore-experiment-v1"
 
 Job = tuple[str, int]
@@ -142,62 +142,15 @@ def _single_thread() -> None:
     torch.set_num_threads(1)
 
 
-def _worker_job(config_dict: dict[str, Any], out: str, reward: str, trial: int) -> Job:
-    """Run one trial and save it into its folder; returns the job (works in any process)."""
+def _worker_job(shared: tuple[dict[str, Any], str], reward: str, trial: int) -> Job:
+    """Run one trial and save it into its folder; returns the job (works in any process).
+    ``shared`` is ``(config as a dict, output folder)``, the same for every trial."""
+    config_dict, out = shared
     config = ExperimentConfig.from_dict(config_dict)
     _single_thread()
     log = run_one_trial(config, reward, trial, predictor=_load_predictor(config.mission.predictor))
     log.save(trial_dir(out, reward, trial))
     return reward, trial
-
-
-def _run_serial(config: ExperimentConfig, out: Path, jobs: list[Job]) -> Iterator[Job]:
-    data = config.to_dict()
-    for reward, trial in jobs:
-        yield _worker_job(data, str(out), reward, trial)
-
-
-def _run_local(config: ExperimentConfig, out: Path, jobs: list[Job], workers: int) -> Iterator[Job]:
-    import concurrent.futures as cf
-    import multiprocessing as mp
-
-    method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
-    data = config.to_dict()
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method)) as pool:
-        futures = [pool.submit(_worker_job, data, str(out), r, i) for r, i in jobs]
-        try:
-            for fut in cf.as_completed(futures):
-                yield fut.result()
-        finally:
-            for fut in futures:
-                fut.cancel()
-
-
-def _run_ray(config: ExperimentConfig, out: Path, jobs: list[Job], workers: int | None,
-             address: str | None) -> Iterator[Job]:
-    """Trials as Ray tasks (one CPU each); the output folder must be shared with the workers."""
-    try:
-        import ray
-    except ImportError:
-        raise ValueError("--backend ray needs the ray package (pip install 'genexplore[ray]')") from None
-    started = False
-    if not ray.is_initialized():
-        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
-        if address is None and workers is not None:
-            kwargs["num_cpus"] = workers
-        ray.init(address=address, **kwargs)
-        started = True
-    try:
-        remote = ray.remote(num_cpus=1)(_worker_job)
-        data = config.to_dict()
-        running = [remote.remote(data, str(out), r, i) for r, i in jobs]
-        while running:
-            ready, running = ray.wait(running, num_returns=1)
-            for ref in ready:
-                yield tuple(ray.get(ref))  # type: ignore[misc]
-    finally:
-        if started:
-            ray.shutdown()
 
 
 # -- orchestration ------------------------------------------------------------------------------
@@ -242,12 +195,6 @@ def _differences(stored: Any, wanted: Any, prefix: str = "") -> list[str]:
     return []
 
 
-def check_backend(backend: str, workers: int | None) -> None:
-    check_choice("backend", backend, BACKENDS)
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
-
-
 def run_experiment(
     config: ExperimentConfig,
     out: str | Path,
@@ -263,11 +210,9 @@ def run_experiment(
     in this process).  ``backend="ray"`` submits the trials to Ray (``address`` of a running
     cluster, or a local one).  Validates everything before any trial runs.
     """
-    import os
-
     if not isinstance(config, ExperimentConfig):
         raise ValueError(f"config must be an ExperimentConfig, got {type(config).__name__}")
-    check_backend(backend, workers)
+    check_backend(backend, workers, address)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"--out {out} exists and is not a folder")
@@ -281,13 +226,8 @@ def run_experiment(
     jobs = config.jobs()
     todo = [j for j in jobs if not is_finished(out, *j)]
     skipped = [j for j in jobs if j not in todo]
-    n_workers = workers if workers is not None else max(1, min(os.cpu_count() or 1, len(todo)))
-    if backend == "ray":
-        stream = _run_ray(config, out, todo, workers, address)
-    elif n_workers <= 1 or len(todo) <= 1:
-        stream = _run_serial(config, out, todo)
-    else:
-        stream = _run_local(config, out, todo, n_workers)
+    stream = run_jobs(_worker_job, todo, (config.to_dict(), str(out)), backend=backend,
+                      workers=workers, address=address)
     bar = None
     if progress and todo:
         from tqdm import tqdm
@@ -295,7 +235,7 @@ def run_experiment(
         bar = tqdm(total=len(todo), desc="trials", unit="trial")
     computed: list[Job] = []
     try:
-        for job in stream:
+        for _, job in stream:
             computed.append(job)
             if bar is not None:
                 bar.update(1)

@@ -177,9 +177,9 @@ def test_rerun_with_another_config_is_refused(tmp_path):
 def test_bad_backend_options(tmp_path):
     with pytest.raises(ValueError, match="unknown backend 'dask'"):
         generate_dataset(tiny_config(), tmp_path / "x.zarr", backend="dask")
-    with pytest.raises(ValueError, match="--ray-address needs --backend ray"):
+    with pytest.raises(ValueError, match="a Ray address needs --backend ray"):
         generate_dataset(tiny_config(), tmp_path / "x.zarr", ray_address="auto")
-    with pytest.raises(ValueError, match="workers must be >= 1"):
+    with pytest.raises(ValueError, match="workers must be a positive integer"):
         generate_dataset(tiny_config(), tmp_path / "x.zarr", workers=0)
     assert not (tmp_path / "x.zarr").exists()
 

@@ -54,11 +54,12 @@ def experiment(
     """Run (or resume) the experiment and list the outputs it wrote."""
     import dataclasses
 
-    from genexplore.experiment import ExperimentConfig, check_backend, run_experiment
+    from genexplore.experiment import ExperimentConfig, run_experiment
+    from genexplore.parallel import check_backend
     from genexplore.mission import MissionConfig
     from genexplore.town import TownConfig
 
-    check_backend(backend, workers)
+    check_backend(backend, workers, address)
     names = parse_rewards(rewards)
     overrides = {k: v for k, v in (("speed_mps", speed_mps), ("time_cap_s", time_cap_s), ("dt_s", dt_s),
                                    ("n_samples", n_samples)) if v is not None}

@@ -23,26 +23,25 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
 import time
 import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable
 
 import numpy as np
 
-from genexplore.config import check_choice, to_dict
+from genexplore.config import to_dict
 from genexplore.datagen.dataset import MapBlock, SplitLayout, StoreWriter
 from genexplore.datagen.robots import BounceConfig, run_rollout, start_cells
 from genexplore.grid import observable_mask
 from genexplore.lidar import LidarConfig
+from genexplore.parallel import check_backend, run_jobs
 from genexplore.town import TOWN_VERSION, TownConfig, generate_town
 
 TRAIN_LEVELS: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 TEST_LEVELS: tuple[float, ...] = (0.2, 0.35, 0.5, 0.65, 0.8)
 PAPER_MAPS = 2000
-BACKENDS = ("local", "ray")
 MAX_TOWN_ATTEMPTS = 20
 """Towns drawn for one map before giving up when the robots cannot start in any of them."""
 
@@ -249,98 +248,6 @@ def store_attrs(config: DatasetConfig) -> dict[str, Any]:
 # -- backends ---------------------------------------------------------------------------------
 Task = tuple[str, int]
 
-_WORKER_CONFIG: DatasetConfig | None = None
-
-
-def _init_worker(config: DatasetConfig) -> None:
-    global _WORKER_CONFIG
-    _WORKER_CONFIG = config
-
-
-def _worker_task(split: str, map_index: int) -> tuple[str, MapBlock]:
-    assert _WORKER_CONFIG is not None, "worker started without its config"
-    return split, generate_map_block(_WORKER_CONFIG, split, map_index)
-
-
-def _run_serial(config: DatasetConfig, tasks: list[Task]) -> Iterator[tuple[str, MapBlock]]:
-    for split, i in tasks:
-        yield split, generate_map_block(config, split, i)
-
-
-def _run_local(config: DatasetConfig, tasks: list[Task], workers: int
-               ) -> Iterator[tuple[str, MapBlock]]:
-    """Blocks from ``workers`` local processes, at most ``2 * workers`` maps in flight."""
-    import concurrent.futures as cf
-    import multiprocessing as mp
-
-    method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
-    ctx = mp.get_context(method)
-    pending = iter(tasks)
-    window = 2 * workers
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                initializer=_init_worker, initargs=(config,)) as pool:
-        running: set[cf.Future] = set()
-        try:
-            while True:
-                while len(running) < window:
-                    task = next(pending, None)
-                    if task is None:
-                        break
-                    running.add(pool.submit(_worker_task, *task))
-                if not running:
-                    return
-                finished, running = cf.wait(running, return_when=cf.FIRST_COMPLETED)
-                for fut in finished:
-                    yield fut.result()
-        finally:
-            for fut in running:
-                fut.cancel()
-
-
-def _run_ray(config: DatasetConfig, tasks: list[Task], workers: int | None,
-             address: str | None) -> Iterator[tuple[str, MapBlock]]:
-    """Blocks from Ray tasks (one CPU each), a bounded window of them in flight.
-
-    Uses the Ray this process has already initialised, else ``ray.init(address=address)``;
-    without an address a new local Ray is started (``address="local"``, never a cluster
-    found by chance) with ``num_cpus=workers``, and shut down at the end.
-    """
-    try:
-        import ray
-    except ImportError:
-        raise ValueError("--backend ray needs the ray package (pip install 'genexplore[ray]')") \
-            from None
-    started = False
-    if not ray.is_initialized():
-        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
-        if address is None and workers is not None:
-            kwargs["num_cpus"] = workers
-        ray.init(address=address if address is not None else "local", **kwargs)
-        started = True
-    try:
-        n_cpu = int(ray.cluster_resources().get("CPU", 1))
-        window = 2 * (workers or n_cpu)
-        remote = ray.remote(num_cpus=1)(generate_map_block)
-        config_ref = ray.put(config)
-        pending = iter(tasks)
-        running: dict[Any, str] = {}
-        while True:
-            while len(running) < window:
-                task = next(pending, None)
-                if task is None:
-                    break
-                running[remote.remote(config_ref, task[0], task[1])] = task[0]
-            if not running:
-                return
-            ready, _ = ray.wait(list(running), num_returns=1)
-            for ref in ready:
-                split = running.pop(ref)
-                yield split, ray.get(ref)
-    finally:
-        if started:
-            ray.shutdown()
-
-
 # -- orchestration ----------------------------------------------------------------------------
 @dataclass(frozen=True)
 class GenerateResult:
@@ -374,11 +281,7 @@ def generate_dataset(
     passed to ``ray.init(address=...)`` (``None`` starts a new local Ray).  ``on_map_done`` is
     called after each map is stored.
     """
-    check_choice("backend", backend, BACKENDS)
-    if workers is not None:
-        _check_int("workers", workers, 1)
-    if ray_address is not None and backend != "ray":
-        raise ValueError("--ray-address needs --backend ray")
+    check_backend(backend, workers, ray_address)
     out = Path(out)
     writer = StoreWriter.open_or_create(out, _layouts(config), store_attrs(config))
     tasks: list[Task] = []
@@ -389,12 +292,9 @@ def generate_dataset(
         tasks.extend((s.name, int(i)) for i in np.flatnonzero(~done))
     total = skipped + len(tasks)
 
-    if backend == "ray":
-        blocks = _run_ray(config, tasks, workers, ray_address)
-    else:
-        n = workers if workers is not None else len(os.sched_getaffinity(0))
-        n = min(n, max(1, len(tasks)))
-        blocks = _run_serial(config, tasks) if n == 1 else _run_local(config, tasks, n)
+    # a job is generate_map_block(config, split, map_index): shared config, task (split, i)
+    blocks = run_jobs(generate_map_block, tasks, config, backend=backend, workers=workers,
+                      address=ray_address)
 
     from tqdm.auto import tqdm
 
@@ -404,7 +304,7 @@ def generate_dataset(
         total=total, initial=skipped, unit="map", desc=f"dataset {out.name}",
         disable=not progress, dynamic_ncols=True,
     ) as bar:
-        for split, block in blocks:
+        for (split, _), block in blocks:
             writer.write_map(split, block)
             written += 1
             snapshots += block.n_valid
