@@ -41,7 +41,7 @@ _GROUPS = [
     ("genexplore.cli.map_cmd", "app", "map"),
     ("genexplore.cli.dataset_cmd", "app", "dataset"),
     ("genexplore.cli.predictor_cmd", "app", "predictor"),
-    ("genexplore.cli.experiment_cmd", "app", "experiment"),
+    ("genexplore.cli.experiment_cmd", "experiment", "experiment"),
 ]
 _COMMANDS = [
     ("genexplore.cli.demo_cmd", "demo"),

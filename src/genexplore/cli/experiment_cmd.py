@@ -12,14 +12,6 @@ from typing import Optional
 
 import typer
 
-app = typer.Typer(
-    help="Run the exploration experiment: reward settings x trials (resumable).",
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    invoke_without_command=True,
-)
-
-
 def parse_rewards(text: str) -> tuple[str, ...]:
     from genexplore.mission import REWARDS
 
@@ -32,7 +24,6 @@ def parse_rewards(text: str) -> tuple[str, ...]:
     return names
 
 
-@app.callback(invoke_without_command=True)
 def experiment(
     out: Path = typer.Option(..., "--out", help="Output folder (trials, figures, tables)."),
     rewards: str = typer.Option("constant,visible,generative", "--rewards",
@@ -51,7 +42,10 @@ def experiment(
     address: Optional[str] = typer.Option(None, "--address", help="Ray cluster address (with --backend ray)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
-    """Run (or resume) the experiment and list the outputs it wrote."""
+    """Run the exploration experiment: reward settings x trials (resumable).
+
+    Runs (or resumes) every reward on the same towns and robot starts, then lists the
+    outputs it wrote."""
     import dataclasses
 
     from genexplore.experiment import ExperimentConfig, run_experiment

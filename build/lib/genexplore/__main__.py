@@ -1,0 +1,3 @@
+from genexplore.cli import entry
+
+entry()

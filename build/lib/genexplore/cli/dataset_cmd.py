@@ -1,0 +1,173 @@
+"""``genexplore dataset``: generate, inspect and animate the snapshot data set.
+
+* ``generate`` writes (or resumes) a Zarr store of maps and exploration snapshots
+  (:mod:`genexplore.datagen.generate`, schema in :mod:`genexplore.datagen.dataset`);
+* ``info`` summarises a store;
+* ``rollout-gif`` writes one exploration rollout as an animated GIF.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+app = typer.Typer(
+    help="Generate and inspect the snapshot data set (maps + exploration snapshots).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _load_config_file(path: Path):
+    """A DatasetConfig from a JSON or YAML file (a bare config or ``{"config": {...}}``)."""
+    import yaml
+
+    from genexplore.config import from_dict
+    from genexplore.datagen.generate import DatasetConfig
+
+    if not path.is_file():
+        raise FileNotFoundError(f"--config file {path} does not exist")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f"--config file {path} is not valid JSON/YAML: {exc}".splitlines()[0]) \
+            from None
+    if isinstance(data, dict) and isinstance(data.get("config"), dict):
+        data = data["config"]
+    if not isinstance(data, dict):
+        raise ValueError(f"--config file {path} must hold a mapping of DatasetConfig fields")
+    return from_dict(DatasetConfig, data)
+
+
+def resolve_config(
+    *,
+    config_file: Path | None = None,
+    paper_scale: bool = False,
+    seed: int | None = None,
+    train_maps: int | None = None,
+    test_maps: int | None = None,
+    train_rollouts: int | None = None,
+    test_rollouts: int | None = None,
+):
+    """The DatasetConfig the options describe: a base (file, paper preset or default) plus
+    the options given explicitly."""
+    from dataclasses import replace
+
+    from genexplore.datagen.generate import DatasetConfig
+
+    if config_file is not None and paper_scale:
+        raise ValueError("give either --config or --paper-scale, not both")
+    if config_file is not None:
+        cfg = _load_config_file(config_file)
+    elif paper_scale:
+        cfg = DatasetConfig.paper_scale()
+    else:
+        cfg = DatasetConfig()
+    if seed is not None:
+        cfg = replace(cfg, seed=seed)
+    for split, field, value in (("train", "n_maps", train_maps), ("test", "n_maps", test_maps),
+                                ("train", "n_rollouts", train_rollouts),
+                                ("test", "n_rollouts", test_rollouts)):
+        if value is None:
+            continue
+        names = [s.name for s in cfg.splits]
+        if split not in names:
+            raise ValueError(f"--{split}-{field.removeprefix('n_')} given but the config has no "
+                             f"{split!r} split (splits: {', '.join(names)})")
+        cfg = cfg.with_split(split, **{field: value})
+    return cfg
+
+
+@app.command("generate")
+def generate(
+    out: Path = typer.Option(..., "--out", help="Zarr store to write (resumed if it exists)."),
+    config: Optional[Path] = typer.Option(
+        None, "--config", help="DatasetConfig as JSON/YAML (town, bounce, lidar, splits)."),
+    paper_scale: bool = typer.Option(
+        False, "--paper-scale",
+        help="Paper preset: 2000 train maps x 10 rollouts x 9 levels, 2000 test x 3 x 5."),
+    train_maps: Optional[int] = typer.Option(None, "--train-maps", help="Training maps."),
+    test_maps: Optional[int] = typer.Option(None, "--test-maps", help="Test maps."),
+    train_rollouts: Optional[int] = typer.Option(
+        None, "--train-rollouts", help="Rollouts per training map."),
+    test_rollouts: Optional[int] = typer.Option(
+        None, "--test-rollouts", help="Rollouts per test map."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Data set seed (default 0)."),
+    workers: Optional[int] = typer.Option(
+        None, "--workers", help="Local processes (default: all CPUs; 1 = in this process) "
+        "or Ray tasks in flight."),
+    backend: str = typer.Option("local", "--backend", help="local or ray."),
+    ray_address: Optional[str] = typer.Option(
+        None, "--ray-address",
+        help="Ray address for ray.init (auto, host:6379; default: a new local Ray)."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+) -> None:
+    """Generate the data set into a Zarr store; rerun the same command to resume."""
+    from genexplore.datagen.generate import generate_dataset
+
+    cfg = resolve_config(config_file=config, paper_scale=paper_scale, seed=seed,
+                         train_maps=train_maps, test_maps=test_maps,
+                         train_rollouts=train_rollouts, test_rollouts=test_rollouts)
+    result = generate_dataset(cfg, out, workers=workers, backend=backend,
+                              ray_address=ray_address, progress=progress)
+    typer.echo(
+        f"{out}: wrote {result.maps_written} map(s), {result.snapshots_written} snapshot(s) in "
+        f"{result.elapsed_s:.1f} s ({result.snapshots_per_s:.1f} snapshots/s); "
+        f"{result.maps_skipped} map(s) were already done"
+    )
+
+
+def _human_bytes(n: int) -> str:
+    size = float(n)
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if size < 1024 or unit == "GiB":
+            return f"{size:.1f} {unit}" if unit != "B" else f"{int(size)} B"
+        size /= 1024
+    return f"{size:.1f} GiB"  # pragma: no cover
+
+
+@app.command("info")
+def info(
+    path: Path = typer.Argument(..., help="Data set store."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+) -> None:
+    """Summarise a data set store: versions, done maps, snapshots per split and level, size."""
+    from genexplore.datagen.dataset import SnapshotStore
+
+    s = SnapshotStore.open(path).summary()
+    if as_json:
+        typer.echo(json.dumps(s, indent=2, default=str))
+        return
+    typer.echo(f"{s['path']}  format {s['format']}  town {s['town_version']}  seed {s['seed']}  "
+               f"({s['created_by']})  {_human_bytes(s['size_bytes'])} on disk")
+    for name, sp in s["splits"].items():
+        h, w = sp["shape"]
+        typer.echo(f"{name}: {sp['done_maps']}/{sp['n_maps']} maps done, {sp['n_rollouts']} "
+                   f"rollouts, {h}x{w} cells, {sp['snapshots']} snapshots")
+        for lv in sp["levels"]:
+            mean = lv["mean_coverage"]
+            cov = "-" if mean != mean else f"{mean:.3f}"
+            typer.echo(f"  level {lv['level']:.2f}: {lv['snapshots']} snapshots "
+                       f"(mean coverage {cov}, {lv['missing']} not reached)")
+
+
+@app.command("rollout-gif")
+def rollout_gif_cmd(
+    seed: int = typer.Option(0, "--seed", help="Seed of the town and of the rollout."),
+    out: Path = typer.Option(..., "--out", help="GIF file to write."),
+    config: Optional[Path] = typer.Option(
+        None, "--config", help="DatasetConfig JSON/YAML whose town/bounce/lidar models to use."),
+    frame_every: int = typer.Option(4, "--frame-every", help="Simulation steps per frame."),
+    fps: float = typer.Option(10.0, "--fps", help="Frames per second."),
+    scale: int = typer.Option(2, "--scale", help="Pixels per cell."),
+) -> None:
+    """Explore one generated town with the data-generation robots and write it as a GIF."""
+    from genexplore.datagen.generate import rollout_gif
+
+    cfg = resolve_config(config_file=config)
+    path = rollout_gif(cfg, seed, out, frame_every=frame_every, fps=fps, scale=scale)
+    typer.echo(f"wrote {path}")

@@ -1,0 +1,63 @@
+"""``genexplore demo``: the main job of ``make demo``, a short tour of the whole system.
+
+1. generate a town and write it in ROS ``map_server`` format;
+2. explore it with the data-generation robots and draw the observed map with their paths,
+   plus an animated GIF of the rollout;
+3. run a short version of the paper's exploration experiment (every reward, a few trials)
+   with the shipped default predictor, and write its figures and threshold table.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import typer
+
+
+def demo(
+    out: Path = typer.Option(Path("out/demo"), "--out", help="Output folder."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the town, the rollout and the trials."),
+    trials: int = typer.Option(2, "--trials", min=1, help="Trials per reward in the experiment."),
+    time_cap_s: float = typer.Option(
+        300.0, "--time-cap-s", min=10.0, help="Simulated seconds per exploration trial."),
+    predictor: str = typer.Option("default", "--predictor", help="Predictor for the experiment."),
+    workers: int = typer.Option(2, "--workers", min=1, help="Parallel trial processes."),
+    skip_experiment: bool = typer.Option(
+        False, "--skip-experiment", help="Only the town and rollout pictures."),
+) -> None:
+    """Generate a town, explore it, and run a short exploration experiment."""
+    from genexplore.cli.dataset_cmd import rollout_gif_cmd
+    from genexplore.cli.map_cmd import generate, show
+
+    t0 = time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
+    typer.echo(f"[1/3] town (seed {seed})")
+    map_path = out / "town.yaml"
+    generate(seed=seed, out=map_path, size_m="100", resolution_m=0.5, image_format="pgm")
+    typer.echo("[2/3] data-generation rollout")
+    show(path=map_path, out=out / "rollout.png", rollout_seed=seed, coverage=0.5, dpi=110)
+    rollout_gif_cmd(seed=seed, out=out / "rollout.gif", config=None, frame_every=8, fps=10.0,
+                    scale=2)
+    outputs = [map_path, out / "rollout.png", out / "rollout.gif"]
+    if not skip_experiment:
+        typer.echo(f"[3/3] exploration experiment: 3 rewards x {trials} trials, predictor "
+                   f"{predictor!r}, {time_cap_s:.0f} s each")
+        outputs += _experiment(out / "experiment", seed, trials, time_cap_s, predictor, workers)
+    typer.echo(f"demo finished in {time.perf_counter() - t0:.0f} s; outputs:")
+    for path in outputs:
+        typer.echo(f"  {path}")
+
+
+def _experiment(out: Path, seed: int, trials: int, time_cap_s: float, predictor: str,
+                workers: int) -> list[Path]:
+    import dataclasses
+
+    from genexplore.experiment import ExperimentConfig, run_experiment
+    from genexplore.mission import MissionConfig
+
+    mission = dataclasses.replace(MissionConfig(predictor=predictor), time_cap_s=time_cap_s)
+    config = ExperimentConfig(rewards=("constant", "visible", "generative"), trials=trials,
+                              seed=seed, mission=mission)
+    result = run_experiment(config, out, workers=workers, progress=True)
+    return list(result.outputs)

@@ -1,0 +1,361 @@
+"""Generating the snapshot data set: config, per-map work, local / Ray workers, resume.
+
+The paper's training set is 2000 town maps with 10 bounce-walk rollouts each, snapshotted at
+every 10 % of coverage (180,000 snapshots); its test set is 2000 other maps with 3 rollouts
+snapshotted at 20/35/50/65/80 % (30,000).  :meth:`DatasetConfig.paper_scale` is that preset.
+
+Work unit and determinism.  One task is one map of one split: draw the town, run its
+rollouts, return a :class:`~genexplore.datagen.dataset.MapBlock`.  A map's seed is
+``SeedSequence([seed, split_key, map_index])`` (``split_key`` is the CRC-32 of the split's
+name, so a split's maps do not depend on which other splits are generated, and train and test
+maps differ); the map's own ``SeedSequence(map_seed)`` spawns one child for the town and one
+per rollout.  A block therefore depends only on the config and the map's index, never on the
+number of workers or the order in which maps finish.
+
+Writing and resume.  Workers only compute; the parent is the single writer.  It keeps a small
+window of maps in flight (so memory stays flat however large the data set), writes each block
+as it arrives and only then marks the map done (:class:`~genexplore.datagen.dataset.StoreWriter`).
+Started again with the same config, it skips done maps and recomputes the rest; started with
+a different config or seed on an existing store, it refuses.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+import zlib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from genexplore.config import to_dict
+from genexplore.datagen.dataset import MapBlock, SplitLayout, StoreWriter
+from genexplore.datagen.robots import BounceConfig, run_rollout, start_cells
+from genexplore.grid import observable_mask
+from genexplore.lidar import LidarConfig
+from genexplore.parallel import check_backend, run_jobs
+from genexplore.town import TOWN_VERSION, TownConfig, generate_town
+
+TRAIN_LEVELS: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+TEST_LEVELS: tuple[float, ...] = (0.2, 0.35, 0.5, 0.65, 0.8)
+PAPER_MAPS = 2000
+MAX_TOWN_ATTEMPTS = 20
+"""Towns drawn for one map before giving up when the robots cannot start in any of them."""
+
+
+def _check_int(name: str, value: Any, low: int, high: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if value < low or (high is not None and value > high):
+        allowed = f">= {low}" if high is None else f"in [{low}, {high}]"
+        raise ValueError(f"{name} must be {allowed}, got {value!r}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class SplitConfig:
+    """One split of the data set: how many maps, rollouts per map and snapshot levels."""
+
+    name: str = "train"
+    n_maps: int = 20
+    n_rollouts: int = 10
+    levels: tuple[float, ...] = TRAIN_LEVELS
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.isidentifier():
+            raise ValueError(
+                f"split name must be a non-empty identifier (letters, digits, _), got {self.name!r}"
+            )
+        _check_int(f"split {self.name}: n_maps", self.n_maps, 1)
+        _check_int(f"split {self.name}: n_rollouts", self.n_rollouts, 1)
+        levels = tuple(float(v) for v in self.levels)
+        if not levels:
+            raise ValueError(f"split {self.name}: levels must not be empty")
+        if any(not (0.0 < v < 1.0) or not math.isfinite(v) for v in levels):
+            raise ValueError(
+                f"split {self.name}: levels must be coverage fractions in (0, 1), got {levels}"
+            )
+        if any(b <= a for a, b in zip(levels, levels[1:])):
+            raise ValueError(f"split {self.name}: levels must be strictly increasing, got {levels}")
+        object.__setattr__(self, "levels", levels)
+
+    @property
+    def n_snapshots(self) -> int:
+        return self.n_maps * self.n_rollouts * len(self.levels)
+
+
+def _default_splits() -> tuple[SplitConfig, ...]:
+    return (
+        SplitConfig(name="train", n_maps=20, n_rollouts=10, levels=TRAIN_LEVELS),
+        SplitConfig(name="test", n_maps=5, n_rollouts=3, levels=TEST_LEVELS),
+    )
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """The whole data set: seed, splits and the town, robot and lidar models that make it.
+
+    The defaults are a small set (20 + 5 maps) for demos; :meth:`paper_scale` is the paper's.
+    The number of workers and the backend are not part of it: they do not change the data.
+    """
+
+    seed: int = 0
+    splits: tuple[SplitConfig, ...] = field(default_factory=_default_splits)
+    town: TownConfig = field(default_factory=TownConfig)
+    bounce: BounceConfig = field(default_factory=BounceConfig)
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+
+    def __post_init__(self) -> None:
+        _check_int("seed", self.seed, 0, 2**63 - 1)
+        splits = tuple(self.splits)
+        if not splits:
+            raise ValueError("splits must hold at least one SplitConfig")
+        for s in splits:
+            if not isinstance(s, SplitConfig):
+                raise ValueError(f"splits must hold SplitConfig values, got {type(s).__name__}")
+        names = [s.name for s in splits]
+        if len(set(names)) != len(names):
+            raise ValueError(f"split names must be unique, got {names}")
+        object.__setattr__(self, "splits", splits)
+        for name, cls in (("town", TownConfig), ("bounce", BounceConfig), ("lidar", LidarConfig)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"{name} must be a {cls.__name__}, got "
+                                 f"{type(getattr(self, name)).__name__}")
+
+    @classmethod
+    def paper_scale(cls, seed: int = 0, **kwargs: Any) -> "DatasetConfig":
+        """2000 training maps x 10 rollouts x 9 levels and 2000 test maps x 3 x 5 (paper)."""
+        splits = (
+            SplitConfig(name="train", n_maps=PAPER_MAPS, n_rollouts=10, levels=TRAIN_LEVELS),
+            SplitConfig(name="test", n_maps=PAPER_MAPS, n_rollouts=3, levels=TEST_LEVELS),
+        )
+        return cls(seed=seed, splits=splits, **kwargs)
+
+    def split(self, name: str) -> SplitConfig:
+        for s in self.splits:
+            if s.name == name:
+                return s
+        raise KeyError(f"no split {name!r}; splits: {', '.join(s.name for s in self.splits)}")
+
+    def with_split(self, name: str, **changes: Any) -> "DatasetConfig":
+        """A copy with one split's fields changed (e.g. ``n_maps``)."""
+        self.split(name)
+        return replace(self, splits=tuple(
+            replace(s, **changes) if s.name == name else s for s in self.splits))
+
+    @property
+    def n_snapshots(self) -> int:
+        return sum(s.n_snapshots for s in self.splits)
+
+
+def split_key(name: str) -> int:
+    """The integer that seeds a split's maps: CRC-32 of its name (stable across runs)."""
+    return zlib.crc32(name.encode("utf-8"))
+
+
+def map_seed(seed: int, split: str, map_index: int) -> int:
+    """The 64-bit seed of one map, from ``SeedSequence([seed, split_key(split), map_index])``."""
+    ss = np.random.SeedSequence([int(seed), split_key(split), int(map_index)])
+    return int(ss.generate_state(1, dtype=np.uint64)[0])
+
+
+def _robots_fit(town, bounce: BounceConfig) -> bool:
+    try:
+        start_cells(town.grid, bounce)
+    except ValueError:
+        return False
+    return True
+
+
+def generate_map_block(config: DatasetConfig, split: str, map_index: int) -> MapBlock:
+    """Draw map ``map_index`` of ``split`` and run its rollouts (pure: same input, same block).
+
+    A town where the robots cannot start (no free edge cell with room for them,
+    :func:`~genexplore.datagen.robots.start_cells`) is replaced by the next town from the same
+    town stream, at most :data:`MAX_TOWN_ATTEMPTS` times.
+    """
+    scfg = config.split(split)
+    ss = np.random.SeedSequence(map_seed(config.seed, split, map_index))
+    town_ss, rollout_ss = ss.spawn(2)
+    town_rng = np.random.default_rng(town_ss)
+    for _ in range(MAX_TOWN_ATTEMPTS):
+        town = generate_town(config.town, town_rng)
+        if _robots_fit(town, config.bounce):
+            break
+    else:
+        raise ValueError(
+            f"map {split}/{map_index}: in {MAX_TOWN_ATTEMPTS} towns in a row the robots found no "
+            "free edge cells to start from; check the town and bounce configs"
+        )
+    truth = town.grid
+    observable = observable_mask(truth)
+    levels = scfg.levels
+    n_r, n_l = scfg.n_rollouts, len(levels)
+    h, w = truth.shape
+    snaps = np.zeros((n_r, n_l, h, w), dtype=np.uint8)
+    cov = np.full((n_r, n_l), np.nan, dtype=np.float32)
+    time_s = np.full((n_r, n_l), np.nan, dtype=np.float32)
+    valid = np.zeros((n_r, n_l), dtype=bool)
+    level_arr = np.asarray(levels)
+    for r, child in enumerate(rollout_ss.spawn(n_r)):
+        rollout = run_rollout(truth, levels, np.random.default_rng(child),
+                              config=config.bounce, lidar=config.lidar, observable=observable)
+        for snap in rollout.snapshots:
+            j = int(np.argmin(np.abs(level_arr - float(snap.level))))
+            snaps[r, j] = snap.cells
+            cov[r, j] = float(snap.coverage)
+            time_s[r, j] = float(snap.time_s)
+            valid[r, j] = True
+    return MapBlock(
+        map_index=int(map_index),
+        truth=truth.cells.astype(np.uint8, copy=False),
+        labels=np.asarray(town.labels, dtype=np.int32),
+        snapshots=snaps,
+        coverage=cov,
+        time_s=time_s,
+        valid=valid,
+    )
+
+
+def _layouts(config: DatasetConfig) -> list[SplitLayout]:
+    return [
+        SplitLayout(
+            name=s.name, n_maps=s.n_maps, n_rollouts=s.n_rollouts, levels=s.levels,
+            shape=config.town.shape, resolution_m=config.town.resolution_m,
+            split_key=split_key(s.name),
+            map_seeds=np.array([map_seed(config.seed, s.name, i) for i in range(s.n_maps)],
+                               dtype=np.uint64),
+        )
+        for s in config.splits
+    ]
+
+
+def store_attrs(config: DatasetConfig) -> dict[str, Any]:
+    """Root attributes of a store made from ``config``."""
+    from genexplore import __version__
+
+    return {
+        "town_version": str(TOWN_VERSION),
+        "config": to_dict(config),
+        "seed": int(config.seed),
+        "created_by": f"genexplore {__version__}",
+    }
+
+
+# -- backends ---------------------------------------------------------------------------------
+Task = tuple[str, int]
+
+# -- orchestration ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class GenerateResult:
+    """What one call of :func:`generate_dataset` did."""
+
+    path: Path
+    maps_written: int
+    maps_skipped: int
+    snapshots_written: int
+    elapsed_s: float
+
+    @property
+    def snapshots_per_s(self) -> float:
+        return self.snapshots_written / self.elapsed_s if self.elapsed_s > 0 else math.nan
+
+
+def generate_dataset(
+    config: DatasetConfig,
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    progress: bool = True,
+    on_map_done: Callable[[str, int], None] | None = None,
+) -> GenerateResult:
+    """Generate (or resume) the data set described by ``config`` into the store ``out``.
+
+    ``workers``: local processes (default: all CPUs; ``1`` runs in this process) or, with
+    ``backend="ray"``, Ray tasks in flight (default: the cluster's CPUs).  ``ray_address`` is
+    passed to ``ray.init(address=...)`` (``None`` starts a new local Ray).  ``on_map_done`` is
+    called after each map is stored.
+    """
+    check_backend(backend, workers, ray_address)
+    out = Path(out)
+    writer = StoreWriter.open_or_create(out, _layouts(config), store_attrs(config))
+    tasks: list[Task] = []
+    skipped = 0
+    for s in config.splits:
+        done = writer.done(s.name)
+        skipped += int(done.sum())
+        tasks.extend((s.name, int(i)) for i in np.flatnonzero(~done))
+    total = skipped + len(tasks)
+
+    # a job is generate_map_block(config, split, map_index): shared config, task (split, i)
+    blocks = run_jobs(generate_map_block, tasks, config, backend=backend, workers=workers,
+                      address=ray_address)
+
+    from tqdm.auto import tqdm
+
+    t0 = time.perf_counter()
+    written = snapshots = 0
+    with contextlib.closing(blocks), tqdm(
+        total=total, initial=skipped, unit="map", desc=f"dataset {out.name}",
+        disable=not progress, dynamic_ncols=True,
+    ) as bar:
+        for (split, _), block in blocks:
+            writer.write_map(split, block)
+            written += 1
+            snapshots += block.n_valid
+            bar.update(1)
+            bar.set_postfix(snap_per_s=f"{snapshots / max(time.perf_counter() - t0, 1e-9):.1f}")
+            if on_map_done is not None:
+                on_map_done(split, block.map_index)
+    return GenerateResult(out, written, skipped, snapshots, time.perf_counter() - t0)
+
+
+# -- one rollout as a picture -----------------------------------------------------------------
+def rollout_gif(
+    config: DatasetConfig,
+    seed: int,
+    out: str | Path,
+    *,
+    levels: tuple[float, ...] = TRAIN_LEVELS,
+    frame_every: int = 4,
+    fps: float = 10.0,
+    scale: int = 2,
+) -> Path:
+    """Draw a town from ``seed``, explore it once and write the team map over time as a GIF.
+
+    Uses the town, bounce and lidar models of ``config``; the rollout runs until the last of
+    ``levels`` is reached.  Unknown is gray, free white, occupied black, robots coloured
+    5 x 5-cell squares; north is up.  Written atomically (a failed run leaves no file).
+    """
+    from genexplore.viz import grid_rgb, robot_colours, save_gif
+
+    if Path(out).suffix.lower() != ".gif":
+        raise ValueError(f"GIF path must end in .gif, got {out}")
+    _check_int("seed", seed, 0, 2**63 - 1)
+    _check_int("frame_every", frame_every, 1)
+    _check_int("scale", scale, 1, 16)
+    town_ss, rollout_ss = np.random.SeedSequence(int(seed)).spawn(2)
+    town = generate_town(config.town, np.random.default_rng(town_ss), seed=int(seed))
+    if not _robots_fit(town, config.bounce):
+        raise ValueError(f"seed {seed}: the robots cannot start in this town (no free edge "
+                         "cells with room for them); try another --seed")
+    rollout = run_rollout(town.grid, levels, np.random.default_rng(rollout_ss),
+                          config=config.bounce, lidar=config.lidar, frame_every=frame_every)
+    colours = (np.asarray(robot_colours(config.bounce.n_robots))[:, :3] * 255).astype(np.uint8)
+    h, w = town.grid.shape
+    images = []
+    for k, cells in enumerate(rollout.frames):
+        rgb = grid_rgb(cells).copy()
+        step = min(k * frame_every, rollout.paths_m.shape[1] - 1)
+        xy = rollout.paths_m[:, step]
+        rows, cols = town.grid.world_to_cell(xy[:, 0], xy[:, 1])
+        for colour, r, c in zip(colours, rows, cols):
+            rgb[max(r - 2, 0): min(r + 3, h), max(c - 2, 0): min(c + 3, w)] = colour
+        rgb = rgb[::-1]  # row 0 is the bottom of the map; an image's first row is its top
+        images.append(np.repeat(np.repeat(rgb, scale, axis=0), scale, axis=1))
+    return save_gif(images, out, fps=fps)

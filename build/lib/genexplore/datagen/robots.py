@@ -1,0 +1,426 @@
+"""The paper's data-generation robots: a potential-field bounce walk that takes coverage snapshots.
+
+Paper ("Training Set"): three robots start at random places on the map edge, heading towards
+the centre with a random spread; they drive in their desired heading, avoid obstacles with a
+potential field, set a new random direction at a local minimum or a map edge, and keep
+bouncing until the map is explored.  A lidar uncovers cells as they move, and a snapshot of the
+team map is taken each time the coverage passes a threshold (every 10 % for training data,
+20/35/50/65/80 % for test data).
+
+Decisions the paper leaves open (tested in ``tests/datagen/test_robots.py``):
+
+* **Obstacles for avoidance are the true ones.** The potential field and the collision check
+  use the ground truth (the paper's simulator was a data generator, not a navigation stack).
+  The field is the Euclidean distance transform of the true obstacles and its gradient,
+  computed once per map; the repulsion grows linearly from 0 at ``repulsion_range_m`` to
+  ``repulsion_gain`` at the robot's clearance and points up the distance gradient.
+* **Hard constraints.** A move is taken only if the straight segment to the new position
+  passes through no occupied cell (4-connected grid traversal), the new position lies inside
+  the map, and the new cell's distance to the nearest obstacle is at least the clearance
+  ``robot_radius_m + res/2`` (the robot disc does not overlap an obstacle cell).  A refused move
+  leaves the robot in place and triggers a new heading.
+* **New headings.** At a map edge: towards the map centre plus a uniform spread of +-90 deg
+  (a new random direction that points back into the map).  At a local minimum (a blocked
+  move, or less than ``stuck_progress`` of the possible distance covered over the last
+  ``stuck_window_steps`` steps): uniform in [0, 2 pi).
+* **Fusion and coverage.** Observations are fused perfectly into one team map (robots' own
+  maps are not needed for data generation).  Coverage is the fraction of observable cells
+  (``genexplore.grid.observable_mask``) known, tracked incrementally by the lidar kernel.
+  Robots do not collide with each other.
+* **Snapshots.** A snapshot is taken after the step at which coverage first reaches a level;
+  if one step passes several levels they share the same map and record the actual coverage.
+  Levels never reached before the stop are absent from the rollout.
+* **Stopping.** At ``stop_coverage``, at ``max_time_s``, or (``stop_at_last_level``, the
+  default) as soon as the last requested level is captured, since the data engine needs
+  nothing after it.
+
+The whole step loop (field look-up, collision check, lidar) runs in one numba kernel; Python
+only regains control to take snapshots and frames.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from numba import njit
+
+from genexplore.config import check_positive, check_range
+from genexplore.grid import OCCUPIED, OccupancyGrid, observable_mask
+from genexplore.lidar import LidarConfig, ray_directions, scan_kernel
+
+TRAIN_LEVELS: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+TEST_LEVELS: tuple[float, ...] = (0.2, 0.35, 0.5, 0.65, 0.8)
+
+
+@dataclass(frozen=True)
+class BounceConfig:
+    """Parameters of the bounce-walk robots (speed is not given in the paper; 2 m/s here)."""
+
+    n_robots: int = 3
+    speed_mps: float = 2.0
+    dt_s: float = 0.25
+    heading_spread_rad: float = math.pi / 4
+    robot_radius_m: float = 0.5
+    repulsion_range_m: float = 2.0
+    repulsion_gain: float = 2.0
+    stuck_window_steps: int = 8
+    stuck_progress: float = 0.25
+    stop_coverage: float = 0.99
+    max_time_s: float = 1800.0
+    stop_at_last_level: bool = True
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, (int, np.integer)):
+            raise ValueError(f"n_robots must be an integer in [1, 64], got {self.n_robots!r}")
+        check_range("n_robots", int(self.n_robots), 1, 64)
+        for name in ("speed_mps", "dt_s", "repulsion_gain", "max_time_s"):
+            value = getattr(self, name)
+            check_positive(name, value)
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value!r}")
+        check_range("heading_spread_rad", self.heading_spread_rad, 0.0, math.pi)
+        check_range("robot_radius_m", self.robot_radius_m, 0.0, 100.0)
+        check_range("repulsion_range_m", self.repulsion_range_m, 0.0, 1000.0)
+        if isinstance(self.stuck_window_steps, bool) or not isinstance(self.stuck_window_steps, (int, np.integer)):
+            raise ValueError(f"stuck_window_steps must be an integer >= 1, got {self.stuck_window_steps!r}")
+        check_range("stuck_window_steps", int(self.stuck_window_steps), 1, 10_000)
+        check_range("stuck_progress", self.stuck_progress, 0.0, 1.0)
+        check_range("stop_coverage", self.stop_coverage, 0.0, 1.0)
+        if self.stop_coverage == 0.0:
+            raise ValueError("stop_coverage must be in (0, 1], got 0.0")
+        if self.max_time_s / self.dt_s > 1_000_000:
+            raise ValueError(
+                f"max_time_s / dt_s must be at most 1000000 steps, got {self.max_time_s} / {self.dt_s}"
+            )
+
+    @property
+    def max_steps(self) -> int:
+        return int(math.ceil(self.max_time_s / self.dt_s - 1e-9))
+
+
+@dataclass(frozen=True, eq=False)
+class Snapshot:
+    """The team map when coverage first reached ``level`` (``coverage`` is the actual value)."""
+
+    level: float
+    coverage: float
+    time_s: float
+    step: int
+    cells: np.ndarray  # uint8 CellState copy of the team map
+
+
+@dataclass(frozen=True, eq=False)
+class Rollout:
+    """One exploration rollout: its snapshots, robot paths and (optionally) map frames."""
+
+    snapshots: tuple[Snapshot, ...]
+    paths_m: np.ndarray  # float32 [n_robots, T, 2], world (x, y) after each step; T = steps + 1
+    final_coverage: float
+    time_s: float
+    frames: tuple[np.ndarray, ...] = ()  # team map every `frame_every` steps (step 0 first)
+
+
+# --------------------------------------------------------------------------------------------
+# numba kernels (fractional cell coordinates: row_f = y / res, col_f = x / res)
+# --------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _segment_free(truth, r0f, c0f, r1f, c1f):
+    """True when the straight segment between two in-map points crosses no occupied cell."""
+    r = int(math.floor(r0f))
+    c = int(math.floor(c0f))
+    r_end = int(math.floor(r1f))
+    c_end = int(math.floor(c1f))
+    if truth[r, c] == 2:
+        return False
+    dr = r1f - r0f
+    dc = c1f - c0f
+    if dc > 0.0:
+        step_c, t_c, dt_c = 1, (c + 1.0 - c0f) / dc, 1.0 / dc
+    elif dc < 0.0:
+        step_c, t_c, dt_c = -1, (c0f - c) / (-dc), -1.0 / dc
+    else:
+        step_c, t_c, dt_c = 0, math.inf, math.inf
+    if dr > 0.0:
+        step_r, t_r, dt_r = 1, (r + 1.0 - r0f) / dr, 1.0 / dr
+    elif dr < 0.0:
+        step_r, t_r, dt_r = -1, (r0f - r) / (-dr), -1.0 / dr
+    else:
+        step_r, t_r, dt_r = 0, math.inf, math.inf
+    # parameter t runs over [0, 1] along the segment; stop at the end cell
+    n_left = abs(r_end - r) + abs(c_end - c)
+    for _ in range(n_left):
+        # the walk stays inside the box of the two end cells even when rounding ties
+        if r == r_end or (c != c_end and t_c < t_r):
+            c += step_c
+            t_c += dt_c
+        else:
+            r += step_r
+            t_r += dt_r
+        if truth[r, c] == 2:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _blocks_pending(block_left, block_shift, row_f, col_f, reach_cells):
+    """True when a block overlapping the square of half-side ``reach_cells`` still has cells to see."""
+    n_br, n_bc = block_left.shape
+    b_r0 = max(int(row_f - reach_cells), 0) >> block_shift
+    b_r1 = min(int(row_f + reach_cells) >> block_shift, n_br - 1)
+    b_c0 = max(int(col_f - reach_cells), 0) >> block_shift
+    b_c1 = min(int(col_f + reach_cells) >> block_shift, n_bc - 1)
+    for br in range(b_r0, b_r1 + 1):
+        for bc in range(b_c0, b_c1 + 1):
+            if block_left[br, bc] > 0:
+                return True
+    return False
+
+
+@njit(cache=True)
+def _advance(
+    truth, dist, grad_r, grad_c, observable, observed,
+    pos, heading, last_turn, path,
+    step, step_end, known, need_known,
+    speed_cells, clearance_cells, rep_range_cells, rep_gain,
+    stuck_window, stuck_dist_cells, range_cells, cos_a, sin_a, block_left, block_shift, rng,
+):  # fmt: skip
+    """Run whole steps from ``step`` until ``step_end`` or until ``known >= need_known``.
+
+    Updates ``pos``, ``heading``, ``last_turn``, ``path`` (positions after each step), the team
+    map ``observed`` and ``block_left`` in place; returns ``(step, known)``.  A scan is skipped
+    when no observable cell within its reach is still unknown (it could not change the map).
+    """
+    n_rows, n_cols = truth.shape
+    n_robots = pos.shape[0]
+    centre_r = 0.5 * n_rows
+    centre_c = 0.5 * n_cols
+    while step < step_end and known < need_known:
+        for i in range(n_robots):
+            pr = pos[i, 0]
+            pc = pos[i, 1]
+            cr = int(pr)
+            cc = int(pc)
+            vr = math.sin(heading[i])
+            vc = math.cos(heading[i])
+            d = dist[cr, cc]
+            if d < rep_range_cells:
+                g = math.hypot(grad_r[cr, cc], grad_c[cr, cc])
+                if g > 0.0:
+                    strength = rep_gain * (rep_range_cells - d) / (rep_range_cells - clearance_cells)
+                    vr += strength * grad_r[cr, cc] / g
+                    vc += strength * grad_c[cr, cc] / g
+            norm = math.hypot(vr, vc)
+            scale = speed_cells / norm if norm > 1.0 else speed_cells
+            nr = pr + scale * vr
+            nc = pc + scale * vc
+            if nr < 0.0 or nr >= n_rows or nc < 0.0 or nc >= n_cols:
+                # map edge: a new random heading back into the map
+                toward = math.atan2(centre_r - pr, centre_c - pc)
+                heading[i] = toward + rng.uniform(-0.5 * math.pi, 0.5 * math.pi)
+                last_turn[i] = step
+            elif dist[int(nr), int(nc)] < clearance_cells or not _segment_free(truth, pr, pc, nr, nc):
+                # blocked: a local minimum of the field
+                heading[i] = rng.uniform(0.0, 2.0 * math.pi)
+                last_turn[i] = step
+            else:
+                pos[i, 0] = nr
+                pos[i, 1] = nc
+            if step - last_turn[i] >= stuck_window:
+                back = path[i, step + 1 - stuck_window]
+                if math.hypot(pos[i, 0] - back[0], pos[i, 1] - back[1]) < stuck_dist_cells:
+                    heading[i] = rng.uniform(0.0, 2.0 * math.pi)
+                    last_turn[i] = step
+            if _blocks_pending(block_left, block_shift, pos[i, 0], pos[i, 1], range_cells + 2.0):
+                known += scan_kernel(
+                    truth, pos[i, 0], pos[i, 1], range_cells, cos_a, sin_a,
+                    observed, observable, True, block_left, block_shift,
+                )  # fmt: skip
+        step += 1
+        for i in range(n_robots):
+            path[i, step, 0] = pos[i, 0]
+            path[i, step, 1] = pos[i, 1]
+    return step, known
+
+
+# --------------------------------------------------------------------------------------------
+# public API
+# --------------------------------------------------------------------------------------------
+_BLOCK_SHIFT = 3  # 8 x 8-cell blocks for skipping scans that cannot see anything new
+
+
+def _block_counts(mask: np.ndarray, shift: int) -> np.ndarray:
+    """Number of true cells of ``mask`` in each ``2**shift``-square block (int64)."""
+    size = 1 << shift
+    n_br = -(-mask.shape[0] // size)
+    n_bc = -(-mask.shape[1] // size)
+    padded = np.zeros((n_br * size, n_bc * size), dtype=np.int64)
+    padded[: mask.shape[0], : mask.shape[1]] = mask
+    return padded.reshape(n_br, size, n_bc, size).sum(axis=(1, 3))
+
+
+def _clearance_cells(config: BounceConfig, resolution_m: float) -> float:
+    return config.robot_radius_m / resolution_m + 0.5
+
+
+def _obstacle_distance(truth: OccupancyGrid) -> np.ndarray:
+    """Distance (cells, centre to centre) from each cell to the nearest true obstacle."""
+    from scipy.ndimage import distance_transform_edt
+
+    free = truth.cells != OCCUPIED
+    if free.all():
+        return np.full(truth.shape, float(sum(truth.shape)), dtype=np.float64)
+    return distance_transform_edt(free)
+
+
+def start_cells(truth: OccupancyGrid, config: BounceConfig = BounceConfig()) -> np.ndarray:
+    """Candidate start cells: ``[k, 2]`` (row, col) on the map's outer ring that are free with clearance.
+
+    Raises ``ValueError`` when the map has no free edge cell, or fewer than ``n_robots`` edge
+    cells where a robot of ``robot_radius_m`` fits.
+    """
+    return _start_cells(truth, config, None)
+
+
+def _start_cells(truth: OccupancyGrid, config: BounceConfig, dist: np.ndarray | None) -> np.ndarray:
+    cells = truth.cells
+    n_rows, n_cols = cells.shape
+    ring = np.zeros(cells.shape, dtype=bool)
+    ring[0, :] = ring[-1, :] = ring[:, 0] = ring[:, -1] = True
+    free_edge = ring & (cells != OCCUPIED)
+    if not free_edge.any():
+        raise ValueError(f"map of shape {cells.shape} has no free cell on its edge to start robots from")
+    if dist is None:
+        dist = _obstacle_distance(truth)
+    ok = free_edge & (dist >= _clearance_cells(config, truth.resolution_m))
+    rows, cols = np.nonzero(ok)
+    if rows.size < config.n_robots:
+        raise ValueError(
+            f"map has {rows.size} edge cell(s) with room for a robot of radius "
+            f"{config.robot_radius_m} m, fewer than n_robots={config.n_robots}"
+        )
+    return np.stack([rows, cols], axis=1)
+
+
+def _level_counts(levels: Sequence[float], n_observable: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted levels and, for each, the least number of known observable cells reaching it."""
+    arr = np.asarray(list(levels), dtype=np.float64)
+    if arr.ndim != 1 or not np.all(np.isfinite(arr)) or np.any((arr <= 0) | (arr > 1)):
+        raise ValueError(f"snapshot levels must be coverage fractions in (0, 1], got {list(levels)!r}")
+    if np.unique(arr).size != arr.size:
+        raise ValueError(f"snapshot levels must be distinct, got {list(levels)!r}")
+    arr = np.sort(arr)
+    need = np.ceil(arr * n_observable - 1e-9).astype(np.int64)
+    return arr, np.maximum(need, 1)
+
+
+def run_rollout(
+    truth: OccupancyGrid,
+    levels: Sequence[float],
+    rng: np.random.Generator,
+    *,
+    config: BounceConfig = BounceConfig(),
+    lidar: LidarConfig = LidarConfig(),
+    observable: np.ndarray | None = None,
+    frame_every: int | None = None,
+) -> Rollout:
+    """Explore ``truth`` with the bounce walk; snapshot the team map at each coverage level.
+
+    ``levels`` are coverage fractions (e.g. :data:`TRAIN_LEVELS`, :data:`TEST_LEVELS`);
+    ``observable`` defaults to ``observable_mask(truth)`` (pass it when running several
+    rollouts per map); ``frame_every`` keeps a team-map copy every that many steps (for GIFs).
+    All randomness comes from ``rng``: one seed gives one rollout.
+    """
+    if not isinstance(truth, OccupancyGrid):
+        raise ValueError(f"truth must be an OccupancyGrid, got {type(truth).__name__}")
+    if observable is None:
+        observable = observable_mask(truth)
+    elif observable.shape != truth.shape or observable.dtype != np.bool_:
+        raise ValueError(f"observable must be a boolean mask of shape {truth.shape}")
+    if frame_every is not None and (isinstance(frame_every, bool) or int(frame_every) < 1):
+        raise ValueError(f"frame_every must be a positive number of steps or None, got {frame_every!r}")
+    n_observable = int(observable.sum())
+    levels_arr, level_need = _level_counts(levels, n_observable)
+    stop_need = int(np.ceil(config.stop_coverage * n_observable - 1e-9))
+    if config.stop_at_last_level and levels_arr.size:
+        stop_need = min(stop_need, int(level_need[-1]))
+    stop_need = max(stop_need, 1)
+
+    res = truth.resolution_m
+    dist = _obstacle_distance(truth)
+    grad_r, grad_c = np.gradient(dist)
+    candidates = _start_cells(truth, config, dist)
+
+    n = config.n_robots
+    chosen = candidates[rng.choice(len(candidates), size=n, replace=False)]
+    pos = chosen.astype(np.float64) + 0.5
+    centre = np.array([0.5 * truth.height_cells, 0.5 * truth.width_cells])
+    toward = np.arctan2(centre[0] - pos[:, 0], centre[1] - pos[:, 1])
+    heading = toward + rng.uniform(-config.heading_spread_rad, config.heading_spread_rad, size=n)
+    last_turn = np.zeros(n, dtype=np.int64)
+    max_steps = config.max_steps
+    path = np.empty((n, max_steps + 1, 2), dtype=np.float64)
+    path[:, 0] = pos
+
+    observed = np.zeros(truth.shape, dtype=np.uint8)
+    cos_a, sin_a = ray_directions(lidar.n_rays)
+    range_cells = lidar.range_m / res
+    cells = np.ascontiguousarray(truth.cells)
+    block_left = _block_counts(observable, _BLOCK_SHIFT)
+    known = 0
+    for i in range(n):
+        known += scan_kernel(
+            cells, pos[i, 0], pos[i, 1], range_cells, cos_a, sin_a,
+            observed, observable, True, block_left, _BLOCK_SHIFT,
+        )  # fmt: skip
+
+    speed_cells = config.speed_mps * config.dt_s / res
+    clearance = _clearance_cells(config, res)
+    rep_range = max(config.repulsion_range_m / res, clearance + 1e-6)
+    stuck_dist = config.stuck_progress * config.stuck_window_steps * speed_cells
+
+    snapshots: list[Snapshot] = []
+    frames: list[np.ndarray] = []
+    next_level = 0
+    step = 0
+    while True:
+        while next_level < levels_arr.size and known >= level_need[next_level]:
+            snapshots.append(
+                Snapshot(
+                    level=float(levels_arr[next_level]),
+                    coverage=known / n_observable,
+                    time_s=step * config.dt_s,
+                    step=step,
+                    cells=observed.copy(),
+                )
+            )
+            next_level += 1
+        if frame_every is not None and step % frame_every == 0:
+            frames.append(observed.copy())
+        if known >= stop_need or step >= max_steps:
+            break
+        need = stop_need if next_level >= levels_arr.size else min(stop_need, int(level_need[next_level]))
+        step_end = max_steps
+        if frame_every is not None:
+            step_end = min(step_end, (step // frame_every + 1) * frame_every)
+        step, known = _advance(
+            cells, dist, grad_r, grad_c, observable, observed,
+            pos, heading, last_turn, path,
+            step, step_end, known, need,
+            speed_cells, clearance, rep_range, config.repulsion_gain,
+            config.stuck_window_steps, stuck_dist, range_cells, cos_a, sin_a,
+            block_left, _BLOCK_SHIFT, rng,
+        )  # fmt: skip
+
+    xy = np.empty((n, step + 1, 2), dtype=np.float32)
+    xy[..., 0] = truth.origin_m[0] + path[:, : step + 1, 1] * res
+    xy[..., 1] = truth.origin_m[1] + path[:, : step + 1, 0] * res
+    return Rollout(
+        snapshots=tuple(snapshots),
+        paths_m=xy,
+        final_coverage=known / n_observable,
+        time_s=step * config.dt_s,
+        frames=tuple(frames),
+    )

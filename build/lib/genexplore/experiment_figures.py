@@ -1,0 +1,228 @@
+"""Figures and tables of the exploration experiment, built from saved trial logs.
+
+* :func:`results_figure`: the paper's Figure 4: explored fraction (top) and predicted-map
+  accuracy (bottom) over time, median over trials with the interquartile range shaded, one
+  colour per reward; dashed lines at the observed-only thresholds 90/98/99.6 % explored (the
+  coverage at which counting unknown cells as a 50 % guess gives 95/99/99.8 % accuracy) and
+  at the predicted-map thresholds 95/99/99.8 % (solid: over the observable cells, the
+  project's convention; dotted: over all cells).
+* :func:`threshold_table`: time to reach each threshold per reward (median, mean, IQR, how
+  many trials reached it) for the predicted map (observable cells and all cells) and the
+  observed-only map, beside the paper's figures.
+* :func:`entropy_figure`: the paper's Figures 1-2: team map with robot paths and tasks (top)
+  and generative entropy (bottom, darker = higher) at 20/35/50 % explored.
+* :func:`animation`: a GIF of one trial: team map with the entropy overlay and the robots.
+
+A trial that ended before the time cap (full coverage) keeps its last values to the end of the
+common time axis, so medians are not taken over a shrinking set of trials.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from genexplore.fileio import atomic_path, atomic_write_text
+from genexplore.mission import TrialLog
+
+#: (column, label, thresholds) of the two measured quantities.
+PREDICTED = ("pred_acc_observable", "predicted-map accuracy", (0.95, 0.99, 0.998))
+PREDICTED_ALL = ("pred_acc_all", "predicted-map accuracy (all cells)", (0.95, 0.99, 0.998))
+OBSERVED = ("explored", "explored (observed-only)", (0.90, 0.98, 0.996))
+REWARD_COLOURS = {"constant": "tab:gray", "visible": "tab:blue", "generative": "tab:red"}
+REWARD_LABELS = {"constant": "Constant", "visible": "Visible Entropy", "generative": "Generative Entropy"}
+
+#: The paper's reported times (s): (reward, quantity, threshold) -> (value, IQR or None).  The
+#: paper does not say over which cells it scores the predicted map (its "roughly 90 % at the
+#: start" matches the all-cells accuracy of an all-free guess), so its figures stand beside both.
+_PAPER_PREDICTED = {
+    ("generative", 0.998): (147.0, (141.0, 157.0)),
+    ("visible", 0.998): (238.0, (204.0, 257.0)),
+    ("visible", 0.95): (42.0, None),
+    ("visible", 0.99): (110.0, None),
+}
+PAPER = {
+    **{(r, col, th): v for (r, th), v in _PAPER_PREDICTED.items() for col in ("pred_acc_observable", "pred_acc_all")},
+    ("visible", "explored", 0.90): (241.0, None),
+}
+
+
+def common_time_axis(logs: Sequence[TrialLog]) -> np.ndarray:
+    """Times of the longest trial's log rows (all trials share dt and prediction period)."""
+    return max((log.series["time_s"].to_numpy() for log in logs), key=len)
+
+
+def resample(log: TrialLog, column: str, times: np.ndarray) -> np.ndarray:
+    """``column`` at ``times`` (step-wise: the latest logged value; kept after the trial ends)."""
+    t = log.series["time_s"].to_numpy()
+    v = log.series[column].to_numpy(dtype=np.float64)
+    idx = np.searchsorted(t, times + 1e-9, side="right") - 1
+    return v[np.clip(idx, 0, len(v) - 1)]
+
+
+def median_iqr(logs: Sequence[TrialLog], column: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(times, median, 25th percentile, 75th percentile) of ``column`` over the trials."""
+    times = common_time_axis(logs)
+    values = np.stack([resample(log, column, times) for log in logs])
+    q25, med, q75 = np.percentile(values, [25, 50, 75], axis=0)
+    return times, med, q25, q75
+
+
+def results_figure(logs: dict[str, list[TrialLog]], path: str | Path) -> Path:
+    """Explored fraction (top) and predicted-map accuracy (bottom) over time, per reward."""
+    from genexplore.viz import new_figure, save_figure
+
+    fig, (top, bottom) = new_figure(2, 1, size_in=(7.0, 7.0))
+    for ax, (column, label, thresholds) in ((top, OBSERVED), (bottom, PREDICTED)):
+        for reward, runs in logs.items():
+            if not runs:
+                continue
+            times, med, q25, q75 = median_iqr(runs, column)
+            colour = REWARD_COLOURS.get(reward)
+            ax.plot(times, 100 * med, color=colour, label=f"{REWARD_LABELS.get(reward, reward)} (n={len(runs)})")
+            ax.fill_between(times, 100 * q25, 100 * q75, color=colour, alpha=0.25, linewidth=0)
+            if column == PREDICTED[0]:  # the all-cells accuracy beside it, dotted
+                times, med, _, _ = median_iqr(runs, PREDICTED_ALL[0])
+                ax.plot(times, 100 * med, color=colour, linestyle=":", linewidth=1.0)
+        for th in thresholds:
+            ax.axhline(100 * th, color="k", linestyle="--", linewidth=0.8)
+            ax.annotate(f"{100 * th:g} %", xy=(1.0, 100 * th), xycoords=("axes fraction", "data"),
+                        xytext=(2, 0), textcoords="offset points", va="center", fontsize=7)
+        ax.set_ylabel(f"{label} [%]")
+        ax.grid(alpha=0.3)
+    top.set_title("observed-only thresholds: 90 / 98 / 99.6 % explored (= 95 / 99 / 99.8 % accuracy)",
+                  fontsize=8)
+    bottom.set_title("solid: over the observable cells; dotted: over all cells", fontsize=8)
+    bottom.set_ylim(bottom=max(0.0, min(bottom.get_ylim()[0], 85.0)), top=100.2)
+    bottom.set_xlabel("time [s]")
+    top.legend(loc="lower right", fontsize=8)
+    return save_figure(fig, path)
+
+
+def threshold_rows(logs: dict[str, list[TrialLog]]) -> list[dict]:
+    """One row per (reward, quantity, threshold) with the time-to-reach statistics (s)."""
+    rows = []
+    for reward, runs in logs.items():
+        for column, label, thresholds in (PREDICTED, PREDICTED_ALL, OBSERVED):
+            for th in thresholds:
+                times = np.array([log.time_to_reach(column, th) for log in runs], dtype=np.float64)
+                reached = times[np.isfinite(times)]
+                paper = PAPER.get((reward, column, th))
+                row = {
+                    "reward": reward,
+                    "quantity": label,
+                    "threshold_pct": round(100 * th, 3),
+                    "reached": int(reached.size),
+                    "trials": int(len(runs)),
+                    "median_s": float(np.median(reached)) if reached.size else math.nan,
+                    "mean_s": float(reached.mean()) if reached.size else math.nan,
+                    "q25_s": float(np.percentile(reached, 25)) if reached.size else math.nan,
+                    "q75_s": float(np.percentile(reached, 75)) if reached.size else math.nan,
+                    "paper_s": paper[0] if paper else math.nan,
+                    "paper_iqr": f"{paper[1][0]:g}-{paper[1][1]:g}" if paper and paper[1] else "",
+                }
+                rows.append(row)
+    return rows
+
+
+def threshold_table(logs: dict[str, list[TrialLog]], csv_path: str | Path,
+                    md_path: str | Path) -> list[Path]:
+    """Write the threshold table as CSV and Markdown; returns both paths."""
+    import pandas as pd
+
+    rows = threshold_rows(logs)
+    frame = pd.DataFrame(rows)
+    with atomic_path(csv_path) as tmp:
+        frame.to_csv(tmp, index=False)
+
+    def fmt(v: float) -> str:
+        return "-" if not math.isfinite(v) else f"{v:.1f}"
+
+    lines = [
+        "# Time to reach each accuracy threshold (s)",
+        "",
+        "Statistics over the trials that reached the threshold (reached / trials). "
+        "Observed-only: explored fraction of the observable cells (90 / 98 / 99.6 % explored "
+        "is 95 / 99 / 99.8 % accuracy counting unknown cells as a 50 % guess). "
+        "Paper: Spinos et al., Section \"Results\".",
+        "",
+        "| reward | quantity | threshold | reached | median | mean | IQR | paper | paper IQR |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in rows:
+        iqr = "-" if not math.isfinite(r["q25_s"]) else f"{r['q25_s']:.1f}-{r['q75_s']:.1f}"
+        lines.append(
+            f"| {r['reward']} | {r['quantity']} | {r['threshold_pct']:g} % | {r['reached']}/{r['trials']} "
+            f"| {fmt(r['median_s'])} | {fmt(r['mean_s'])} | {iqr} | {fmt(r['paper_s'])} | {r['paper_iqr'] or '-'} |"
+        )
+    atomic_write_text(md_path, "\n".join(lines) + "\n")
+    return [Path(csv_path), Path(md_path)]
+
+
+def entropy_figure(log: TrialLog, path: str | Path) -> Path:
+    """Top: team map, robot paths so far and tasks (green squares); bottom: entropy (dark = high)."""
+    from genexplore.grid import OccupancyGrid
+    from genexplore.viz import draw_grid, draw_paths, new_figure, save_figure
+
+    keys = list(log.snapshots)
+    if not keys:
+        raise ValueError("trial log has no snapshots (it never reached the first snapshot coverage)")
+    fig, axes = new_figure(2, len(keys), size_in=(3.2 * len(keys), 6.4))
+    axes = np.asarray(axes).reshape(2, len(keys))
+    for col, key in enumerate(keys):
+        snap = log.snapshots[key]
+        grid = OccupancyGrid(np.asarray(snap["cells"], dtype=np.uint8), log.resolution_m, log.origin_m)
+        step = int(snap["step"])
+        ax = axes[0, col]
+        draw_grid(ax, grid, axis_labels=False)
+        draw_paths(ax, [log.trajectory_m[: step + 1, i] for i in range(log.trajectory_m.shape[1])], grid,
+                   linewidth=1.0)
+        tasks = np.asarray(snap["tasks_m"]).reshape(-1, 2)
+        if len(tasks):
+            ax.plot(tasks[:, 0], tasks[:, 1], "s", color="limegreen", markersize=3,
+                    markeredgecolor="darkgreen", markeredgewidth=0.4, linestyle="none")
+        ax.set_title(f"{100 * float(snap['explored']):.0f} % explored, t = {float(snap['time_s']):.0f} s",
+                     fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax = axes[1, col]
+        (ox, oy), (w, h) = grid.origin_m, grid.size_m
+        ax.imshow(np.asarray(snap["entropy"]), origin="lower", cmap="gray_r", vmin=0.0, vmax=1.0,
+                  extent=(ox, ox + w, oy, oy + h), interpolation="nearest")
+        ax.set_title("generative entropy", fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    return save_figure(fig, path)
+
+
+def frame_rgb(cells: np.ndarray, entropy_u8: np.ndarray, positions_m: np.ndarray,
+              resolution_m: float, origin_m: Sequence[float], scale: int = 2) -> np.ndarray:
+    """One animation frame: team map (gray/white/black) with entropy tinted in, robots as dots."""
+    from genexplore.viz import STATE_RGB, robot_colours
+
+    rgb = STATE_RGB[cells].astype(np.float32)
+    alpha = (entropy_u8.astype(np.float32) / 255.0)[..., None] * 0.85
+    tint = np.array([200.0, 30.0, 160.0], dtype=np.float32)
+    rgb = rgb * (1 - alpha) + tint * alpha
+    img = np.repeat(np.repeat(rgb.astype(np.uint8), scale, axis=0), scale, axis=1)
+    h, w = img.shape[:2]
+    for (x, y), colour in zip(positions_m, robot_colours(len(positions_m))):
+        c = int((x - origin_m[0]) / resolution_m * scale)
+        r = int((y - origin_m[1]) / resolution_m * scale)
+        img[max(r - 2, 0): min(r + 3, h), max(c - 2, 0): min(c + 3, w)] = (np.array(colour[:3]) * 255).astype(np.uint8)
+    return img[::-1].copy()  # row 0 at the bottom of the picture
+
+
+def animation(log: TrialLog, path: str | Path, fps: float = 8.0) -> Path:
+    """GIF of the trial's recorded frames (``MissionConfig.frame_period_s`` > 0)."""
+    from genexplore.viz import save_gif
+
+    if not log.frames:
+        raise ValueError("trial log has no animation frames (run it with frame_period_s > 0)")
+    f = log.frames
+    frames = [frame_rgb(f["cells"][k], f["entropy"][k], f["positions_m"][k], log.resolution_m, log.origin_m)
+              for k in range(len(f["cells"]))]
+    return save_gif(frames, path, fps=fps)

@@ -1,0 +1,325 @@
+"""A 2-D lidar on an occupancy grid: ray casting with occlusion, fused into observed maps.
+
+The sensor casts ``n_rays`` rays at evenly spaced angles ``2*pi*k/n_rays`` from the robot's
+sub-cell position.  Each ray walks the grid cell by cell with the Amanatides-Woo traversal
+(the cells it passes through, in order) until it has travelled ``range_m``, leaves the map
+or enters a cell that is occupied in the ground truth.  Cells passed through are marked free;
+the occupied cell that stops the ray is marked occupied; cells behind it stay unknown.
+
+Decisions the paper leaves open (tested in ``tests/test_lidar.py``):
+
+* **Range.** A cell is seen when the ray *enters* it within ``range_m`` of the sensor
+  (its entry distance along the ray is at most the range).
+* **Diagonal gaps.** The traversal is 4-connected: when a ray passes exactly through a cell
+  corner it visits one of the two side cells before the diagonal one.  A ray therefore never
+  slips between two diagonally touching occupied cells, so a wall drawn 8-connected (a
+  rasterised diagonal line) is opaque, as a real wall would be.
+* **Truth values.** Cells of the truth that are not ``OCCUPIED`` are treated as free space.
+* **Fusion.** Fusion is perfect (as in the paper): a scan writes the true state of each seen
+  cell into the team map and into each robot's own map; the truth is consistent, so writes
+  never disagree.
+
+Coordinates: ``x_m, y_m`` are world metres; the kernels work in fractional cell units,
+``col_f = (x_m - ox) / res`` and ``row_f = (y_m - oy) / res``, so cell ``[r, c]`` spans
+``row_f in [r, r+1)`` and ``col_f in [c, c+1)`` (see ``docs/conventions.md``).
+
+The numba kernels (``@njit(cache=True)``) are also called directly by the data-generation
+rollout loop (:mod:`genexplore.datagen.robots`), which runs entirely in compiled code.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from genexplore.config import check_positive
+
+_UNKNOWN = 0
+_FREE = 1
+_OCCUPIED = 2
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    """Sensor parameters: maximum range (paper: 10 m) and the number of rays per scan."""
+
+    range_m: float = 10.0
+    n_rays: int = 360
+
+    def __post_init__(self) -> None:
+        check_positive("range_m", self.range_m)
+        if not math.isfinite(self.range_m):
+            raise ValueError(f"range_m must be finite, got {self.range_m!r}")
+        if isinstance(self.n_rays, bool) or not isinstance(self.n_rays, (int, np.integer)):
+            raise ValueError(f"n_rays must be an integer in [1, 100000], got {self.n_rays!r}")
+        if not 1 <= int(self.n_rays) <= 100_000:
+            raise ValueError(f"n_rays must be in [1, 100000], got {self.n_rays!r}")
+
+
+def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
+    """(cos, sin) of the ray angles ``2*pi*k/n_rays``, k = 0..n_rays-1 (counter-clockwise from +x)."""
+    angles = np.arange(n_rays, dtype=np.float64) * (2.0 * np.pi / n_rays)
+    return np.cos(angles), np.sin(angles)
+
+
+# --------------------------------------------------------------------------------------------
+# numba kernels (fractional cell coordinates)
+# --------------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _axis_setup(p: float, d: float):
+    """Step direction, distance to the first boundary and distance between boundaries on one axis."""
+    if d > 0.0:
+        return 1, (math.floor(p) + 1.0 - p) / d, 1.0 / d
+    if d < 0.0:
+        return -1, (p - math.floor(p)) / (-d), -1.0 / d
+    return 0, math.inf, math.inf
+
+
+@njit(cache=True, inline="always")
+def _advance(r, c, step_r, step_c, t_max_r, t_max_c, t_delta_r, t_delta_c, range_cells):
+    """One Amanatides-Woo step to the next cell; ``ok`` is False once the ray leaves its range.
+
+    Strict '<': at an exact corner the row step comes first, then the column step, so the walk
+    stays 4-connected and cannot pass between diagonal neighbours.
+    """
+    if t_max_c < t_max_r:
+        if t_max_c > range_cells:
+            return False, r, c, t_max_r, t_max_c
+        return True, r, c + step_c, t_max_r, t_max_c + t_delta_c
+    if t_max_r > range_cells:
+        return False, r, c, t_max_r, t_max_c
+    return True, r + step_r, c, t_max_r + t_delta_r, t_max_c
+
+
+@njit(cache=True)
+def scan_kernel(
+    truth, row_f, col_f, range_cells, cos_a, sin_a, observed, within, use_within, block_left, block_shift
+):  # fmt: skip
+    """Cast all rays on ``truth`` from (row_f, col_f); write seen cells into ``observed``.
+
+    Returns the number of cells of ``observed`` that were unknown before and are known now,
+    counting only cells where ``within`` is true when ``use_within`` is set.  A start outside
+    the map sees nothing.  With ``block_shift >= 0``, each counted cell also decrements
+    ``block_left[r >> block_shift, c >> block_shift]`` (per-block counts of cells still to be
+    seen, which let the rollout loop skip scans that cannot see anything new).
+    """
+    n_rows, n_cols = truth.shape
+    r0 = int(math.floor(row_f))
+    c0 = int(math.floor(col_f))
+    if r0 < 0 or r0 >= n_rows or c0 < 0 or c0 >= n_cols:
+        return 0
+    newly = 0
+    start_state = _OCCUPIED if truth[r0, c0] == _OCCUPIED else _FREE
+    if observed[r0, c0] == _UNKNOWN and (not use_within or within[r0, c0]):
+        newly += 1
+        if block_shift >= 0:
+            block_left[r0 >> block_shift, c0 >> block_shift] -= 1
+    observed[r0, c0] = start_state
+    if start_state == _OCCUPIED:
+        return newly
+    for k in range(cos_a.shape[0]):
+        step_c, t_max_c, t_delta_c = _axis_setup(col_f, cos_a[k])
+        step_r, t_max_r, t_delta_r = _axis_setup(row_f, sin_a[k])
+        r = r0
+        c = c0
+        while True:
+            ok, r, c, t_max_r, t_max_c = _advance(r, c, step_r, step_c, t_max_r, t_max_c,
+                                                  t_delta_r, t_delta_c, range_cells)
+            if not ok:
+                break
+            if r < 0 or r >= n_rows or c < 0 or c >= n_cols:
+                break
+            hit = truth[r, c] == _OCCUPIED
+            if observed[r, c] == _UNKNOWN:
+                if not use_within or within[r, c]:
+                    newly += 1
+                    if block_shift >= 0:
+                        block_left[r >> block_shift, c >> block_shift] -= 1
+                observed[r, c] = _OCCUPIED if hit else _FREE
+            if hit:
+                break
+    return newly
+
+
+@njit(cache=True)
+def _visible_cells(cells, row_f, col_f, range_cells, cos_a, sin_a, stamp, stamp_id, out_r, out_c):
+    """Cells a scan from (row_f, col_f) reaches on ``cells`` (occupied opaque, others transparent).
+
+    Each reached cell is listed once (``stamp`` marks cells already listed for ``stamp_id``);
+    writes their indices into ``out_r``/``out_c`` and returns how many.  ``out_*`` must hold at
+    least the number of cells of the map.
+    """
+    n_rows, n_cols = cells.shape
+    r0 = int(math.floor(row_f))
+    c0 = int(math.floor(col_f))
+    if r0 < 0 or r0 >= n_rows or c0 < 0 or c0 >= n_cols:
+        return 0
+    n = 0
+    stamp[r0, c0] = stamp_id
+    out_r[n] = r0
+    out_c[n] = c0
+    n += 1
+    if cells[r0, c0] == _OCCUPIED:
+        return n
+    for k in range(cos_a.shape[0]):
+        step_c, t_max_c, t_delta_c = _axis_setup(col_f, cos_a[k])
+        step_r, t_max_r, t_delta_r = _axis_setup(row_f, sin_a[k])
+        r = r0
+        c = c0
+        while True:
+            ok, r, c, t_max_r, t_max_c = _advance(r, c, step_r, step_c, t_max_r, t_max_c,
+                                                  t_delta_r, t_delta_c, range_cells)
+            if not ok:
+                break
+            if r < 0 or r >= n_rows or c < 0 or c >= n_cols:
+                break
+            if stamp[r, c] != stamp_id:
+                stamp[r, c] = stamp_id
+                out_r[n] = r
+                out_c[n] = c
+                n += 1
+            if cells[r, c] == _OCCUPIED:
+                break
+    return n
+
+
+@njit(cache=True)
+def _count_visible_unknown(cells, rows_f, cols_f, range_cells, cos_a, sin_a):
+    n_points = rows_f.shape[0]
+    counts = np.zeros(n_points, dtype=np.int64)
+    stamp = np.full(cells.shape, -1, dtype=np.int64)
+    out_r = np.empty(cells.size, dtype=np.int64)
+    out_c = np.empty(cells.size, dtype=np.int64)
+    for i in range(n_points):
+        n = _visible_cells(cells, rows_f[i], cols_f[i], range_cells, cos_a, sin_a, stamp, i, out_r, out_c)
+        total = 0
+        for j in range(n):
+            if cells[out_r[j], out_c[j]] == _UNKNOWN:
+                total += 1
+        counts[i] = total
+    return counts
+
+
+@njit(cache=True)
+def _visible_mask(cells, row_f, col_f, range_cells, cos_a, sin_a):
+    stamp = np.full(cells.shape, -1, dtype=np.int64)
+    out_r = np.empty(cells.size, dtype=np.int64)
+    out_c = np.empty(cells.size, dtype=np.int64)
+    n = _visible_cells(cells, row_f, col_f, range_cells, cos_a, sin_a, stamp, 0, out_r, out_c)
+    mask = np.zeros(cells.shape, dtype=np.bool_)
+    for j in range(n):
+        mask[out_r[j], out_c[j]] = True
+    return mask
+
+
+# --------------------------------------------------------------------------------------------
+# public API
+# --------------------------------------------------------------------------------------------
+def _check_map(name: str, cells: np.ndarray, shape: tuple[int, ...] | None = None) -> None:
+    if not isinstance(cells, np.ndarray) or cells.ndim != 2 or cells.dtype != np.uint8:
+        got = f"{cells.dtype} {cells.shape}" if isinstance(cells, np.ndarray) else type(cells).__name__
+        raise ValueError(f"{name} must be a 2-D uint8 CellState array, got {got}")
+    if shape is not None and cells.shape != shape:
+        raise ValueError(f"{name} has shape {cells.shape}, expected the truth shape {shape}")
+
+
+class Lidar:
+    """A lidar in a map frame (``resolution_m``, ``origin_m`` as in :class:`~genexplore.grid.OccupancyGrid`)."""
+
+    def __init__(self, config: LidarConfig, resolution_m: float, origin_m: tuple[float, float] = (0.0, 0.0)):
+        check_positive("resolution_m", resolution_m)
+        self.config = config
+        self.resolution_m = float(resolution_m)
+        self.origin_m = (float(origin_m[0]), float(origin_m[1]))
+        self.range_cells = config.range_m / self.resolution_m
+        self.cos_a, self.sin_a = ray_directions(config.n_rays)
+        self._no_mask = np.zeros((1, 1), dtype=np.bool_)
+        self._no_blocks = np.zeros((1, 1), dtype=np.int64)
+
+    def to_cell_f(self, x_m: float, y_m: float) -> tuple[float, float]:
+        """World metres to fractional (row_f, col_f) cell coordinates."""
+        return (
+            (float(y_m) - self.origin_m[1]) / self.resolution_m,
+            (float(x_m) - self.origin_m[0]) / self.resolution_m,
+        )
+
+    def scan(
+        self,
+        truth_cells: np.ndarray,
+        x_m: float,
+        y_m: float,
+        observed: np.ndarray,
+        *more_observed: np.ndarray,
+        count_within: np.ndarray | None = None,
+    ) -> int:
+        """Scan the truth from (x_m, y_m); fuse the seen cells into ``observed`` and each extra map.
+
+        ``observed`` is the team map, ``more_observed`` are e.g. the robots' own maps; all are
+        updated in place.  Returns the number of cells of ``observed`` that were unknown
+        before and are known now; with ``count_within`` (a boolean mask, e.g. the observable
+        cells) only newly known cells inside the mask are counted, so coverage can be tracked
+        incrementally at no extra cost.
+        """
+        _check_map("truth_cells", truth_cells)
+        shape = truth_cells.shape
+        _check_map("observed", observed, shape)
+        for i, extra in enumerate(more_observed):
+            _check_map(f"more_observed[{i}]", extra, shape)
+        row_f, col_f = self.to_cell_f(x_m, y_m)
+        if not (0.0 <= row_f < shape[0] and 0.0 <= col_f < shape[1]):
+            raise ValueError(
+                f"lidar pose ({x_m}, {y_m}) m lies outside the map "
+                f"(x in [{self.origin_m[0]}, {self.origin_m[0] + shape[1] * self.resolution_m}), "
+                f"y in [{self.origin_m[1]}, {self.origin_m[1] + shape[0] * self.resolution_m}))"
+            )
+        if count_within is None:
+            within, use_within = self._no_mask, False
+        else:
+            if not isinstance(count_within, np.ndarray) or count_within.shape != shape:
+                raise ValueError(f"count_within must be a boolean array of shape {shape}")
+            within, use_within = count_within.astype(np.bool_, copy=False), True
+        args = (truth_cells, row_f, col_f, self.range_cells, self.cos_a, self.sin_a)
+        newly = scan_kernel(*args, observed, within, use_within, self._no_blocks, -1)
+        for extra in more_observed:
+            scan_kernel(*args, extra, self._no_mask, False, self._no_blocks, -1)
+        return int(newly)
+
+
+def count_visible_unknown(
+    observed_cells: np.ndarray,
+    rows_f: np.ndarray,
+    cols_f: np.ndarray,
+    range_cells: float,
+    n_rays: int,
+) -> np.ndarray:
+    """For each query point, how many unknown cells a scan from it would see on the current map.
+
+    Used by the "visible entropy" reward.  Rays are cast on ``observed_cells`` with unknown and
+    free cells transparent and occupied cells opaque; each unknown cell is counted once per
+    point.  ``rows_f``/``cols_f`` are fractional cell coordinates (cell ``[r, c]`` spans
+    ``[r, r+1) x [c, c+1)``; its centre is ``(r + 0.5, c + 0.5)``).  Returns int64 counts, one
+    per point; points outside the map see nothing (0).
+    """
+    _check_map("observed_cells", observed_cells)
+    rows = np.ascontiguousarray(rows_f, dtype=np.float64).ravel()
+    cols = np.ascontiguousarray(cols_f, dtype=np.float64).ravel()
+    if rows.shape != cols.shape:
+        raise ValueError(f"rows_f and cols_f must have the same size, got {rows.size} and {cols.size}")
+    check_positive("range_cells", range_cells)
+    cos_a, sin_a = ray_directions(LidarConfig(n_rays=n_rays).n_rays)
+    return _count_visible_unknown(observed_cells, rows, cols, float(range_cells), cos_a, sin_a)
+
+
+def visible_mask(cells: np.ndarray, row_f: float, col_f: float, range_cells: float, n_rays: int) -> np.ndarray:
+    """Boolean mask of the cells a scan from (row_f, col_f) reaches on ``cells``.
+
+    Occupied cells are opaque (the first one on each ray is included), all others transparent,
+    so on a ground truth this is exactly the set of cells :meth:`Lidar.scan` marks.
+    """
+    _check_map("cells", cells)
+    check_positive("range_cells", range_cells)
+    cos_a, sin_a = ray_directions(LidarConfig(n_rays=n_rays).n_rays)
+    return _visible_mask(cells, float(row_f), float(col_f), float(range_cells), cos_a, sin_a)

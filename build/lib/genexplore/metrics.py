@@ -1,0 +1,180 @@
+"""Map-quality metrics: exploration progress over time and predictor evaluation.
+
+Definitions (``docs/conventions.md``, "Coverage and accuracy"; tested in
+``tests/test_metrics.py``):
+
+* **Explored fraction** is the fraction of the *observable* cells (free cells and occupied
+  cells 8-adjacent to a free cell, :func:`genexplore.grid.observable_mask`) that are known.
+  The fraction of all cells known is reported beside it.
+* **The predicted map** is the observed map with its unknown cells filled by the prediction
+  (occupied where the predicted probability is > 0.5).  Known cells always come from the
+  observation, so a predictor is judged only on what it had to guess.  A ``[K, H, W]`` stack
+  of samples is first averaged (a majority vote).
+* **Accuracy** is the fraction of cells whose occupied/not-occupied state matches the truth
+  (truth cells other than occupied count as free), over the observable cells and over all
+  cells.
+* **Observed-only accuracy** (the paper's map without prediction) scores known cells against
+  the truth and counts each unknown cell as a 50 % guess, over the same cells.
+* **Predictor metrics** (:func:`prediction_metrics`): accuracy over all cells and over the
+  unknown cells; IoU and F1 of the occupied class among the unknown cells and over all cells;
+  and the recall of buildings with no observed cell at all (a building is *found* when more
+  than half of its cells are predicted occupied).  Raw counts are returned beside every
+  ratio so results over many snapshots can be pooled (:func:`pool_prediction_metrics`);
+  a ratio whose denominator is 0 is NaN.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+from scipy import ndimage
+
+from genexplore.grid import OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells, coverage
+
+
+def _cells(name: str, cells) -> np.ndarray:
+    arr = cells.cells if isinstance(cells, OccupancyGrid) else cells
+    return _check_cells(arr, name)
+
+
+def _prob(pred_prob, shape: tuple[int, int]) -> np.ndarray:
+    p = np.asarray(pred_prob, dtype=np.float64)
+    if p.ndim == 3:
+        p = p.mean(axis=0)
+    if p.shape != shape:
+        raise ValueError(f"pred_prob must be [H, W] or [K, H, W] with (H, W) = {shape}, got {np.shape(pred_prob)}")
+    if not np.all((p >= 0) & (p <= 1)):
+        raise ValueError("pred_prob must hold occupancy probabilities in [0, 1]")
+    return p
+
+
+def predicted_occupied(pred_prob, observed_cells) -> np.ndarray:
+    """Boolean occupied map: known cells from the observation, unknown ones from ``pred_prob > 0.5``."""
+    obs = _cells("observed_cells", observed_cells)
+    p = _prob(pred_prob, obs.shape)
+    return np.where(obs == UNKNOWN, p > 0.5, obs == OCCUPIED)
+
+
+def _ratio(num: float, den: float) -> float:
+    return float(num) / float(den) if den else float("nan")
+
+
+def accuracy(pred_occupied: np.ndarray, truth_cells, within: np.ndarray | None = None) -> float:
+    """Fraction of cells (of ``within``, if given) where ``pred_occupied`` matches the truth."""
+    truth = _cells("truth_cells", truth_cells)
+    correct = np.asarray(pred_occupied, dtype=bool) == (truth == OCCUPIED)
+    if within is None:
+        return float(correct.mean())
+    return _ratio(np.count_nonzero(correct & within), np.count_nonzero(within))
+
+
+def observed_only_accuracy(observed_cells, truth_cells, within: np.ndarray | None = None) -> float:
+    """Accuracy of the observed map alone, each unknown cell counting as half right."""
+    obs = _cells("observed_cells", observed_cells)
+    truth = _cells("truth_cells", truth_cells)
+    known = obs != UNKNOWN
+    score = np.where(known, ((obs == OCCUPIED) == (truth == OCCUPIED)).astype(np.float64), 0.5)
+    if within is None:
+        return float(score.mean())
+    n = np.count_nonzero(within)
+    return _ratio(score[within].sum(), n)
+
+
+def exploration_metrics(observed_cells, truth_cells, observable: np.ndarray, pred_prob=None) -> dict[str, float]:
+    """The quantities logged over a mission at one instant.
+
+    ``observable`` is :func:`genexplore.grid.observable_mask` of the truth (computed once per
+    trial).  Without a prediction (``pred_prob=None``) the predicted-map accuracies are NaN.
+    """
+    obs = _cells("observed_cells", observed_cells)
+    truth = _cells("truth_cells", truth_cells)
+    if obs.shape != truth.shape or observable.shape != truth.shape:
+        raise ValueError(
+            f"observed {obs.shape}, truth {truth.shape} and observable {observable.shape} shapes differ"
+        )
+    out = {
+        "explored_fraction": coverage(obs, observable),
+        "known_fraction_all": float(np.count_nonzero(obs != UNKNOWN) / obs.size),
+        "observed_accuracy_observable": observed_only_accuracy(obs, truth, observable),
+        "observed_accuracy_all": observed_only_accuracy(obs, truth),
+        "pred_accuracy_observable": float("nan"),
+        "pred_accuracy_all": float("nan"),
+    }
+    if pred_prob is not None:
+        occ = predicted_occupied(pred_prob, obs)
+        out["pred_accuracy_observable"] = accuracy(occ, truth, observable)
+        out["pred_accuracy_all"] = accuracy(occ, truth)
+    return out
+
+
+def _confusion(pred: np.ndarray, true: np.ndarray) -> tuple[int, int, int, int]:
+    tp = int(np.count_nonzero(pred & true))
+    fp = int(np.count_nonzero(pred & ~true))
+    fn = int(np.count_nonzero(~pred & true))
+    tn = int(pred.size - tp - fp - fn)
+    return tp, fp, fn, tn
+
+
+def _ratios(counts: dict[str, float]) -> dict[str, float]:
+    out = {}
+    for part in ("unknown", "all"):
+        tp, fp, fn, tn = (counts[f"{k}_{part}"] for k in ("tp", "fp", "fn", "tn"))
+        out[f"accuracy_{part}"] = _ratio(tp + tn, tp + fp + fn + tn)
+        out[f"iou_occupied_{part}"] = _ratio(tp, tp + fp + fn)
+        out[f"f1_occupied_{part}"] = _ratio(2 * tp, 2 * tp + fp + fn)
+    out["unseen_building_recall"] = _ratio(counts["n_found"], counts["n_unseen_buildings"])
+    return out
+
+
+def prediction_metrics(pred_prob, observed_cells, truth_cells, labels: np.ndarray | None = None) -> dict[str, float]:
+    """Quality of one predicted map against the truth (see the module docstring).
+
+    ``labels`` is an integer ``[H, W]`` map of buildings (0 = no building, ``k > 0`` = the
+    cells of building ``k``), as the map generator draws them; without it buildings are the
+    8-connected components of the truth's occupied cells.  Returns the ratios and the counts
+    (``tp/fp/fn/tn_unknown``, ``tp/fp/fn/tn_all``, ``n_unseen_buildings``, ``n_found``).
+    """
+    obs = _cells("observed_cells", observed_cells)
+    truth = _cells("truth_cells", truth_cells)
+    if obs.shape != truth.shape:
+        raise ValueError(f"observed_cells shape {obs.shape} differs from truth_cells shape {truth.shape}")
+    occ = predicted_occupied(pred_prob, obs)
+    true_occ = truth == OCCUPIED
+    unknown = obs == UNKNOWN
+    counts: dict[str, float] = {}
+    for part, mask in (("unknown", unknown), ("all", None)):
+        p, t = (occ, true_occ) if mask is None else (occ[mask], true_occ[mask])
+        for key, value in zip(("tp", "fp", "fn", "tn"), _confusion(p, t)):
+            counts[f"{key}_{part}"] = value
+    if labels is None:
+        lab, n = ndimage.label(true_occ, ndimage.generate_binary_structure(2, 2))
+    else:
+        lab = np.asarray(labels)
+        if lab.shape != truth.shape or not np.issubdtype(lab.dtype, np.integer) or (lab.size and lab.min() < 0):
+            raise ValueError(f"labels must be a non-negative integer [H, W] map of shape {truth.shape}")
+        n = int(lab.max()) if lab.size else 0
+    flat = lab.ravel()
+    size = np.bincount(flat, minlength=n + 1)
+    seen = np.bincount(flat, weights=(~unknown).ravel(), minlength=n + 1)
+    hit = np.bincount(flat, weights=occ.ravel(), minlength=n + 1)
+    unseen = (size > 0) & (seen == 0)
+    unseen[0] = False
+    found = unseen & (hit > 0.5 * size)
+    counts["n_unseen_buildings"] = int(unseen.sum())
+    counts["n_found"] = int(found.sum())
+    counts["n_unknown"] = int(unknown.sum())
+    return {**_ratios(counts), **counts}
+
+
+def pool_prediction_metrics(rows: Iterable[dict[str, float]]) -> dict[str, float]:
+    """Pool :func:`prediction_metrics` results: sum the counts, recompute the ratios from them."""
+    keys = [f"{k}_{p}" for p in ("unknown", "all") for k in ("tp", "fp", "fn", "tn")]
+    keys += ["n_unseen_buildings", "n_found", "n_unknown"]
+    total = {k: 0 for k in keys}
+    n_rows = 0
+    for row in rows:
+        n_rows += 1
+        for k in keys:
+            total[k] += int(row[k])
+    return {**_ratios(total), **total, "n_snapshots": n_rows}

@@ -1,0 +1,159 @@
+"""Run independent jobs in this process, in local worker processes, or as Ray tasks.
+
+The data engine (one job per map) and the exploration experiment (one job per trial) share
+this runner.  A job is ``fn(shared, *task)``: ``fn`` is a module-level function (so that it
+pickles), ``shared`` is what every job needs (a config), sent once per worker process or put
+once into Ray's object store, and ``task`` is the small tuple that tells the jobs apart.
+:func:`run_jobs` yields ``(task, result)`` in completion order, with a bounded window of jobs
+in flight, so a long sweep neither floods the Ray scheduler nor holds every result in memory.
+Closing the iterator early (a ``KeyboardInterrupt``, an error in the consumer) cancels the jobs
+not yet started.
+
+Backends:
+
+* ``"local"``: ``workers`` processes of a ``ProcessPoolExecutor`` (forkserver where available:
+  a forked numba or torch runtime is not safe); ``workers=1`` runs the jobs in this process,
+  which keeps tracebacks and debuggers simple.
+* ``"ray"``: one Ray task per job, one CPU each.  It uses the Ray this process has already
+  initialised, else ``ray.init(address=address)``; without an address a new local Ray is
+  started (``address="local"``: never a cluster found by chance) with ``num_cpus=workers``,
+  and it is shut down at the end.  On a cluster the output folder must be shared storage.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
+
+from genexplore.config import check_choice
+
+BACKENDS = ("local", "ray")
+WINDOW_PER_WORKER = 2  # jobs in flight per worker: one running, one queued
+
+_SHARED: Any = None  # ``shared`` of the jobs, set in each worker process by its initializer
+
+
+def check_workers(workers: Any) -> None:
+    """``workers`` must be ``None`` (all CPUs) or a positive integer."""
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+
+
+def check_backend(backend: str, workers: Any, address: str | None = None) -> None:
+    """Validate the runner options before any job starts (one clear error each)."""
+    check_choice("backend", backend, BACKENDS)
+    check_workers(workers)
+    if address is not None and backend != "ray":
+        raise ValueError("a Ray address needs --backend ray")
+
+
+def default_workers(n_jobs: int) -> int:
+    """All CPUs this process may use, but no more than there are jobs (at least 1)."""
+    return max(1, min(len(os.sched_getaffinity(0)), n_jobs))
+
+
+def _set_shared(shared: Any) -> None:
+    global _SHARED
+    _SHARED = shared
+
+
+def _call(fn: Callable[..., Any], task: tuple) -> Any:
+    return fn(_SHARED, *task)
+
+
+def run_jobs(
+    fn: Callable[..., Any],
+    tasks: Iterable[tuple],
+    shared: Any,
+    *,
+    backend: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+) -> Iterator[tuple[tuple, Any]]:
+    """Yield ``(task, fn(shared, *task))`` for every task, in completion order.
+
+    ``workers``: local processes (default: all CPUs, at most one per task; 1 = in this
+    process) or, with ``backend="ray"``, jobs in flight per ``WINDOW_PER_WORKER`` (default:
+    the cluster's CPUs).  An exception in a job is raised here, in the caller.
+    """
+    check_backend(backend, workers, address)
+    tasks = [tuple(t) for t in tasks]
+    if backend == "ray":
+        return _run_ray(fn, tasks, shared, workers, address)
+    n = workers if workers is not None else default_workers(len(tasks))
+    n = min(n, max(1, len(tasks)))
+    if n == 1:
+        return ((task, fn(shared, *task)) for task in tasks)
+    return _run_local(fn, tasks, shared, n)
+
+
+def _run_local(fn: Callable[..., Any], tasks: list[tuple], shared: Any, workers: int
+               ) -> Iterator[tuple[tuple, Any]]:
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+    pending = iter(tasks)
+    window = WINDOW_PER_WORKER * workers
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
+                                initializer=_set_shared, initargs=(shared,)) as pool:
+        running: dict[cf.Future, tuple] = {}
+        try:
+            while True:
+                while len(running) < window:
+                    task = next(pending, None)
+                    if task is None:
+                        break
+                    running[pool.submit(_call, fn, task)] = task
+                if not running:
+                    return
+                finished, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+                for fut in finished:
+                    yield running.pop(fut), fut.result()
+        finally:
+            for fut in running:
+                fut.cancel()
+
+
+def _run_ray(fn: Callable[..., Any], tasks: list[tuple], shared: Any, workers: int | None,
+             address: str | None) -> Iterator[tuple[tuple, Any]]:
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("--backend ray needs the ray package (pip install 'genexplore[ray]')") \
+            from None
+    started = False
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+        if address is None and workers is not None:
+            kwargs["num_cpus"] = workers
+        ray.init(address=address if address is not None else "local", **kwargs)
+        started = True
+    try:
+        n_cpu = int(ray.cluster_resources().get("CPU", 1))
+        window = WINDOW_PER_WORKER * (workers or n_cpu)
+        remote = ray.remote(num_cpus=1)(fn)
+        shared_ref = ray.put(shared)
+        pending = iter(tasks)
+        running: dict[Any, tuple] = {}
+        try:
+            while True:
+                while len(running) < window:
+                    task = next(pending, None)
+                    if task is None:
+                        break
+                    running[remote.remote(shared_ref, *task)] = task
+                if not running:
+                    return
+                ready, _ = ray.wait(list(running), num_returns=1)
+                for ref in ready:
+                    yield running.pop(ref), ray.get(ref)
+        finally:
+            for ref in running:
+                ray.cancel(ref)
+    finally:
+        if started:
+            ray.shutdown()

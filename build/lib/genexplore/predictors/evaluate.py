@@ -1,0 +1,290 @@
+"""Evaluate map predictors on held-out test snapshots: tables, CSV and the comparison figure.
+
+``evaluate("data/test.zarr", ["prior", "lama", "runs/lama/final"], "eval/")`` predicts every
+(or at most ``max_per_level``) test snapshot at each coverage level with each model and writes
+
+* ``results.csv``: one row per model and level (and ``all`` levels pooled) with the metrics
+  of :func:`genexplore.metrics.prediction_metrics`, pooled over snapshots by summing their
+  confusion counts, plus the inference time;
+* ``results.md``: the same as Markdown tables (models x levels, one table per metric);
+* ``comparison.png``: the paper's Figure 3 for one test rollout: one row per coverage level,
+  columns ground truth, observed map and each model's prediction coloured correct free white,
+  correct occupied black, wrongly predicted free green, wrongly predicted occupied blue;
+* ``eval_config.json``: what was evaluated, on what, with which settings.
+
+Metrics (cells of the 200 x 200 grid; the predicted map is the observation with its unknown
+cells set to "occupied" where the predicted probability is > 0.5; K samples are averaged):
+accuracy over all cells and over the unknown cells; IoU and F1 of the occupied class among
+the unknown cells (and IoU over all cells); the recall of buildings with no observed cell
+(found when more than half of their cells are predicted occupied); and the mean wall time of
+one ``predict`` call per map on this machine, encoding and decoding included, with
+``torch.set_num_threads(n_threads)``, and its process CPU time (summed over threads; on a
+shared machine wall time also counts waiting for a core, CPU time does not).  LPIPS and FID (the paper's tables) need pretrained
+AlexNet / Inception backbones that cannot be obtained offline here, so they are not computed
+(a footnote in ``results.md`` says so).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from genexplore.fileio import atomic_path, atomic_write_text
+
+DEFAULT_LEVELS = (0.2, 0.35, 0.5, 0.65, 0.8)
+#: Columns of results.csv after model, level, n_snapshots.
+METRIC_COLUMNS = (
+    "accuracy_all", "accuracy_unknown", "iou_occupied_unknown", "f1_occupied_unknown",
+    "iou_occupied_all", "unseen_building_recall", "n_unseen_buildings", "n_found", "ms_per_map",
+    "cpu_ms_per_map",
+)
+#: (column, heading) of the Markdown tables.
+TABLES = (
+    ("accuracy_all", "Accuracy, all cells"),
+    ("accuracy_unknown", "Accuracy, unknown cells"),
+    ("iou_occupied_unknown", "IoU of the occupied class among unknown cells"),
+    ("f1_occupied_unknown", "F1 of the occupied class among unknown cells"),
+    ("unseen_building_recall", "Recall of wholly unseen buildings (found: > 50 % of cells predicted occupied)"),
+    ("ms_per_map", "Inference wall time per map [ms] (encode + predict + decode)"),
+    ("cpu_ms_per_map", "Inference CPU time per map [ms] (all threads of this process)"),
+)
+FOOTNOTE = (
+    "Predicted map = observation with unknown cells set occupied where p > 0.5; counts pooled "
+    "over all snapshots of a level. LPIPS and FID (the paper's metrics) are not reported: they "
+    "need pretrained AlexNet/Inception weights that cannot be obtained offline here, and a "
+    "random backbone would not measure what their names say."
+)
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    out_dir: Path
+    rows: list[dict[str, Any]]
+    csv_path: Path
+    markdown_path: Path
+    figure_path: Path | None
+
+
+def _label(spec: str, predictor: Any, taken: set[str]) -> str:
+    from genexplore.predictors.registry import _REGISTRY
+
+    if spec in _REGISTRY or spec == "default":
+        label = spec
+    else:
+        path = Path(spec)
+        tail = path.parent.name if path.name == "final" else path.name
+        label = f"{predictor.name}:{tail}"
+    base, i = label, 2
+    while label in taken:
+        label, i = f"{base}#{i}", i + 1
+    taken.add(label)
+    return label
+
+
+def select_rows(store: Any, split: str, level: float, max_per_level: int | None,
+                seed: int) -> np.ndarray:
+    """The test rows of one level: all, or a seeded random subset of ``max_per_level`` (sorted)."""
+    rows = store.index(split, levels=[level])
+    if max_per_level is not None and len(rows) > max_per_level:
+        rng = np.random.default_rng(np.random.SeedSequence([seed, int(round(level * 1000))]))
+        rows = rows[np.sort(rng.choice(len(rows), size=max_per_level, replace=False))]
+    return rows
+
+
+def evaluate(
+    data_path: str | Path,
+    models: Sequence[str | Path],
+    out_dir: str | Path,
+    *,
+    levels: Sequence[float] = DEFAULT_LEVELS,
+    max_per_level: int | None = None,
+    n_threads: int = 2,
+    n_samples: int = 1,
+    split: str = "test",
+    seed: int = 0,
+    figure: bool = True,
+    progress: bool = True,
+) -> EvalResult:
+    """Evaluate ``models`` (names, ``"default"`` or checkpoint folders) on ``split`` of the store.
+
+    ``max_per_level`` caps the snapshots per level (a seeded random subset); ``n_samples`` is
+    the samples per prediction (averaged before thresholding).
+    """
+    from tqdm.auto import tqdm
+
+    from genexplore.datagen.dataset import SnapshotStore
+    from genexplore.metrics import pool_prediction_metrics, prediction_metrics
+    from genexplore.predictors.data import iter_rows
+    from genexplore.predictors.registry import load_predictor
+
+    if not models:
+        raise ValueError("evaluate needs at least one model")
+    if max_per_level is not None and (not isinstance(max_per_level, int) or max_per_level < 1):
+        raise ValueError(f"max_per_level must be a positive integer, got {max_per_level!r}")
+    if not isinstance(n_threads, int) or n_threads < 1:
+        raise ValueError(f"n_threads must be a positive integer, got {n_threads!r}")
+    store = SnapshotStore.open(data_path)
+    if split not in store.splits:
+        raise ValueError(f"dataset store {store.path} has no split {split!r}; "
+                         f"splits: {', '.join(store.splits) or 'none'}")
+    levels = tuple(float(v) for v in levels)
+    level_rows = {lv: select_rows(store, split, lv, max_per_level, seed) for lv in levels}
+    if not any(len(r) for r in level_rows.values()):
+        raise ValueError(f"split {split!r} of {store.path} has no snapshots at levels {levels}")
+    predictors, labels, taken = [], [], set()
+    for spec in models:
+        p = load_predictor(spec)
+        predictors.append(p)
+        labels.append(_label(str(spec), p, taken))
+
+    import torch
+
+    torch.set_num_threads(n_threads)
+    warm = next(r for r in level_rows.values() if len(r))[:1]
+    warm_snap, _ = store.read(split, warm)
+    for p in predictors:  # the first call pays one-off costs (allocations, kernels)
+        p.predict(warm_snap[0], n_samples=n_samples, generator=np.random.default_rng(seed))
+
+    per: dict[tuple[str, float], list[dict[str, float]]] = {}
+    times: dict[tuple[str, float], list[float]] = {}
+    cpu_times: dict[tuple[str, float], list[float]] = {}
+    label_cache: dict[int, np.ndarray] = {}
+    total = sum(len(r) for r in level_rows.values())
+    with tqdm(total=total, unit="snapshot", desc="evaluate", disable=not progress,
+              dynamic_ncols=True) as bar:
+        for lv, rows in level_rows.items():
+            for part, snaps, truths in iter_rows(store, split, rows):
+                for (m, _ro, _li), snap, truth in zip(part, snaps, truths):
+                    m = int(m)
+                    if m not in label_cache:
+                        if len(label_cache) > 64:
+                            label_cache.clear()
+                        label_cache[m] = store.labels(split, m)
+                    for i, (p, label) in enumerate(zip(predictors, labels)):
+                        gen = np.random.default_rng(np.random.SeedSequence([seed, i, m, _ro, _li]))
+                        t0, c0 = time.perf_counter(), time.process_time()
+                        prob = p.predict(snap, n_samples=n_samples, generator=gen)
+                        times.setdefault((label, lv), []).append(time.perf_counter() - t0)
+                        cpu_times.setdefault((label, lv), []).append(time.process_time() - c0)
+                        per.setdefault((label, lv), []).append(
+                            prediction_metrics(prob, snap, truth, label_cache[m]))
+                    bar.update(1)
+
+    result_rows: list[dict[str, Any]] = []
+    for label in labels:
+        for lv in (*levels, "all"):
+            keys = [(label, lv)] if lv != "all" else [(label, x) for x in levels]
+            metrics = [row for k in keys for row in per.get(k, [])]
+            if not metrics:
+                continue
+            pooled = pool_prediction_metrics(metrics)
+            t = [x for k in keys for x in times.get(k, [])]
+            row = {"model": label, "level": lv, "n_snapshots": pooled["n_snapshots"]}
+            row.update({c: pooled[c] for c in METRIC_COLUMNS if not c.endswith("ms_per_map")})
+            row["ms_per_map"] = 1000.0 * float(np.mean(t))
+            row["cpu_ms_per_map"] = 1000.0 * float(np.mean(
+                [x for k in keys for x in cpu_times.get(k, [])]))
+            result_rows.append(row)
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = out_dir / "results.csv"
+    with atomic_path(csv_path) as tmp, tmp.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=["model", "level", "n_snapshots", *METRIC_COLUMNS])
+        writer.writeheader()
+        writer.writerows(result_rows)
+    md_path = atomic_write_text(out_dir / "results.md", markdown_tables(result_rows, levels, store,
+                                                                        split, n_threads))
+    fig_path = None
+    if figure:
+        fig_path = comparison_figure(store, split, predictors, labels, levels,
+                                     out_dir / "comparison.png", n_samples=n_samples, seed=seed)
+    atomic_write_text(out_dir / "eval_config.json", json.dumps({
+        "data": str(store.path), "split": split, "levels": list(levels),
+        "max_per_level": max_per_level, "n_threads": n_threads, "n_samples": n_samples,
+        "seed": seed, "models": {lab: str(spec) for lab, spec in zip(labels, models)},
+        "snapshots_per_level": {str(lv): int(len(r)) for lv, r in level_rows.items()},
+    }, indent=2) + "\n")
+    return EvalResult(out_dir, result_rows, csv_path, md_path, fig_path)
+
+
+def _fmt(column: str, value: float) -> str:
+    if value is None or (isinstance(value, float) and np.isnan(value)):
+        return "n/a"
+    if column.endswith("ms_per_map"):
+        return f"{value:.1f}"
+    return f"{value:.3f}"
+
+
+def markdown_tables(rows: list[dict[str, Any]], levels: Sequence[float], store: Any = None,
+                    split: str = "test", n_threads: int = 2) -> str:
+    """Markdown: one table per metric, models as rows, coverage levels (and all) as columns."""
+    models = list(dict.fromkeys(r["model"] for r in rows))
+    cols = [*levels, "all"]
+    index = {(r["model"], r["level"]): r for r in rows}
+    head = "| model | " + " | ".join(
+        f"{int(round(c * 100))} %" if c != "all" else "all" for c in cols) + " |"
+    sep = "| --- |" + " --- |" * len(cols)
+    out = []
+    if store is not None:
+        n = {c: index.get((models[0], c), {}).get("n_snapshots", 0) for c in cols}
+        out.append(f"Test data: `{store.path}` split `{split}`; snapshots per level: "
+                   + ", ".join(f"{int(round(c * 100))} %: {n[c]}" for c in levels)
+                   + f"; inference on {n_threads} CPU thread(s).\n")
+    for column, title in TABLES:
+        out += [f"### {title}", "", head, sep]
+        for m in models:
+            cells = [_fmt(column, index[(m, c)].get(column, float("nan"))) if (m, c) in index
+                     else "n/a" for c in cols]
+            out.append(f"| {m} | " + " | ".join(cells) + " |")
+        out.append("")
+    out.append(f"Note: {FOOTNOTE}")
+    return "\n".join(out) + "\n"
+
+
+def comparison_figure(store: Any, split: str, predictors: Sequence[Any], labels: Sequence[str],
+                      levels: Sequence[float], path: Path, *, n_samples: int = 1,
+                      seed: int = 0) -> Path | None:
+    """The paper's Figure 3 for the first test rollout that reached every level."""
+    from genexplore.metrics import predicted_occupied
+    from genexplore.viz import draw_grid, new_figure, prediction_error_image, save_figure
+
+    stored = store.levels(split)
+    level_idx = [int(np.flatnonzero(np.isclose(stored, lv))[0]) for lv in levels
+                 if np.isclose(stored, lv).any()]
+    if not level_idx:
+        return None
+    valid = store.valid(split) & store.done(split)[:, None, None]
+    ok = np.argwhere(valid[:, :, level_idx].all(axis=2))
+    if len(ok) == 0:
+        return None
+    m, ro = (int(v) for v in ok[0])
+    idx = np.array([[m, ro, li] for li in level_idx], np.int64)
+    snaps, truths = store.read(split, idx)
+    ncols = 2 + len(predictors)
+    fig, axes = new_figure(len(idx), ncols, size_in=(2.2 * ncols, 2.2 * len(idx)))
+    axes = np.atleast_2d(axes)
+    for r, (snap, truth, li) in enumerate(zip(snaps, truths, level_idx)):
+        draw_grid(axes[r, 0], truth, title="ground truth" if r == 0 else None, axis_labels=False)
+        draw_grid(axes[r, 1], snap, title="observed" if r == 0 else None, axis_labels=False)
+        axes[r, 0].set_ylabel(f"{stored[li] * 100:.0f} %")
+        for c, (p, label) in enumerate(zip(predictors, labels)):
+            gen = np.random.default_rng(np.random.SeedSequence([seed, c, m, ro, li]))
+            prob = p.predict(snap, n_samples=n_samples, generator=gen)
+            rgb = prediction_error_image(predicted_occupied(prob, snap), truth)
+            ax = axes[r, 2 + c]
+            ax.imshow(rgb, origin="lower", interpolation="nearest")
+            if r == 0:
+                ax.set_title(label)
+    for ax in axes.ravel():
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle(f"{split} map {m}, rollout {ro}: white/black correct free/occupied, "
+                 "green wrongly free, blue wrongly occupied", fontsize=8)
+    return save_figure(fig, path)

@@ -1,0 +1,139 @@
+"""Shared plumbing for the torch-based predictor families (torch is imported lazily).
+
+A :class:`TorchPredictor` owns one ``torch.nn.Module`` (``self.model``, built by
+:meth:`build_model` from the config), and provides device/dtype handling, generator
+conversion, weight loading with clear mismatch errors, and the training hooks that the generic
+trainer (:mod:`genexplore.predictors.train`) calls:
+
+* :meth:`training_loss` ``(batch, generator) -> loss`` or ``(loss, {name: float})``: the loss
+  of one batch (the batch format is documented in :mod:`genexplore.predictors.data`; tensors
+  are already on ``self.device``; the trainer wraps the call in bf16 autocast when asked, so
+  compute the final reduction in float32).  ``generator`` is a ``torch.Generator`` on the
+  training device whose state the trainer checkpoints: draw all training noise from it.
+* :meth:`training_stages` / :meth:`set_training_stage` / :meth:`trainable_parameters`: a
+  family that trains in stages (e.g. an autoencoder first, then a latent denoiser) lists its
+  stage names; the trainer (``TrainConfig.stage``) selects one before building the optimizer,
+  which then updates only :meth:`trainable_parameters`.  A later stage starts from the earlier
+  stage's weights with ``train(..., init_from=<earlier run>/final)``.
+* :meth:`training_card` extra facts for the model card (optional).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from genexplore.predictors.base import MapPredictor
+
+
+def torch_generator(generator: Any, device: str = "cpu"):
+    """A ``torch.Generator`` from None, an int seed, a numpy Generator or a torch Generator.
+
+    A numpy ``Generator`` is consumed once (one 63-bit draw), so results stay a pure function
+    of the caller's generator state.
+    """
+    import torch
+
+    if isinstance(generator, torch.Generator):
+        return generator
+    g = torch.Generator(device=device)
+    if generator is None:
+        g.seed()
+    elif isinstance(generator, np.random.Generator):
+        g.manual_seed(int(generator.integers(0, 2**63 - 1)))
+    elif isinstance(generator, (int, np.integer)):
+        g.manual_seed(int(generator))
+    else:
+        raise ValueError(
+            "generator must be None, an int seed, a numpy.random.Generator or a "
+            f"torch.Generator, got {type(generator).__name__}"
+        )
+    return g
+
+
+class TorchPredictor(MapPredictor):
+    """A predictor backed by one torch module."""
+
+    def __init__(self, config: Any, *, device: str = "cpu", seed: int | None = None) -> None:
+        """``seed`` makes the weight initialisation reproducible without touching torch's
+        global random state (it is drawn inside ``torch.random.fork_rng``)."""
+        import torch
+
+        super().__init__(config)
+        self.device = str(device)
+        if seed is None:
+            model = self.build_model()
+        else:
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(int(seed))
+                model = self.build_model()
+        self.model = model.to(self.device)
+        self.model.eval()
+        self.training_stage = self.training_stages()[0]
+
+    # -- to implement -----------------------------------------------------------------------
+    def build_model(self):  # pragma: no cover - abstract in spirit
+        raise NotImplementedError
+
+    def training_loss(self, batch: dict[str, Any], generator: Any = None):
+        """The loss for one batch (dict of tensors; see :mod:`genexplore.predictors.data`)."""
+        raise NotImplementedError(f"{self.name} is not trainable with the generic trainer")
+
+    def training_stages(self) -> tuple[str, ...]:
+        """Names of the training stages, in order (one stage, ``"main"``, by default)."""
+        return ("main",)
+
+    def set_training_stage(self, stage: str) -> None:
+        """Select the stage that :meth:`training_loss` and :meth:`trainable_parameters` use."""
+        stages = self.training_stages()
+        if stage not in stages:
+            raise ValueError(
+                f"unknown training stage {stage!r} for {self.name!r}; allowed: {', '.join(stages)}"
+            )
+        self.training_stage = stage
+
+    def trainable_parameters(self):
+        """The parameters the optimizer updates in the current stage (default: all)."""
+        return [p for p in self.model.parameters() if p.requires_grad]
+
+    def training_card(self) -> dict[str, Any]:
+        """Extra facts for the model card (e.g. parameter counts per part)."""
+        return {"parameters": self.n_parameters()}
+
+    # -- helpers ----------------------------------------------------------------------------
+    def parameters(self):
+        return self.model.parameters()
+
+    def n_parameters(self) -> int:
+        return int(sum(p.numel() for p in self.model.parameters()))
+
+    def state_dict(self) -> dict[str, Any]:
+        return dict(self.model.state_dict())
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        own = self.model.state_dict()
+        missing = sorted(set(own) - set(state))
+        unexpected = sorted(set(state) - set(own))
+        wrong = sorted(
+            k for k in set(own) & set(state) if tuple(own[k].shape) != tuple(state[k].shape)
+        )
+        if missing or unexpected or wrong:
+            parts = []
+            if missing:
+                parts.append(f"{len(missing)} missing (e.g. {missing[0]})")
+            if unexpected:
+                parts.append(f"{len(unexpected)} unexpected (e.g. {unexpected[0]})")
+            if wrong:
+                k = wrong[0]
+                parts.append(
+                    f"{len(wrong)} of another shape (e.g. {k}: {tuple(state[k].shape)} vs "
+                    f"{tuple(own[k].shape)})"
+                )
+            raise ValueError(f"{self.name} weights do not match its config: " + "; ".join(parts))
+        self.model.load_state_dict(state, strict=True)
+
+    def to_tensor(self, array: np.ndarray):
+        import torch
+
+        return torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32)).to(self.device)
