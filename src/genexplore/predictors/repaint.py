@@ -139,8 +139,10 @@ class RePaintConfig:
     ``resolution``: square model side in pixels (a multiple of 8 and of the UNet's total
     downsampling); ``max_scale``: largest accepted map side as a multiple of ``resolution``
     (4 x 64 = 256 cells, so 200 x 200 maps fit); ``block_out_channels`` /
-    ``layers_per_block`` / ``norm_num_groups`` / ``attention``: the UNet (design.md: (32, 64,
-    128, 128) is 4-6 M parameters, 40-55 ms per forward at 64 x 64 on this CPU);
+    ``layers_per_block`` / ``norm_num_groups`` / ``attention``: the UNet.  The default (16, 32,
+    64, 128) is 2.7 M parameters and the size of the shipped checkpoint: a training step at
+    batch 16 costs half of what design.md's (32, 64, 128, 128) (4.3 M) costs, which doubles
+    the steps a CPU training budget buys;
     ``num_train_timesteps`` / ``beta_schedule``: the DDPM noise schedule;
     ``num_inference_steps`` / ``jump_length`` / ``jump_n_sample`` / ``eta``: RePaint sampling
     (paper: 100 / 10 / 10; eta 0 is the deterministic DDIM-style update between jumps).
@@ -148,9 +150,9 @@ class RePaintConfig:
 
     resolution: int = 64
     max_scale: float = 4.0
-    block_out_channels: tuple[int, ...] = (32, 64, 128, 128)
+    block_out_channels: tuple[int, ...] = (16, 32, 64, 128)
     layers_per_block: int = 1
-    norm_num_groups: int = 16
+    norm_num_groups: int = 8
     attention: bool = True
     num_train_timesteps: int = 1000
     beta_schedule: str = "linear"
