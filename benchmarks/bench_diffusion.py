@@ -5,7 +5,7 @@ Random weights (speed does not depend on training).  On 2 torch threads (``THREA
 * ms per UNet forward: RePaint's pixel UNet at 64 x 64 (batch 1 and batch 4), ldm's latent UNet
   at 16 x 16 (batch 4, the K = 4 sampling batch), ldm's VAE encode (1) / decode (4);
 * ``ldm`` K = 4 samples of one 200 x 200 map through ``predict`` (target <= 1 s);
-* ``repaint`` one sample of one 200 x 200 map as configured (100 steps, jumps 10/10 = 910 UNet
+* ``repaint`` K = 1 and K = 4 samples of one 200 x 200 map as configured (100 steps, jumps 10/10 = 910 UNet
   evaluations; the paper: about 30 s on an A100);
 * training steps per hour at batch 16 (AdamW step included): repaint, ldm stage vae, ldm stage
   unet (design.md: 2,000-5,500 steps per hour at 64 x 64).
@@ -110,12 +110,13 @@ def run() -> list[dict]:
     rows.append(dict(name=f"ldm K=4 per 200x200 map ({lc.sampler}, {lc.num_inference_steps} steps)",
                      value=ms / 1000.0, unit="s", target="<= 1",
                      note=f"{THREADS} threads, encode/decode included"))
-    t0 = time.perf_counter()
-    rp.predict(cells, n_samples=1, generator=0)
-    rows.append(dict(name=f"repaint K=1 per 200x200 map ({rp.n_unet_evaluations()} UNet evals)",
-                     value=time.perf_counter() - t0, unit="s",
-                     note=f"{rc.num_inference_steps} steps, jumps {rc.jump_length}/"
-                          f"{rc.jump_n_sample}; paper: ~30 s on an A100"))
+    for k in (1, 4):  # K chains run as one batch
+        t0 = time.perf_counter()
+        rp.predict(cells, n_samples=k, generator=0)
+        rows.append(dict(name=f"repaint K={k} per 200x200 map ({rp.n_unet_evaluations()} UNet evals)",
+                         value=time.perf_counter() - t0, unit="s",
+                         note=f"{rc.num_inference_steps} steps, jumps {rc.jump_length}/"
+                              f"{rc.jump_n_sample}; paper: ~30 s on an A100"))
 
     rows.append(dict(name="repaint training, batch 16", value=_train_steps_per_hour(rp, None),
                      unit="steps/h", note="fp32; design.md: 2,000-5,500 at 64x64"))

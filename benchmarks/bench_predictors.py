@@ -3,7 +3,8 @@
 Rows: ``prior``; ``lama`` at its default size with fresh weights (time does not depend on
 the weights) in float32 and bfloat16 autocast; and every checkpoint shipped under
 ``src/genexplore/checkpoints/<name>/`` loaded through ``load_predictor`` (``ldm`` with
-K = 4 samples per call, the others with 1, each as configured in its checkpoint).  All with
+K = 4 samples per call, the others with 1, each as configured in its checkpoint; ``repaint``
+is timed in ``bench_diffusion``, since one call is 910 UNet evaluations).  All with
 ``torch.set_num_threads(2)`` and (1), median of several calls after one warm-up call.
 
 Run it as ``OMP_NUM_THREADS=1 python benchmarks/run.py predictors``: torch still uses 2
@@ -77,6 +78,8 @@ def run() -> list[dict]:
                          "note": f"{p.n_parameters() / 1e6:.2f} M params, fresh weights, {note}"})
         for folder in sorted(root.glob("*/config.json")):
             name = folder.parent.name
+            if name == "repaint":
+                continue  # 910 UNet evaluations a call: timed in bench_diffusion instead
             k = SAMPLES.get(name, 1)
             dtypes = [None]
             if name == "lama":
