@@ -18,6 +18,9 @@ def _batch(n=4, s=32, seed=0):
 
 
 def test_network_shapes_and_branches():
+    # seeded: with an unlucky initialisation a ReLU inside the spectral branch can zero every
+    # channel at some position, and the receptive-field check below would fail for that reason
+    torch.manual_seed(0)
     cfg = LamaConfig(**TINY_LAMA)
     net = build_network(cfg)
     out = net(torch.rand(2, 1, 32, 32), torch.ones(2, 1, 32, 32))
