@@ -23,3 +23,17 @@ def test_atomic_write_has_normal_permissions(tmp_path):
         os.umask(umask)
     assert path.read_text() == "x"
     assert stat.S_IMODE(path.stat().st_mode) == 0o644
+
+
+def test_a_writer_that_replaces_the_file_still_gets_normal_permissions(tmp_path):
+    # like safetensors' save_file: the writer removes the temporary file and makes its own
+    umask = os.umask(0o022)
+    try:
+        with atomic_path(tmp_path / "w.bin") as tmp:
+            tmp.unlink()
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT, 0o600)
+            os.write(fd, b"w")
+            os.close(fd)
+    finally:
+        os.umask(umask)
+    assert stat.S_IMODE((tmp_path / "w.bin").stat().st_mode) == 0o644

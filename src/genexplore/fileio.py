@@ -24,12 +24,13 @@ def atomic_path(path: str | Path, *, suffix: str | None = None) -> Iterator[Path
     )
     os.close(fd)
     tmp_path = Path(tmp)
-    # mkstemp creates 0600 files; give results the usual permissions (0666 less the umask).
+    # mkstemp creates 0600 files; give results the usual permissions (0666 less the umask),
+    # after the writer is done, since some writers (safetensors) replace the file they get
     umask = os.umask(0)
     os.umask(umask)
-    os.chmod(tmp_path, 0o666 & ~umask)
     try:
         yield tmp_path
+        os.chmod(tmp_path, 0o666 & ~umask)
         os.replace(tmp_path, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
