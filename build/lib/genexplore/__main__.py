@@ -1,3 +1,0 @@
-from genexplore.cli import entry
-
-entry()
