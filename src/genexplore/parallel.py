@@ -22,6 +22,7 @@ Backends:
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
@@ -90,32 +91,52 @@ def run_jobs(
     return _run_local(fn, tasks, shared, n)
 
 
+def _windowed(
+    tasks: list[tuple],
+    window: int,
+    submit: Callable[[tuple], Any],
+    wait_any: Callable[[list[Any]], Iterable[Any]],
+    cancel: Callable[[Any], Any],
+) -> Iterator[tuple[tuple, Any]]:
+    """At most ``window`` jobs in flight: ``submit(task)`` starts one and returns its handle,
+    ``wait_any(handles)`` blocks until some finish and returns those; yields ``(task,
+    handle)`` of each finished job.  Closing the iterator cancels the jobs still in flight."""
+    pending = iter(tasks)
+    running: dict[Any, tuple] = {}
+    try:
+        while True:
+            while len(running) < window:
+                task = next(pending, None)
+                if task is None:
+                    break
+                running[submit(task)] = task
+            if not running:
+                return
+            for handle in wait_any(list(running)):
+                yield running.pop(handle), handle
+    finally:
+        for handle in running:
+            cancel(handle)
+
+
 def _run_local(fn: Callable[..., Any], tasks: list[tuple], shared: Any, workers: int
                ) -> Iterator[tuple[tuple, Any]]:
     import concurrent.futures as cf
     import multiprocessing as mp
 
     method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
-    pending = iter(tasks)
-    window = WINDOW_PER_WORKER * workers
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
                                 initializer=_set_shared, initargs=(shared,)) as pool:
-        running: dict[cf.Future, tuple] = {}
-        try:
-            while True:
-                while len(running) < window:
-                    task = next(pending, None)
-                    if task is None:
-                        break
-                    running[pool.submit(_call, fn, task)] = task
-                if not running:
-                    return
-                finished, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
-                for fut in finished:
-                    yield running.pop(fut), fut.result()
-        finally:
-            for fut in running:
-                fut.cancel()
+        # closed before the pool shuts down, so an error cancels the queued jobs instead of
+        # waiting for them
+        with contextlib.closing(_windowed(
+            tasks, WINDOW_PER_WORKER * workers,
+            submit=lambda task: pool.submit(_call, fn, task),
+            wait_any=lambda futs: cf.wait(futs, return_when=cf.FIRST_COMPLETED)[0],
+            cancel=lambda fut: fut.cancel(),
+        )) as finished:
+            for task, fut in finished:
+                yield task, fut.result()
 
 
 def _run_ray(fn: Callable[..., Any], tasks: list[tuple], shared: Any, workers: int | None,
@@ -134,26 +155,16 @@ def _run_ray(fn: Callable[..., Any], tasks: list[tuple], shared: Any, workers: i
         started = True
     try:
         n_cpu = int(ray.cluster_resources().get("CPU", 1))
-        window = WINDOW_PER_WORKER * (workers or n_cpu)
         remote = ray.remote(num_cpus=1)(fn)
         shared_ref = ray.put(shared)
-        pending = iter(tasks)
-        running: dict[Any, tuple] = {}
-        try:
-            while True:
-                while len(running) < window:
-                    task = next(pending, None)
-                    if task is None:
-                        break
-                    running[remote.remote(shared_ref, *task)] = task
-                if not running:
-                    return
-                ready, _ = ray.wait(list(running), num_returns=1)
-                for ref in ready:
-                    yield running.pop(ref), ray.get(ref)
-        finally:
-            for ref in running:
-                ray.cancel(ref)
+        with contextlib.closing(_windowed(
+            tasks, WINDOW_PER_WORKER * (workers or n_cpu),
+            submit=lambda task: remote.remote(shared_ref, *task),
+            wait_any=lambda refs: ray.wait(refs, num_returns=1)[0],
+            cancel=ray.cancel,
+        )) as finished:
+            for task, ref in finished:
+                yield task, ray.get(ref)
     finally:
         if started:
             ray.shutdown()
