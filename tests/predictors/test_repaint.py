@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -69,6 +71,28 @@ def test_mask_convention_known_region_is_kept(tiny):
     assert not np.allclose(prob[0, 0, 8:], 0.5, atol=1e-3)
     np.testing.assert_array_equal(repaint_keep_mask(torch.tensor([1.0, 0.0])),
                                   torch.tensor([0.0, 1.0]))
+
+
+def test_keep_mask_keeps_masked_pixels_that_hold_an_observed_wall():
+    unknown = torch.tensor([1.0, 1.0, 1.0, 0.0])
+    image = torch.tensor([0.0, 0.5, 1.0, 1.0])  # wall behind the mask rule, unseen, free, known
+    np.testing.assert_array_equal(repaint_keep_mask(unknown, image),
+                                  torch.tensor([1.0, 0.0, 0.0, 1.0]))
+
+
+def test_observed_walls_survive_inpainting_only_with_the_rule(tiny):
+    s = tiny.resolution
+    images = np.full((1, s, s), 0.5, np.float32)
+    masks = np.ones((1, s, s), np.float32)
+    images[0, 4, :] = 0.2  # a wall pixel row whose footprint is mostly unknown (masked)
+    out = {}
+    for keep in (True, False):
+        tiny.config = dataclasses.replace(tiny.config, keep_observed_walls=keep)
+        out[keep] = tiny._inpaint(images, masks, 1, torch.Generator().manual_seed(0))[0, 0, 4]
+    np.testing.assert_allclose(out[True], 0.8, atol=1e-5)  # brightness 0.2 = occupancy 0.8
+    assert np.abs(out[False] - 0.8).max() > 0.05
+    with pytest.raises(ValueError, match="keep_observed_walls"):
+        RePaintConfig(keep_observed_walls="yes")
 
 
 def test_training_loss_is_finite_and_decreases(tiny):

@@ -109,9 +109,17 @@ def signed_to_probability(x):
     return ((1.0 - x) / 2.0).clamp(0.0, 1.0)
 
 
-def repaint_keep_mask(unknown_mask):
-    """genexplore's mask (1 = unknown, to inpaint) -> RePaint's mask (1 = keep, 0 = inpaint)."""
-    return 1.0 - unknown_mask
+def repaint_keep_mask(unknown_mask, image=None):
+    """genexplore's mask (1 = unknown, to inpaint) -> RePaint's mask (1 = keep, 0 = inpaint).
+
+    With ``image`` (the encoder's brightness, same shape), pixels darker than 0.5 are kept
+    too: their known cells are mostly occupied, i.e. an observed wall (see
+    ``RePaintConfig.keep_observed_walls``).  Pixels with no known cell are exactly 0.5.
+    """
+    keep = 1.0 - unknown_mask
+    if image is not None:
+        keep = keep.maximum((image < 0.5).to(keep.dtype))
+    return keep
 
 
 def batch_tensors(predictor: TorchPredictor, batch: dict[str, Any], keys: tuple[str, ...]):
@@ -145,7 +153,13 @@ class RePaintConfig:
     the steps a CPU training budget buys;
     ``num_train_timesteps`` / ``beta_schedule``: the DDPM noise schedule;
     ``num_inference_steps`` / ``jump_length`` / ``jump_n_sample`` / ``eta``: RePaint sampling
-    (paper: 100 / 10 / 10; eta 0 is the deterministic DDIM-style update between jumps).
+    (paper: 100 / 10 / 10; eta 0 is the deterministic DDIM-style update between jumps);
+    ``keep_observed_walls``: also keep (not inpaint) every pixel whose known cells are mostly
+    occupied (input brightness below 0.5), even where unknown cells cover more than half of
+    its footprint.  At 64 px a pixel spans about three cells of a 200-cell map, so a one-cell
+    observed wall with the unseen interior behind it falls under the encoder's mask rule and
+    RePaint (which, unlike lama and ldm, never sees the masked pixels' gray values) would
+    otherwise throw the wall away.
     """
 
     resolution: int = 64
@@ -160,9 +174,14 @@ class RePaintConfig:
     jump_length: int = 10
     jump_n_sample: int = 10
     eta: float = 0.0
+    keep_observed_walls: bool = True
 
     def __post_init__(self) -> None:
         check_resolution(self.resolution, self.max_scale)
+        if not isinstance(self.keep_observed_walls, (bool, np.bool_)):
+            raise ValueError(
+                f"keep_observed_walls must be true or false, got {self.keep_observed_walls!r}"
+            )
         check_unet_shape(
             "", self.resolution, self.block_out_channels, self.layers_per_block,
             self.norm_num_groups,
@@ -252,7 +271,10 @@ class RePaintPredictor(TorchPredictor):
         g = torch_generator(generator)
         b, s = images.shape[0], images.shape[-1]
         original = image_to_signed(self.to_tensor(images)[:, None])
-        keep = repaint_keep_mask(self.to_tensor(masks)[:, None])
+        keep = repaint_keep_mask(
+            self.to_tensor(masks)[:, None],
+            self.to_tensor(images)[:, None] if self.config.keep_observed_walls else None,
+        )
         original = original.repeat_interleave(n_samples, dim=0)
         keep = keep.repeat_interleave(n_samples, dim=0)
         sched = self.make_scheduler()

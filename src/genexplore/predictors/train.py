@@ -269,10 +269,13 @@ def train(
             )
         if model_config is not None:
             tmp_model = _build(model_name, model_config, "cpu", 0)
-            if to_dict(tmp_model.config) != payload["model_config"]:
+            # the checkpoint's config through the config class, so a field added to the class
+            # since (at its default) does not block the resume
+            stored_model = to_dict(_build(model_name, payload["model_config"], "cpu", 0).config)
+            if to_dict(tmp_model.config) != stored_model:
                 raise ValueError(
                     f"cannot resume {ckpt_path}: the model config differs from the checkpoint's "
-                    f"(fields {', '.join(_config_diff(payload['model_config'], to_dict(tmp_model.config)))})"
+                    f"(fields {', '.join(_config_diff(stored_model, to_dict(tmp_model.config)))})"
                 )
         model_config = payload["model_config"]
 
