@@ -13,6 +13,8 @@ import typing
 from pathlib import Path
 from typing import Any, TypeVar
 
+import numpy as np
+
 from genexplore.fileio import atomic_write_text
 
 T = TypeVar("T")
@@ -28,6 +30,11 @@ def check_positive(name: str, value: float, *, allow_zero: bool = False) -> None
 def check_range(name: str, value: float, low: float, high: float) -> None:
     if not (low <= value <= high):
         raise ValueError(f"{name} must be in [{low}, {high}], got {value!r}")
+
+
+def check_bool(name: str, value: Any) -> None:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be true or false, got {value!r}")
 
 
 def check_choice(name: str, value: Any, allowed: typing.Iterable[Any]) -> None:

@@ -35,7 +35,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from genexplore.config import check_choice, check_positive
+from genexplore.config import check_bool, check_choice, check_positive
 from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells
 
 SAMPLERS = ("halton", "sobol")
@@ -70,8 +70,7 @@ class TaskConfig:
         if self.min_frontier_cells < 1:
             raise ValueError(f"min_frontier_cells must be >= 1, got {self.min_frontier_cells!r}")
         check_choice("sampler", self.sampler, SAMPLERS)
-        if not isinstance(self.frontier, bool):
-            raise ValueError(f"frontier must be true or false, got {self.frontier!r}")
+        check_bool("frontier", self.frontier)
         check_positive("min_task_spacing_m", self.min_task_spacing_m, allow_zero=True)
         check_positive("reach_radius_m", self.reach_radius_m)
         check_positive("done_radius_m", self.done_radius_m, allow_zero=True)

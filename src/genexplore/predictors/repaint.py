@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_choice, check_positive, check_range
+from genexplore.config import check_bool, check_choice, check_positive, check_range
 from genexplore.predictors.prior import check_resolution
 from genexplore.predictors.torch_base import TorchPredictor, torch_generator
 
@@ -178,10 +178,7 @@ class RePaintConfig:
 
     def __post_init__(self) -> None:
         check_resolution(self.resolution, self.max_scale)
-        if not isinstance(self.keep_observed_walls, (bool, np.bool_)):
-            raise ValueError(
-                f"keep_observed_walls must be true or false, got {self.keep_observed_walls!r}"
-            )
+        check_bool("keep_observed_walls", self.keep_observed_walls)
         check_unet_shape(
             "", self.resolution, self.block_out_channels, self.layers_per_block,
             self.norm_num_groups,

@@ -151,7 +151,8 @@ def hardware_summary(device: str) -> dict[str, Any]:
     return info
 
 
-def _build(model_name: str, model_config: Any, device: str, seed: int):
+def _model_config(model_name: str, model_config: Any):
+    """The family's predictor class and its validated config (a dict, a config or None)."""
     from genexplore.predictors.registry import predictor_class
     from genexplore.predictors.torch_base import TorchPredictor
 
@@ -167,6 +168,11 @@ def _build(model_name: str, model_config: Any, device: str, seed: int):
             f"model_config for {model_name!r} must be a {cls.config_class.__name__} or a dict, "
             f"got {type(model_config).__name__}"
         )
+    return cls, model_config
+
+
+def _build(model_name: str, model_config: Any, device: str, seed: int):
+    cls, model_config = _model_config(model_name, model_config)
     return cls(model_config, device=device, seed=seed)
 
 
@@ -268,14 +274,14 @@ def train(
                 "threads, device may change) or choose another --out"
             )
         if model_config is not None:
-            tmp_model = _build(model_name, model_config, "cpu", 0)
+            wanted_model = to_dict(_model_config(model_name, model_config)[1])
             # the checkpoint's config through the config class, so a field added to the class
             # since (at its default) does not block the resume
-            stored_model = to_dict(_build(model_name, payload["model_config"], "cpu", 0).config)
-            if to_dict(tmp_model.config) != stored_model:
+            stored_model = to_dict(_model_config(model_name, payload["model_config"])[1])
+            if wanted_model != stored_model:
                 raise ValueError(
                     f"cannot resume {ckpt_path}: the model config differs from the checkpoint's "
-                    f"(fields {', '.join(_config_diff(stored_model, to_dict(tmp_model.config)))})"
+                    f"(fields {', '.join(_config_diff(stored_model, wanted_model))})"
                 )
         model_config = payload["model_config"]
 
