@@ -104,12 +104,38 @@ def test_prediction_metrics_known_answer():
     assert lm["n_unseen_buildings"] == 1 and lm["n_found"] == 1
 
 
+def test_completion_recall_and_ceiling_known_answer():
+    truth = np.full((4, 8), F, dtype=np.uint8)
+    truth[0:2, 1:5] = O  # building 1: 8 cells, columns 1..2 observed, 4 unknown
+    truth[3, 6:8] = O  # building 2: 2 cells, never observed
+    obs = np.zeros((4, 8), np.uint8)
+    obs[:, 0:3] = truth[:, 0:3]
+    pred = np.zeros((4, 8))
+    pred[0:2, 3] = 1.0  # 2 of building 1's 4 unknown cells
+    pred[3, 6:8] = 1.0  # the unseen building: not part of completion
+    m = prediction_metrics(pred, obs, truth)
+    # 6 occupied unknown cells, 4 of them in the partly seen building 1
+    assert m["n_partly_seen_unknown"] == 4 and m["tp_partly_seen"] == 2
+    assert m["completion_recall"] == pytest.approx(2 / 4)
+    assert m["completion_ceiling"] == pytest.approx(4 / 6)
+    # the ceiling is the IoU of exact completion alone, and does not depend on the model
+    exact = np.zeros((4, 8))
+    exact[0:2, 1:5] = 1.0
+    e = prediction_metrics(exact, obs, truth)
+    assert e["iou_occupied_unknown"] == pytest.approx(e["completion_ceiling"]) == pytest.approx(4 / 6)
+    assert e["completion_recall"] == 1.0
+    pooled = pool_prediction_metrics([m, e])
+    assert pooled["completion_recall"] == pytest.approx(6 / 8)
+    assert pooled["completion_ceiling"] == pytest.approx(8 / 12)
+
+
 def test_prediction_metrics_degenerate_cases_are_nan_not_errors():
     truth = np.full((3, 3), F, dtype=np.uint8)
     obs = truth.copy()  # everything observed, nothing occupied
     m = prediction_metrics(np.zeros((3, 3)), obs, truth)
     assert m["n_unknown"] == 0 and math.isnan(m["accuracy_unknown"])
     assert math.isnan(m["iou_occupied_all"]) and math.isnan(m["unseen_building_recall"])
+    assert math.isnan(m["completion_recall"]) and math.isnan(m["completion_ceiling"])
     assert m["accuracy_all"] == 1.0
     with pytest.raises(ValueError, match="labels"):
         prediction_metrics(np.zeros((3, 3)), obs, truth, np.full((3, 3), -1))

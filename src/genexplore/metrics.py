@@ -17,8 +17,12 @@ Definitions (``docs/conventions.md``, "Coverage and accuracy"; tested in
   the truth and counts each unknown cell as a 50 % guess, over the same cells.
 * **Predictor metrics** (:func:`prediction_metrics`): accuracy over all cells and over the
   unknown cells; IoU and F1 of the occupied class among the unknown cells and over all cells;
-  and the recall of buildings with no observed cell at all (a building is *found* when more
-  than half of its cells are predicted occupied).  Raw counts are returned beside every
+  the recall of buildings with no observed cell at all (a building is *found* when more
+  than half of its cells are predicted occupied); and, for the buildings with at least one
+  observed cell ("partly seen"), the recall of their unknown cells (*completion recall*) and
+  the share of all occupied unknown cells that lie in them (*completion ceiling*: the
+  occupied IoU among unknown cells of a predictor that completes every partly seen building
+  exactly and predicts nothing else; a property of the snapshots, the same for every model).  Raw counts are returned beside every
   ratio so results over many snapshots can be pooled (:func:`pool_prediction_metrics`);
   a ratio whose denominator is 0 is NaN.
 """
@@ -124,6 +128,9 @@ def _ratios(counts: dict[str, float]) -> dict[str, float]:
         out[f"iou_occupied_{part}"] = _ratio(tp, tp + fp + fn)
         out[f"f1_occupied_{part}"] = _ratio(2 * tp, 2 * tp + fp + fn)
     out["unseen_building_recall"] = _ratio(counts["n_found"], counts["n_unseen_buildings"])
+    out["completion_recall"] = _ratio(counts["tp_partly_seen"], counts["n_partly_seen_unknown"])
+    out["completion_ceiling"] = _ratio(counts["n_partly_seen_unknown"],
+                                       counts["tp_unknown"] + counts["fn_unknown"])
     return out
 
 
@@ -163,6 +170,11 @@ def prediction_metrics(pred_prob, observed_cells, truth_cells, labels: np.ndarra
     found = unseen & (hit > 0.5 * size)
     counts["n_unseen_buildings"] = int(unseen.sum())
     counts["n_found"] = int(found.sum())
+    partly = seen > 0
+    partly[0] = False  # label 0 is the ground, not a building
+    partly_unknown = partly[lab] & unknown & true_occ
+    counts["n_partly_seen_unknown"] = int(partly_unknown.sum())
+    counts["tp_partly_seen"] = int((partly_unknown & occ).sum())
     counts["n_unknown"] = int(unknown.sum())
     return {**_ratios(counts), **counts}
 
@@ -170,7 +182,8 @@ def prediction_metrics(pred_prob, observed_cells, truth_cells, labels: np.ndarra
 def pool_prediction_metrics(rows: Iterable[dict[str, float]]) -> dict[str, float]:
     """Pool :func:`prediction_metrics` results: sum the counts, recompute the ratios from them."""
     keys = [f"{k}_{p}" for p in ("unknown", "all") for k in ("tp", "fp", "fn", "tn")]
-    keys += ["n_unseen_buildings", "n_found", "n_unknown"]
+    keys += ["n_unseen_buildings", "n_found", "n_unknown", "n_partly_seen_unknown",
+             "tp_partly_seen"]
     total = {k: 0 for k in keys}
     n_rows = 0
     for row in rows:

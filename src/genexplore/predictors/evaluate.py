@@ -16,7 +16,8 @@ Metrics (cells of the 200 x 200 grid; the predicted map is the observation with 
 cells set to "occupied" where the predicted probability is > 0.5; K samples are averaged):
 accuracy over all cells and over the unknown cells; IoU and F1 of the occupied class among
 the unknown cells (and IoU over all cells); the recall of buildings with no observed cell
-(found when more than half of their cells are predicted occupied); and the mean wall time of
+(found when more than half of their cells are predicted occupied); the completion recall and
+completion ceiling of the partly seen buildings (:mod:`genexplore.metrics`); and the mean wall time of
 one ``predict`` call per map on this machine, encoding and decoding included, with
 ``torch.set_num_threads(n_threads)``, and its process CPU time (summed over threads; on a
 shared machine wall time also counts waiting for a core, CPU time does not).  LPIPS and FID (the paper's tables) need pretrained
@@ -41,8 +42,8 @@ DEFAULT_LEVELS = (0.2, 0.35, 0.5, 0.65, 0.8)
 #: Columns of results.csv after model, level, n_snapshots.
 METRIC_COLUMNS = (
     "accuracy_all", "accuracy_unknown", "iou_occupied_unknown", "f1_occupied_unknown",
-    "iou_occupied_all", "unseen_building_recall", "n_unseen_buildings", "n_found", "ms_per_map",
-    "cpu_ms_per_map",
+    "iou_occupied_all", "unseen_building_recall", "n_unseen_buildings", "n_found",
+    "completion_recall", "completion_ceiling", "ms_per_map", "cpu_ms_per_map",
 )
 #: (column, heading) of the Markdown tables.
 TABLES = (
@@ -51,6 +52,9 @@ TABLES = (
     ("iou_occupied_unknown", "IoU of the occupied class among unknown cells"),
     ("f1_occupied_unknown", "F1 of the occupied class among unknown cells"),
     ("unseen_building_recall", "Recall of wholly unseen buildings (found: > 50 % of cells predicted occupied)"),
+    ("completion_recall", "Completion recall: unknown cells of partly seen buildings predicted occupied"),
+    ("completion_ceiling", "Completion ceiling: share of occupied unknown cells in partly seen buildings "
+                           "(the IoU of exact completion alone; same for every model)"),
     ("ms_per_map", "Inference wall time per map [ms] (encode + predict + decode)"),
     ("cpu_ms_per_map", "Inference CPU time per map [ms] (all threads of this process)"),
 )
