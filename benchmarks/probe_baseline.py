@@ -19,10 +19,15 @@ Fourier convolutions: that is the difference from lama.
     python benchmarks/probe_baseline.py train --data /work/data/train_big.zarr --out runs/probe
     python benchmarks/probe_baseline.py evaluate --data /work/data/test.zarr \
         --models runs/probe/final,lama --out runs/eval_probe --max-per-level 100
+    python benchmarks/probe_baseline.py compare --data /work/data/test.zarr \
+        --models lama,runs/probe/final --max-per-level 100
 
 ``train`` resumes from ``OUT/checkpoint.pt`` when rerun (the project trainer); ``evaluate``
 writes the same tables, CSV and figure as ``genexplore predictor evaluate`` (with ``prior``
-first).
+first); ``compare`` prints occupied IoU per level with map-bootstrap intervals and paired
+differences.  A checkpoint of the plug-in loads only in a process that has imported this
+module (``genexplore predictor evaluate`` does not know the name ``probe``), hence the
+script's own ``evaluate``.
 """
 
 from __future__ import annotations
@@ -45,8 +50,9 @@ NAME = "probe"
 @dataclass(frozen=True)
 class ProbeConfig:
     """``resolution``/``max_scale`` as every predictor; ``base_channels`` after the stem
-    (doubled by each of the three downsamplings); ``dilations`` of the residual blocks;
-    ``inference_dtype`` ``"float32"`` or ``"bfloat16"``."""
+    (three stride-2 downsamplings take it to 2x, 4x and 4x: a ``4 * base_channels``
+    bottleneck); ``dilations`` of the residual blocks; ``inference_dtype`` ``"float32"`` or
+    ``"bfloat16"``."""
 
     resolution: int = 128
     max_scale: float = 2.0
@@ -135,6 +141,34 @@ class ProbePredictor(LamaPredictor):
 register_predictor(NAME, f"{__name__}:ProbePredictor")
 
 
+def pooled_iou(counts: np.ndarray) -> np.ndarray:
+    """IoU from ``[..., maps, 3]`` counts (tp, fp, fn) summed over maps; NaN where the union is 0."""
+    s = counts.sum(axis=-2)
+    union = s[..., 0] + s[..., 1] + s[..., 2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(union > 0, s[..., 0] / np.where(union > 0, union, 1), np.nan)
+
+
+def paired_map_bootstrap(per_map: np.ndarray, n_boot: int, rng: np.random.Generator) -> dict:
+    """Point IoU, 95 % intervals and paired differences to model 0 from per-map counts.
+
+    ``per_map``: ``[models, maps, 3]`` (tp, fp, fn among unknown cells, summed over each map's
+    snapshots).  Each resample draws maps with replacement, the *same* maps for every model,
+    and pools their counts; the differences are taken within each resample.
+    """
+    if n_boot < 1:
+        raise ValueError(f"n_boot must be a positive integer, got {n_boot!r}")
+    n_maps = per_map.shape[1]
+    point = pooled_iou(per_map)
+    draws = rng.integers(0, n_maps, size=(n_boot, n_maps))
+    boot = np.stack([pooled_iou(per_map[:, d]) for d in draws])  # [n_boot, models]
+    diff = boot[:, 1:] - boot[:, :1]
+    return {"point": point, "lo": np.nanpercentile(boot, 2.5, axis=0),
+            "hi": np.nanpercentile(boot, 97.5, axis=0),
+            "diff": point[1:] - point[0], "diff_lo": np.nanpercentile(diff, 2.5, axis=0),
+            "diff_hi": np.nanpercentile(diff, 97.5, axis=0)}
+
+
 def compare(data: str, models: list[str], *, max_per_level: int = 100, n_boot: int = 2000,
             seed: int = 0, threads: int = 1) -> str:
     """Occupied IoU among unknown cells per level for ``models`` on the same test snapshots,
@@ -148,44 +182,54 @@ def compare(data: str, models: list[str], *, max_per_level: int = 100, n_boot: i
     from genexplore.predictors.evaluate import DEFAULT_LEVELS, select_rows
     from genexplore.predictors.registry import load_predictor
 
-    torch.set_num_threads(threads)
+    if not models:
+        raise ValueError("compare needs at least one model")
+    if not isinstance(max_per_level, int) or max_per_level < 1:
+        raise ValueError(f"max_per_level must be a positive integer, got {max_per_level!r}")
+    if not isinstance(n_boot, int) or n_boot < 1:
+        raise ValueError(f"bootstrap must be a positive integer, got {n_boot!r}")
     store = SnapshotStore.open(data)
+    if "test" not in store.splits:
+        raise ValueError(f"dataset store {store.path} has no split 'test'")
+    torch.set_num_threads(threads)
     preds = [load_predictor(m) for m in models]
     rng = np.random.default_rng(seed)
-    lines = [f"Occupied IoU among unknown cells on `{store.path}` split `test`, "
+    lines = [f"Occupied IoU among unknown cells on `{store.path}` split `test`, at most "
              f"{max_per_level} snapshots per level; [95 % interval, {n_boot} bootstrap "
-             "resamples of the test maps]; differences to the first model are paired.", "",
+             "resamples of the maps those snapshots come from]; differences to the first "
+             "model are paired.", "",
              "| level | " + " | ".join(models) + " | " + " | ".join(
                  f"{m} - {models[0]}" for m in models[1:]) + " |",
              "| --- |" + " --- |" * (2 * len(models) - 1)]
     for lv in DEFAULT_LEVELS:
         rows = select_rows(store, "test", lv, max_per_level, seed)
+        if not len(rows):
+            lines.append(f"| {int(round(lv * 100))} % | " + " | ".join(["n/a"] * (2 * len(models) - 1)) + " |")
+            continue
         counts = np.zeros((len(models), len(rows), 3))  # tp, fp, fn among unknown cells
         map_of = np.zeros(len(rows), int)
         i = 0
         for part, snaps, truths in iter_rows(store, "test", rows):
-            for (m, _ro, _li), snap, truth in zip(part, snaps, truths):
+            for (m, ro, li), snap, truth in zip(part, snaps, truths):
                 map_of[i] = int(m)
-                for j, p in enumerate(preds):
-                    r = prediction_metrics(p.predict(snap), snap, truth)
+                for j, p in enumerate(preds):  # seeded as evaluate() seeds its predictions
+                    gen = np.random.default_rng(np.random.SeedSequence([seed, j, m, ro, li]))
+                    r = prediction_metrics(p.predict(snap, generator=gen), snap, truth)
                     counts[j, i] = r["tp_unknown"], r["fp_unknown"], r["fn_unknown"]
                 i += 1
         maps, inverse = np.unique(map_of, return_inverse=True)
         per_map = np.zeros((len(models), len(maps), 3))
         np.add.at(per_map, (slice(None), inverse), counts)
+        b = paired_map_bootstrap(per_map, n_boot, rng)
 
-        def iou(c):  # c: [..., maps, 3] -> [...]
-            s = c.sum(axis=-2)
-            return s[..., 0] / np.maximum(s[..., 0] + s[..., 1] + s[..., 2], 1)
+        def fmt(x: float, sign: str = "") -> str:
+            return "n/a" if np.isnan(x) else f"{x:{sign}.3f}"
 
-        point = iou(per_map)
-        draws = rng.integers(0, len(maps), size=(n_boot, len(maps)))
-        boot = np.stack([iou(per_map[:, d]) for d in draws])  # [n_boot, models]
-        lo, hi = np.percentile(boot, [2.5, 97.5], axis=0)
-        dlo, dhi = np.percentile(boot[:, 1:] - boot[:, :1], [2.5, 97.5], axis=0)
-        cells = [f"{point[j]:.3f} [{lo[j]:.3f}, {hi[j]:.3f}]" for j in range(len(models))]
-        cells += [f"{point[j] - point[0]:+.3f} [{dlo[j - 1]:+.3f}, {dhi[j - 1]:+.3f}]"
-                  for j in range(1, len(models))]
+        cells = [f"{fmt(b['point'][j])} [{fmt(b['lo'][j])}, {fmt(b['hi'][j])}]"
+                 for j in range(len(models))]
+        cells += [f"{fmt(b['diff'][j], '+')} [{fmt(b['diff_lo'][j], '+')}, "
+                  f"{fmt(b['diff_hi'][j], '+')}]" for j in range(len(models) - 1)]
+        cells[0] += f" ({len(maps)} maps)"
         lines.append(f"| {int(round(lv * 100))} % | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -214,6 +258,8 @@ def main(argv: list[str] | None = None) -> int:
     co.add_argument("--bootstrap", type=int, default=2000)
     co.add_argument("--out", help="also write the table to this Markdown file")
     args = parser.parse_args(argv)
+    from genexplore.cli import _USER_ERRORS
+
     try:
         if args.command == "train":
             from genexplore.predictors.train import TrainConfig, export_checkpoint, train
@@ -238,8 +284,9 @@ def main(argv: list[str] | None = None) -> int:
             res = evaluate(args.data, models, args.out, max_per_level=args.max_per_level,
                            n_threads=args.threads, progress=False)
             print(res.markdown_path.read_text())
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except _USER_ERRORS as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"error: {msg}", file=sys.stderr)
         return 2
     return 0
 

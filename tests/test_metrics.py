@@ -127,6 +127,15 @@ def test_completion_recall_and_ceiling_known_answer():
     pooled = pool_prediction_metrics([m, e])
     assert pooled["completion_recall"] == pytest.approx(6 / 8)
     assert pooled["completion_ceiling"] == pytest.approx(8 / 12)
+    # with generator labels: an occupied cell outside every building (label 0) is not part of
+    # a partly seen building even when it is 8-adjacent to an observed one
+    labels = np.zeros((4, 8), np.int64)
+    labels[0:2, 1:3] = 1  # building 1 = only its observed part and ...
+    labels[0:2, 3] = 1  # ... column 3; column 4 is occupied but unlabelled
+    lm = prediction_metrics(pred, obs, truth, labels)
+    assert lm["n_partly_seen_unknown"] == 2 and lm["tp_partly_seen"] == 2
+    assert lm["completion_recall"] == 1.0
+    assert lm["completion_ceiling"] == pytest.approx(2 / 6)
 
 
 def test_prediction_metrics_degenerate_cases_are_nan_not_errors():

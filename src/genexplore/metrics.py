@@ -140,7 +140,10 @@ def prediction_metrics(pred_prob, observed_cells, truth_cells, labels: np.ndarra
     ``labels`` is an integer ``[H, W]`` map of buildings (0 = no building, ``k > 0`` = the
     cells of building ``k``), as the map generator draws them; without it buildings are the
     8-connected components of the truth's occupied cells.  Returns the ratios and the counts
-    (``tp/fp/fn/tn_unknown``, ``tp/fp/fn/tn_all``, ``n_unseen_buildings``, ``n_found``).
+    (``tp/fp/fn/tn_unknown``, ``tp/fp/fn/tn_all``, ``n_unseen_buildings``, ``n_found``,
+    ``n_partly_seen_unknown``: occupied unknown cells of partly seen buildings, and
+    ``tp_partly_seen``: those of them predicted occupied).  An occupied cell outside every
+    building (label 0) belongs to no building and so never counts as partly seen.
     """
     obs = _cells("observed_cells", observed_cells)
     truth = _cells("truth_cells", truth_cells)

@@ -16,12 +16,15 @@ SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "probe_baseline.py
 
 @pytest.fixture(scope="module")
 def probe():
+    from genexplore.predictors import registry
+
     spec = importlib.util.spec_from_file_location("probe_baseline", SCRIPT)
     module = importlib.util.module_from_spec(spec)
     sys.modules["probe_baseline"] = module
     spec.loader.exec_module(module)
     yield module
     sys.modules.pop("probe_baseline", None)
+    registry._REGISTRY.pop(module.NAME, None)  # leave the registry as the other tests expect
 
 
 def tiny_config(probe):
@@ -76,3 +79,34 @@ def test_trains_loads_and_compares(probe, tiny_store, tmp_path):
     rows = [line for line in table.splitlines() if line.startswith("| ") and "%" in line]
     assert len(rows) == 5
     assert all(line.split("|")[2].strip().startswith("0.000") for line in rows)  # prior: IoU 0
+
+
+def test_paired_bootstrap_pools_maps_and_pairs_draws(probe):
+    rng = np.random.default_rng(0)
+    a = rng.integers(0, 50, size=(6, 3)).astype(float)  # 6 maps: tp, fp, fn
+    b = a.copy()
+    b[:, 0] += 5  # model 1 has 5 more true positives on every map
+    out = probe.paired_map_bootstrap(np.stack([a, a, b]), 300, rng)
+    tp, fp, fn = a.sum(axis=0)
+    assert out["point"][0] == pytest.approx(tp / (tp + fp + fn))
+    # an identical model differs by exactly 0 in every resample: pairing, not two samples
+    assert out["diff"][0] == 0 and out["diff_lo"][0] == 0 and out["diff_hi"][0] == 0
+    # a uniformly better model is better in every resample
+    assert out["diff_lo"][1] > 0 and out["lo"][0] <= out["point"][0] <= out["hi"][0]
+    # maps with no occupied cell at all give NaN, not 0
+    assert np.isnan(probe.pooled_iou(np.zeros((1, 4, 3))))[0]
+    with pytest.raises(ValueError, match="n_boot"):
+        probe.paired_map_bootstrap(np.stack([a]), 0, rng)
+
+
+def test_script_errors_are_one_line(probe, tmp_path, capsys):
+    assert probe.main(["compare", "--data", str(tmp_path / "missing.zarr"), "--models", "lama"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error:") and len(err.splitlines()) == 1
+
+
+def test_compare_refuses_empty_input(probe, tiny_store):
+    with pytest.raises(ValueError, match="at least one model"):
+        probe.compare(str(tiny_store), [])
+    with pytest.raises(ValueError, match="max_per_level"):
+        probe.compare(str(tiny_store), ["prior"], max_per_level=0)
