@@ -89,6 +89,29 @@ def test_registry_names_and_unknown_name():
         load_predictor("no/such/folder")
 
 
+def test_installed_plugins_load_through_entry_points(monkeypatch, tmp_path):
+    import importlib.metadata
+
+    from genexplore.predictors import registry
+
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
+    monkeypatch.setattr(registry, "_entry_points_loaded", False)
+    eps = [importlib.metadata.EntryPoint("myprior", "genexplore.predictors.prior:PriorPredictor",
+                                         registry.ENTRY_POINT_GROUP),
+           importlib.metadata.EntryPoint("lama", "genexplore.predictors.prior:PriorPredictor",
+                                         registry.ENTRY_POINT_GROUP)]
+    seen = []
+
+    def fake_entry_points(*, group):
+        seen.append(group)
+        return [ep for ep in eps if ep.group == group]
+
+    monkeypatch.setattr(importlib.metadata, "entry_points", fake_entry_points)
+    assert isinstance(load_predictor("myprior"), PriorPredictor)  # found on first use
+    assert "myprior" in available_predictors() and seen == [registry.ENTRY_POINT_GROUP]
+    assert registry.predictor_class("lama").__name__ == "LamaPredictor"  # built-ins win
+
+
 def test_round_trip_identical_outputs(tmp_path, predictor):
     cells = np.random.default_rng(2).integers(0, 3, size=(40, 40)).astype(np.uint8)
     predictor.save_pretrained(tmp_path / "ckpt", note="test")

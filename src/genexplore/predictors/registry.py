@@ -21,20 +21,43 @@ DEFAULT_PREDICTOR = "lama"
 _CHECKPOINT_ROOT = Path(__file__).resolve().parent.parent / "checkpoints"
 
 
+#: Installed packages add predictor families under this entry-point group, e.g. in their
+#: pyproject.toml: ``[project.entry-points."genexplore.predictors"] mine = "pkg.mod:MyPredictor"``.
+#: They are looked up the first time a name is not built in, so the CLI can load them too.
+ENTRY_POINT_GROUP = "genexplore.predictors"
+_entry_points_loaded = False
+
+
 def register_predictor(name: str, target: str) -> None:
-    """Register ``"module:Class"`` under ``name`` (for plug-ins)."""
+    """Register ``"module:Class"`` under ``name`` (for plug-ins in this process)."""
     if ":" not in target:
         raise ValueError(f"predictor target must be 'module:Class', got {target!r}")
     _REGISTRY[name] = target
 
 
+def _load_entry_points() -> None:
+    """Add the installed plug-ins of :data:`ENTRY_POINT_GROUP` (built-in names win)."""
+    global _entry_points_loaded
+    if _entry_points_loaded:
+        return
+    _entry_points_loaded = True
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ":" in ep.value:
+            _REGISTRY.setdefault(ep.name, ep.value)
+
+
 def available_predictors() -> list[str]:
+    _load_entry_points()
     return sorted(_REGISTRY) + ["default"]
 
 
 def _resolve_name(name: str) -> str:
     if name == "default":
         return DEFAULT_PREDICTOR
+    if name not in _REGISTRY:
+        _load_entry_points()
     if name not in _REGISTRY:
         raise ValueError(
             f"unknown predictor {name!r}; allowed: {', '.join(available_predictors())}"
@@ -73,6 +96,8 @@ def load_predictor(name_or_path: str | Path, **kwargs: Any):
     from genexplore.predictors.base import MapPredictor
 
     text = str(name_or_path)
+    if text not in _REGISTRY:
+        _load_entry_points()
     if text in _REGISTRY or text == "default":
         name = _resolve_name(text)
         cls = predictor_class(name)
