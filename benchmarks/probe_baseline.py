@@ -169,6 +169,10 @@ def paired_map_bootstrap(per_map: np.ndarray, n_boot: int, rng: np.random.Genera
             "diff_hi": np.nanpercentile(diff, 97.5, axis=0)}
 
 
+def _fmt(x: float, sign: str = "") -> str:
+    return "n/a" if np.isnan(x) else f"{x:{sign}.3f}"
+
+
 def compare(data: str, models: list[str], *, max_per_level: int = 100, n_boot: int = 2000,
             seed: int = 0, threads: int = 1) -> str:
     """Occupied IoU among unknown cells per level for ``models`` on the same test snapshots,
@@ -204,7 +208,8 @@ def compare(data: str, models: list[str], *, max_per_level: int = 100, n_boot: i
     for lv in DEFAULT_LEVELS:
         rows = select_rows(store, "test", lv, max_per_level, seed)
         if not len(rows):
-            lines.append(f"| {int(round(lv * 100))} % | " + " | ".join(["n/a"] * (2 * len(models) - 1)) + " |")
+            cells = ["n/a"] * (2 * len(models) - 1)
+            lines.append(f"| {int(round(lv * 100))} % | " + " | ".join(cells) + " |")
             continue
         counts = np.zeros((len(models), len(rows), 3))  # tp, fp, fn among unknown cells
         map_of = np.zeros(len(rows), int)
@@ -221,14 +226,10 @@ def compare(data: str, models: list[str], *, max_per_level: int = 100, n_boot: i
         per_map = np.zeros((len(models), len(maps), 3))
         np.add.at(per_map, (slice(None), inverse), counts)
         b = paired_map_bootstrap(per_map, n_boot, rng)
-
-        def fmt(x: float, sign: str = "") -> str:
-            return "n/a" if np.isnan(x) else f"{x:{sign}.3f}"
-
-        cells = [f"{fmt(b['point'][j])} [{fmt(b['lo'][j])}, {fmt(b['hi'][j])}]"
+        cells = [f"{_fmt(b['point'][j])} [{_fmt(b['lo'][j])}, {_fmt(b['hi'][j])}]"
                  for j in range(len(models))]
-        cells += [f"{fmt(b['diff'][j], '+')} [{fmt(b['diff_lo'][j], '+')}, "
-                  f"{fmt(b['diff_hi'][j], '+')}]" for j in range(len(models) - 1)]
+        cells += [f"{_fmt(b['diff'][j], '+')} [{_fmt(b['diff_lo'][j], '+')}, "
+                  f"{_fmt(b['diff_hi'][j], '+')}]" for j in range(len(models) - 1)]
         cells[0] += f" ({len(maps)} maps)"
         lines.append(f"| {int(round(lv * 100))} % | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -22,8 +22,9 @@ Definitions (``docs/conventions.md``, "Coverage and accuracy"; tested in
   observed cell ("partly seen"), the recall of their unknown cells (*completion recall*) and
   the share of all occupied unknown cells that lie in them (*completion ceiling*: the
   occupied IoU among unknown cells of a predictor that completes every partly seen building
-  exactly and predicts nothing else; a property of the snapshots, the same for every model).  Raw counts are returned beside every
-  ratio so results over many snapshots can be pooled (:func:`pool_prediction_metrics`);
+  exactly and predicts nothing else; a property of the snapshots, the same for every model).
+  Raw counts are returned beside every ratio so results over many snapshots can be pooled
+  (:func:`pool_prediction_metrics`);
   a ratio whose denominator is 0 is NaN.
 """
 

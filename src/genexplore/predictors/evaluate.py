@@ -17,8 +17,8 @@ cells set to "occupied" where the predicted probability is > 0.5; K samples are 
 accuracy over all cells and over the unknown cells; IoU and F1 of the occupied class among
 the unknown cells (and IoU over all cells); the recall of buildings with no observed cell
 (found when more than half of their cells are predicted occupied); the completion recall and
-completion ceiling of the partly seen buildings (:mod:`genexplore.metrics`); and the mean wall time of
-one ``predict`` call per map on this machine, encoding and decoding included, with
+completion ceiling of the partly seen buildings (:mod:`genexplore.metrics`); and the mean wall
+time of one ``predict`` call per map on this machine, encoding and decoding included, with
 ``torch.set_num_threads(n_threads)``, and its process CPU time (summed over threads; on a
 shared machine wall time also counts waiting for a core, CPU time does not).  LPIPS and FID (the paper's tables) need pretrained
 AlexNet / Inception backbones that cannot be obtained offline here, so they are not computed

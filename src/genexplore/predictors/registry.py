@@ -56,8 +56,7 @@ def available_predictors() -> list[str]:
 def _resolve_name(name: str) -> str:
     if name == "default":
         return DEFAULT_PREDICTOR
-    if name not in _REGISTRY:
-        _load_entry_points()
+    _load_entry_points()  # once per process; a no-op after that
     if name not in _REGISTRY:
         raise ValueError(
             f"unknown predictor {name!r}; allowed: {', '.join(available_predictors())}"
@@ -96,8 +95,7 @@ def load_predictor(name_or_path: str | Path, **kwargs: Any):
     from genexplore.predictors.base import MapPredictor
 
     text = str(name_or_path)
-    if text not in _REGISTRY:
-        _load_entry_points()
+    _load_entry_points()
     if text in _REGISTRY or text == "default":
         name = _resolve_name(text)
         cls = predictor_class(name)
