@@ -1,7 +1,7 @@
 """Typed dataclass configs: validation helpers and JSON round trips.
 
 Every config in genexplore is a frozen dataclass that validates itself in ``__post_init__``
-and raises ``ValueError`` naming the field, the bad value and what is allowed.  The resolved
+and raises :class:`~genexplore.errors.InputError` (a ``ValueError``) naming the field, the bad value and what is allowed.  The resolved
 config is saved as JSON beside every result with :func:`save_config`.
 """
 
@@ -9,38 +9,91 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import typing
 from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
 
+from genexplore.errors import InputError
 from genexplore.fileio import atomic_write_text
 
 T = TypeVar("T")
 
 
-def check_positive(name: str, value: float, *, allow_zero: bool = False) -> None:
-    ok = value >= 0 if allow_zero else value > 0
-    if not ok or value != value:  # NaN check
+def _is_number(value: Any) -> bool:
+    return not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, float, np.integer, np.floating))
+
+
+def check_number(name: str, value: Any, *, low: float | None = None, high: float | None = None,
+                 finite: bool = True) -> float:
+    """``value`` as a float, or :class:`InputError` when it is no real number (bool, str, NaN,
+    infinite unless ``finite=False``) or lies outside ``[low, high]``.  numpy scalars pass."""
+    if not _is_number(value):
+        raise InputError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if v != v or (finite and not math.isfinite(v)):
+        raise InputError(f"{name} must be a finite number, got {value!r}")
+    if (low is not None and v < low) or (high is not None and v > high):
+        lo = "-inf" if low is None else f"{low:g}"
+        hi = "inf" if high is None else f"{high:g}"
+        raise InputError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+    return v
+
+
+def check_int(name: str, value: Any, low: int | None = None, high: int | None = None) -> int:
+    """``value`` as an int (Python or numpy integer, never a bool or a float), within bounds."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        lo = "-inf" if low is None else low
+        hi = "inf" if high is None else high
+        raise InputError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
+    v = int(value)
+    if (low is not None and v < low) or (high is not None and v > high):
+        lo = "-inf" if low is None else low
+        hi = "inf" if high is None else high
+        raise InputError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
+    return v
+
+
+def check_positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
+    """A finite number > 0 (``>= 0`` with ``allow_zero``)."""
+    v = check_number(name, value)
+    if not (v >= 0 if allow_zero else v > 0):
         bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be {bound}, got {value!r}")
+        raise InputError(f"{name} must be {bound}, got {value!r}")
+    return v
 
 
-def check_range(name: str, value: float, low: float, high: float) -> None:
-    if not (low <= value <= high):
-        raise ValueError(f"{name} must be in [{low}, {high}], got {value!r}")
+def check_range(name: str, value: Any, low: float, high: float) -> float:
+    """A finite number in ``[low, high]``."""
+    if not _is_number(value):
+        raise InputError(f"{name} must be a number in [{low}, {high}], got {value!r}")
+    v = float(value)
+    if not (low <= v <= high):
+        raise InputError(f"{name} must be in [{low}, {high}], got {value!r}")
+    return v
 
 
-def check_bool(name: str, value: Any) -> None:
+def check_bool(name: str, value: Any) -> bool:
     if not isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{name} must be true or false, got {value!r}")
+        raise InputError(f"{name} must be true or false, got {value!r}")
+    return bool(value)
 
 
 def check_choice(name: str, value: Any, allowed: typing.Iterable[Any]) -> None:
     allowed = list(allowed)
-    if value not in allowed:
-        raise ValueError(f"unknown {name} {value!r}; allowed: {', '.join(map(str, allowed))}")
+    try:
+        ok = value in allowed
+    except TypeError:  # an unhashable value (a list from a JSON config) is no allowed name
+        ok = False
+    if not ok:
+        raise InputError(f"unknown {name} {value!r}; allowed: {', '.join(map(str, allowed))}")
+
+
+def check_instance(name: str, value: Any, cls: type) -> None:
+    if not isinstance(value, cls):
+        raise InputError(f"{name} must be a {cls.__name__}, got {type(value).__name__}")
 
 
 def to_dict(config: Any) -> dict[str, Any]:
@@ -65,11 +118,11 @@ def _json_default(obj: Any) -> Any:
 def from_dict(cls: type[T], data: dict[str, Any]) -> T:
     """Rebuild a (nested) dataclass config; unknown keys are refused with the allowed ones."""
     if not isinstance(data, dict):
-        raise ValueError(f"{cls.__name__} config must be a mapping, got {type(data).__name__}")
+        raise InputError(f"{cls.__name__} config must be a mapping, got {type(data).__name__}")
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        raise ValueError(
+        raise InputError(
             f"unknown {cls.__name__} option(s) {', '.join(unknown)}; allowed: {', '.join(fields)}"
         )
     hints = typing.get_type_hints(cls)

@@ -48,6 +48,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from genexplore.errors import InputError
 from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells
 
 #: Brightness of each cell state in the model's input image.
@@ -82,7 +83,7 @@ class EncodedMap:
 
 def _check_size(size: object) -> int:
     if isinstance(size, (bool, np.bool_)) or not isinstance(size, (int, np.integer)) or size < 1:
-        raise ValueError(f"size must be a positive integer (e.g. 64, 128, 256), got {size!r}")
+        raise InputError(f"size must be a positive integer (e.g. 64, 128, 256), got {size!r}")
     return int(size)
 
 
@@ -197,20 +198,20 @@ def decode(
         h, w = enc_cells.shape
     cells = enc_cells if observed is None else _cells_of(observed)
     if cells.shape != (h, w):
-        raise ValueError(f"observed grid has shape {cells.shape}, but the encoding is of {(h, w)}")
+        raise InputError(f"observed grid has shape {cells.shape}, but the encoding is of {(h, w)}")
     if not isinstance(prob, np.ndarray):
-        raise ValueError(f"prob must be a numpy array, got {type(prob).__name__}")
+        raise InputError(f"prob must be a numpy array, got {type(prob).__name__}")
     if prob.ndim not in (2, 3) or prob.shape[-1] != prob.shape[-2] or prob.shape[-1] < 1:
-        raise ValueError(f"prob must be [S, S] or [K, S, S] with square images, got {prob.shape}")
+        raise InputError(f"prob must be [S, S] or [K, S, S] with square images, got {prob.shape}")
     if not np.issubdtype(prob.dtype, np.floating):
-        raise ValueError(f"prob must be a floating-point array, got dtype {prob.dtype}")
+        raise InputError(f"prob must be a floating-point array, got dtype {prob.dtype}")
     if isinstance(encoded_or_observed, EncodedMap) and prob.shape[-1] != encoded_or_observed.size:
-        raise ValueError(
+        raise InputError(
             f"prob has resolution {prob.shape[-1]}, but the map was encoded at "
             f"{encoded_or_observed.size}"
         )
     if not np.all(np.isfinite(prob)):
-        raise ValueError("prob contains NaN or infinite values")
+        raise InputError("prob contains NaN or infinite values")
     batched = prob.ndim == 3
     p = np.asarray(prob, dtype=np.float32)
     if not batched:
@@ -241,7 +242,7 @@ def truth_to_image(cells: OccupancyGrid | np.ndarray, size: int) -> np.ndarray:
     arr = _cells_of(cells, "cells")
     size = _check_size(size)
     if np.any(arr == UNKNOWN):
-        raise ValueError("truth cells must be free or occupied only; found unknown cells")
+        raise InputError("truth cells must be free or occupied only; found unknown cells")
     side = max(arr.shape)
     occ = _pad_square((arr == OCCUPIED).astype(np.float64), side, 0.0)
     out = occ if side == size else _area_resize(occ, size)

@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from genexplore.config import check_choice, check_positive
+from genexplore.errors import InputError
 from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells
 
 SAMPLE_RULES = ("mean", "each")
@@ -69,17 +70,17 @@ class EntropyConfig:
         for name in ("p_hit", "p_miss", "prior"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0.0 < value < 1.0):
-                raise ValueError(f"{name} must be in the open interval (0, 1), got {value!r}")
+                raise InputError(f"{name} must be in the open interval (0, 1), got {value!r}")
         if not self.p_hit > self.p_miss:
-            raise ValueError(
+            raise InputError(
                 f"p_hit must be greater than p_miss (a predicted-occupied cell must be evidence "
                 f"for occupancy), got p_hit={self.p_hit!r}, p_miss={self.p_miss!r}"
             )
         check_positive("saturation_logodds", self.saturation_logodds)
         if not math.isfinite(self.saturation_logodds):
-            raise ValueError(f"saturation_logodds must be finite, got {self.saturation_logodds!r}")
+            raise InputError(f"saturation_logodds must be finite, got {self.saturation_logodds!r}")
         if abs(_logit(self.prior)) >= self.saturation_logodds:
-            raise ValueError(
+            raise InputError(
                 f"prior {self.prior!r} lies outside the saturation bound "
                 f"(|logit(prior)| must be < saturation_logodds={self.saturation_logodds!r})"
             )
@@ -120,9 +121,9 @@ class GenerativeEntropy:
         try:
             h, w = (int(v) for v in shape)
         except (TypeError, ValueError):
-            raise ValueError(f"shape must be (rows, cols), got {shape!r}") from None
+            raise InputError(f"shape must be (rows, cols), got {shape!r}") from None
         if h < 1 or w < 1:
-            raise ValueError(f"shape must be positive (rows, cols), got {shape!r}")
+            raise InputError(f"shape must be positive (rows, cols), got {shape!r}")
         self.shape = (h, w)
         self.config = config if config is not None else EntropyConfig()
         self._prior_logodds = _logit(self.config.prior)
@@ -155,22 +156,22 @@ class GenerativeEntropy:
         obs = observed_cells.cells if isinstance(observed_cells, OccupancyGrid) else observed_cells
         _check_cells(obs, "observed_cells")
         if obs.shape != self.shape:
-            raise ValueError(f"observed_cells shape {obs.shape} differs from belief shape {self.shape}")
+            raise InputError(f"observed_cells shape {obs.shape} differs from belief shape {self.shape}")
         pred = np.asarray(predictions)
         if pred.ndim == 2:
             pred = pred[None]
         if pred.ndim != 3 or pred.shape[1:] != self.shape or pred.shape[0] < 1:
-            raise ValueError(
+            raise InputError(
                 f"predictions must be [H, W] or [K, H, W] with (H, W) = {self.shape}, "
                 f"got shape {np.asarray(predictions).shape}"
             )
         if pred.dtype == np.bool_:
             pred = pred.astype(np.float32)
         elif not np.issubdtype(pred.dtype, np.number):
-            raise ValueError(f"predictions must be numeric or bool, got dtype {pred.dtype}")
+            raise InputError(f"predictions must be numeric or bool, got dtype {pred.dtype}")
         lo, hi = float(pred.min()), float(pred.max())
         if not (0.0 <= lo and hi <= 1.0):  # also refuses NaN
-            raise ValueError(
+            raise InputError(
                 f"predictions must be occupancy probabilities in [0, 1], got values in [{lo}, {hi}]"
             )
         k = pred.shape[0]

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from genexplore.config import check_choice, from_dict, to_dict
+from genexplore.errors import InputError
 from genexplore.fileio import atomic_write_text
 from genexplore.mission import REWARDS, MissionConfig, TrialLog, run_trial
 from genexplore.parallel import check_backend, run_jobs
@@ -63,28 +64,28 @@ class ExperimentConfig:
     def __post_init__(self) -> None:
         rewards = tuple(self.rewards)
         if not rewards:
-            raise ValueError(f"rewards must name at least one of: {', '.join(REWARDS)}")
+            raise InputError(f"rewards must name at least one of: {', '.join(REWARDS)}")
         for r in rewards:
             check_choice("reward", r, REWARDS)
         if len(set(rewards)) != len(rewards):
-            raise ValueError(f"rewards must not repeat, got {', '.join(rewards)}")
+            raise InputError(f"rewards must not repeat, got {', '.join(rewards)}")
         object.__setattr__(self, "rewards", rewards)
         if isinstance(self.trials, bool) or not isinstance(self.trials, (int, np.integer)) or not 1 <= self.trials <= 100_000:
-            raise ValueError(f"trials must be an integer in [1, 100000], got {self.trials!r}")
+            raise InputError(f"trials must be an integer in [1, 100000], got {self.trials!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
+            raise InputError(f"seed must be a non-negative integer, got {self.seed!r}")
         if not isinstance(self.mission, MissionConfig):
-            raise ValueError(f"mission must be a MissionConfig, got {type(self.mission).__name__}")
+            raise InputError(f"mission must be a MissionConfig, got {type(self.mission).__name__}")
         if not isinstance(self.town, TownConfig):
-            raise ValueError(f"town must be a TownConfig, got {type(self.town).__name__}")
+            raise InputError(f"town must be a TownConfig, got {type(self.town).__name__}")
         if self.animate_reward is None:
             object.__setattr__(self, "animate_reward", "generative" if "generative" in rewards else rewards[0])
         check_choice("animate_reward", self.animate_reward, rewards)
         if isinstance(self.animate_trial, bool) or not isinstance(self.animate_trial, (int, np.integer)) \
                 or not 0 <= self.animate_trial < self.trials:
-            raise ValueError(f"animate_trial must be in [0, {self.trials - 1}], got {self.animate_trial!r}")
+            raise InputError(f"animate_trial must be in [0, {self.trials - 1}], got {self.animate_trial!r}")
         if not (self.frame_period_s > 0):
-            raise ValueError(f"frame_period_s must be > 0, got {self.frame_period_s!r}")
+            raise InputError(f"frame_period_s must be > 0, got {self.frame_period_s!r}")
 
     def jobs(self) -> list[Job]:
         """Every (reward, trial) pair, trial-major so partial results cover all rewards."""
@@ -171,16 +172,16 @@ def _check_or_write_config(out: Path, config: ExperimentConfig) -> None:
         try:
             stored = json.loads(path.read_text())
         except json.JSONDecodeError:
-            raise ValueError(f"{path} is not valid JSON; remove it or use another --out") from None
+            raise InputError(f"{path} is not valid JSON; remove it or use another --out") from None
         if stored != wanted:
             diffs = _differences(stored.get("config", {}), wanted["config"])
-            raise ValueError(
+            raise InputError(
                 f"{out} holds an experiment with a different config ({'; '.join(diffs[:4]) or 'format differs'}); "
                 f"use another --out or the same options"
             )
         return
     if (out / "trials").exists():
-        raise ValueError(f"{out} has trials but no experiment.json; use another --out")
+        raise InputError(f"{out} has trials but no experiment.json; use another --out")
     atomic_write_text(path, json.dumps(wanted, indent=2, sort_keys=True) + "\n")
 
 
@@ -211,7 +212,7 @@ def run_experiment(
     cluster, or a local one).  Validates everything before any trial runs.
     """
     if not isinstance(config, ExperimentConfig):
-        raise ValueError(f"config must be an ExperimentConfig, got {type(config).__name__}")
+        raise InputError(f"config must be an ExperimentConfig, got {type(config).__name__}")
     check_backend(backend, workers, address)
     out = Path(out)
     if out.exists() and not out.is_dir():

@@ -25,6 +25,7 @@ from typing import Sequence
 
 import numpy as np
 
+from genexplore.errors import InputError
 from genexplore.fileio import atomic_path, atomic_write_text
 from genexplore.mission import TrialLog
 
@@ -169,7 +170,7 @@ def entropy_figure(log: TrialLog, path: str | Path) -> Path:
 
     keys = list(log.snapshots)
     if not keys:
-        raise ValueError("trial log has no snapshots (it never reached the first snapshot coverage)")
+        raise InputError("trial log has no snapshots (it never reached the first snapshot coverage)")
     fig, axes = new_figure(2, len(keys), size_in=(3.2 * len(keys), 6.4))
     axes = np.asarray(axes).reshape(2, len(keys))
     for col, key in enumerate(keys):
@@ -221,7 +222,7 @@ def animation(log: TrialLog, path: str | Path, fps: float = 8.0) -> Path:
     from genexplore.viz import save_gif
 
     if not log.frames:
-        raise ValueError("trial log has no animation frames (run it with frame_period_s > 0)")
+        raise InputError("trial log has no animation frames (run it with frame_period_s > 0)")
     f = log.frames
     frames = [frame_rgb(f["cells"][k], f["entropy"][k], f["positions_m"][k], log.resolution_m, log.origin_m)
               for k in range(len(f["cells"]))]

@@ -19,6 +19,8 @@ from enum import IntEnum
 
 import numpy as np
 
+from genexplore.errors import InputError
+
 
 class CellState(IntEnum):
     """The three states of an occupancy cell (stored as ``uint8``)."""
@@ -35,18 +37,18 @@ OCCUPIED = np.uint8(CellState.OCCUPIED)
 
 def _check_cells(cells: np.ndarray, name: str = "cells") -> np.ndarray:
     if not isinstance(cells, np.ndarray):
-        raise ValueError(f"{name} must be a numpy array, got {type(cells).__name__}")
+        raise InputError(f"{name} must be a numpy array, got {type(cells).__name__}")
     if cells.ndim != 2:
-        raise ValueError(f"{name} must be 2-D [rows, cols], got shape {cells.shape}")
+        raise InputError(f"{name} must be 2-D [rows, cols], got shape {cells.shape}")
     if cells.shape[0] < 1 or cells.shape[1] < 1:
-        raise ValueError(f"{name} must not be empty, got shape {cells.shape}")
+        raise InputError(f"{name} must not be empty, got shape {cells.shape}")
     if cells.dtype != np.uint8:
-        raise ValueError(
+        raise InputError(
             f"{name} must have dtype uint8 with values in {{0 unknown, 1 free, 2 occupied}}, "
             f"got dtype {cells.dtype}"
         )
     if cells.max() > OCCUPIED:
-        raise ValueError(
+        raise InputError(
             f"{name} holds value {int(cells.max())}; allowed are 0 unknown, 1 free, 2 occupied"
         )
     return cells
@@ -68,14 +70,14 @@ class OccupancyGrid:
         _check_cells(self.cells)
         res = float(self.resolution_m)
         if not np.isfinite(res) or res <= 0:
-            raise ValueError(f"resolution_m must be a positive number, got {self.resolution_m!r}")
+            raise InputError(f"resolution_m must be a positive number, got {self.resolution_m!r}")
         object.__setattr__(self, "resolution_m", res)
         try:
             ox, oy = (float(v) for v in self.origin_m)
         except (TypeError, ValueError):
-            raise ValueError(f"origin_m must be (x, y) in metres, got {self.origin_m!r}") from None
+            raise InputError(f"origin_m must be (x, y) in metres, got {self.origin_m!r}") from None
         if not (np.isfinite(ox) and np.isfinite(oy)):
-            raise ValueError(f"origin_m must be finite, got {self.origin_m!r}")
+            raise InputError(f"origin_m must be finite, got {self.origin_m!r}")
         object.__setattr__(self, "origin_m", (ox, oy))
 
     # -- construction ---------------------------------------------------------------------
@@ -98,7 +100,7 @@ class OccupancyGrid:
     def with_cells(self, cells: np.ndarray) -> "OccupancyGrid":
         """A grid in the same frame with other cells (must have the same shape)."""
         if cells.shape != self.cells.shape:
-            raise ValueError(f"cells shape {cells.shape} differs from grid shape {self.shape}")
+            raise InputError(f"cells shape {cells.shape} differs from grid shape {self.shape}")
         return OccupancyGrid(cells, self.resolution_m, self.origin_m)
 
     def copy(self) -> "OccupancyGrid":

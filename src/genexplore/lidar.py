@@ -36,6 +36,7 @@ import numpy as np
 from numba import njit
 
 from genexplore.config import check_positive
+from genexplore.errors import InputError
 
 _UNKNOWN = 0
 _FREE = 1
@@ -52,11 +53,11 @@ class LidarConfig:
     def __post_init__(self) -> None:
         check_positive("range_m", self.range_m)
         if not math.isfinite(self.range_m):
-            raise ValueError(f"range_m must be finite, got {self.range_m!r}")
+            raise InputError(f"range_m must be finite, got {self.range_m!r}")
         if isinstance(self.n_rays, bool) or not isinstance(self.n_rays, (int, np.integer)):
-            raise ValueError(f"n_rays must be an integer in [1, 100000], got {self.n_rays!r}")
+            raise InputError(f"n_rays must be an integer in [1, 100000], got {self.n_rays!r}")
         if not 1 <= int(self.n_rays) <= 100_000:
-            raise ValueError(f"n_rays must be in [1, 100000], got {self.n_rays!r}")
+            raise InputError(f"n_rays must be in [1, 100000], got {self.n_rays!r}")
 
 
 def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
@@ -221,9 +222,9 @@ def _visible_mask(cells, row_f, col_f, range_cells, cos_a, sin_a):
 def _check_map(name: str, cells: np.ndarray, shape: tuple[int, ...] | None = None) -> None:
     if not isinstance(cells, np.ndarray) or cells.ndim != 2 or cells.dtype != np.uint8:
         got = f"{cells.dtype} {cells.shape}" if isinstance(cells, np.ndarray) else type(cells).__name__
-        raise ValueError(f"{name} must be a 2-D uint8 CellState array, got {got}")
+        raise InputError(f"{name} must be a 2-D uint8 CellState array, got {got}")
     if shape is not None and cells.shape != shape:
-        raise ValueError(f"{name} has shape {cells.shape}, expected the truth shape {shape}")
+        raise InputError(f"{name} has shape {cells.shape}, expected the truth shape {shape}")
 
 
 class Lidar:
@@ -270,7 +271,7 @@ class Lidar:
             _check_map(f"more_observed[{i}]", extra, shape)
         row_f, col_f = self.to_cell_f(x_m, y_m)
         if not (0.0 <= row_f < shape[0] and 0.0 <= col_f < shape[1]):
-            raise ValueError(
+            raise InputError(
                 f"lidar pose ({x_m}, {y_m}) m lies outside the map "
                 f"(x in [{self.origin_m[0]}, {self.origin_m[0] + shape[1] * self.resolution_m}), "
                 f"y in [{self.origin_m[1]}, {self.origin_m[1] + shape[0] * self.resolution_m}))"
@@ -279,7 +280,7 @@ class Lidar:
             within, use_within = self._no_mask, False
         else:
             if not isinstance(count_within, np.ndarray) or count_within.shape != shape:
-                raise ValueError(f"count_within must be a boolean array of shape {shape}")
+                raise InputError(f"count_within must be a boolean array of shape {shape}")
             within, use_within = count_within.astype(np.bool_, copy=False), True
         args = (truth_cells, row_f, col_f, self.range_cells, self.cos_a, self.sin_a)
         newly = scan_kernel(*args, observed, within, use_within, self._no_blocks, -1)
@@ -307,7 +308,7 @@ def count_visible_unknown(
     rows = np.ascontiguousarray(rows_f, dtype=np.float64).ravel()
     cols = np.ascontiguousarray(cols_f, dtype=np.float64).ravel()
     if rows.shape != cols.shape:
-        raise ValueError(f"rows_f and cols_f must have the same size, got {rows.size} and {cols.size}")
+        raise InputError(f"rows_f and cols_f must have the same size, got {rows.size} and {cols.size}")
     check_positive("range_cells", range_cells)
     cos_a, sin_a = ray_directions(LidarConfig(n_rays=n_rays).n_rays)
     return _count_visible_unknown(observed_cells, rows, cols, float(range_cells), cos_a, sin_a)

@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from genexplore.errors import InputError
 from genexplore.fileio import atomic_path
 from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
@@ -76,9 +77,9 @@ def _check_labels(labels: np.ndarray | None, grid: OccupancyGrid) -> np.ndarray 
         return None
     labels = np.asarray(labels)
     if labels.shape != grid.shape:
-        raise ValueError(f"labels shape {labels.shape} differs from grid shape {grid.shape}")
+        raise InputError(f"labels shape {labels.shape} differs from grid shape {grid.shape}")
     if not np.issubdtype(labels.dtype, np.integer) or (labels.size and labels.min() < 0):
-        raise ValueError("labels must be non-negative integers (0 = no building)")
+        raise InputError("labels must be non-negative integers (0 = no building)")
     return labels.astype(np.int32, copy=False)
 
 
@@ -88,7 +89,7 @@ def _kind(path: Path) -> str:
         return "yaml"
     if suffix in (".npz", ".npy"):
         return suffix[1:]
-    raise ValueError(
+    raise InputError(
         f"map file {path}: unknown extension {path.suffix!r}; allowed: .yaml, .yml, .npz, .npy"
     )
 
@@ -111,7 +112,7 @@ def save_map(
     """
     path = Path(path)
     if not isinstance(grid, OccupancyGrid):
-        raise ValueError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+        raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
     kind = _kind(path)
     labels = _check_labels(labels, grid)
     metadata = _plain_metadata(path, metadata)
@@ -132,7 +133,7 @@ def save_map(
                 np.savez_compressed(fh, **arrays)
         return path
     if labels is not None or metadata:
-        raise ValueError(f"{path}: a .npy map holds cells only; use .npz or .yaml for labels/metadata")
+        raise InputError(f"{path}: a .npy map holds cells only; use .npz or .yaml for labels/metadata")
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
             np.save(fh, grid.cells, allow_pickle=False)
@@ -144,7 +145,7 @@ def _plain_metadata(path: Path, metadata: dict[str, Any] | None) -> dict[str, An
     if metadata is None:
         return {}
     if not isinstance(metadata, dict):
-        raise ValueError(f"metadata for {path} must be a dict, got {type(metadata).__name__}")
+        raise InputError(f"metadata for {path} must be a dict, got {type(metadata).__name__}")
 
     def default(obj: Any) -> Any:
         if isinstance(obj, (np.generic, np.ndarray)):
@@ -154,7 +155,7 @@ def _plain_metadata(path: Path, metadata: dict[str, Any] | None) -> dict[str, An
     try:
         return json.loads(json.dumps(metadata, default=default))
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"metadata for {path} is not JSON/YAML-serialisable: {exc}") from None
+        raise InputError(f"metadata for {path} is not JSON/YAML-serialisable: {exc}") from None
 
 
 def grid_to_image(grid: OccupancyGrid) -> np.ndarray:
@@ -171,7 +172,7 @@ def _save_yaml(path: Path, grid: OccupancyGrid, labels: np.ndarray | None,
     import yaml
 
     if image_format not in IMAGE_FORMATS:
-        raise ValueError(f"unknown image_format {image_format!r}; allowed: {', '.join(IMAGE_FORMATS)}")
+        raise InputError(f"unknown image_format {image_format!r}; allowed: {', '.join(IMAGE_FORMATS)}")
     image_path = path.with_suffix("." + image_format)
     doc: dict[str, Any] = {
         "image": image_path.name,
@@ -229,14 +230,14 @@ def _make_grid(path: Path, cells: np.ndarray, res: float, origin: tuple[float, f
     try:
         return OccupancyGrid(cells, res, origin)
     except ValueError as exc:
-        raise ValueError(f"map file {path}: {exc}") from None
+        raise InputError(f"map file {path}: {exc}") from None
 
 
 def _load_npy(path: Path) -> np.ndarray:
     try:
         return np.load(path, allow_pickle=False)
     except (ValueError, OSError, EOFError) as exc:
-        raise ValueError(f"map file {path} is not a readable .npy array ({_short(exc)})") from None
+        raise InputError(f"map file {path} is not a readable .npy array ({_short(exc)})") from None
 
 
 def _short(exc: BaseException) -> str:
@@ -251,35 +252,35 @@ def _load_npz(path: Path) -> MapBundle:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
     except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
-        raise ValueError(f"map file {path} is not a readable .npz archive ({_short(exc)})") from None
+        raise InputError(f"map file {path} is not a readable .npz archive ({_short(exc)})") from None
     if "cells" not in arrays:
-        raise ValueError(f"map file {path} has no 'cells' array (found: {', '.join(arrays) or 'none'})")
+        raise InputError(f"map file {path} has no 'cells' array (found: {', '.join(arrays) or 'none'})")
     res = float(arrays["resolution_m"]) if "resolution_m" in arrays else DEFAULT_NPY_RESOLUTION_M
     origin_arr = arrays.get("origin_m", np.zeros(2))
     if origin_arr.shape != (2,):
-        raise ValueError(f"map file {path}: origin_m must hold 2 numbers, got shape {origin_arr.shape}")
+        raise InputError(f"map file {path}: origin_m must hold 2 numbers, got shape {origin_arr.shape}")
     grid = _make_grid(path, arrays["cells"], res, (float(origin_arr[0]), float(origin_arr[1])))
     metadata: dict[str, Any] = {}
     if "metadata" in arrays:
         try:
             metadata = json.loads(str(arrays["metadata"]))
         except json.JSONDecodeError as exc:
-            raise ValueError(f"map file {path}: metadata is not valid JSON ({exc})") from None
+            raise InputError(f"map file {path}: metadata is not valid JSON ({exc})") from None
         if not isinstance(metadata, dict):
-            raise ValueError(f"map file {path}: metadata must be a JSON object")
+            raise InputError(f"map file {path}: metadata must be a JSON object")
     labels = None
     if "labels" in arrays:
         try:
             labels = _check_labels(arrays["labels"], grid)
         except ValueError as exc:
-            raise ValueError(f"map file {path}: {exc}") from None
+            raise InputError(f"map file {path}: {exc}") from None
     return MapBundle(grid, labels, metadata)
 
 
 def _number(path: Path, doc: dict, key: str) -> float:
     value = doc[key]
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"map file {path}: {key} must be a finite number, got {value!r}")
+        raise InputError(f"map file {path}: {key} must be a finite number, got {value!r}")
     return float(value)
 
 
@@ -289,26 +290,26 @@ def _parse_yaml(path: Path) -> dict[str, Any]:
     try:
         doc = yaml.safe_load(path.read_text())
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise ValueError(f"map file {path} is not valid YAML ({_short(exc)})") from None
+        raise InputError(f"map file {path} is not valid YAML ({_short(exc)})") from None
     if not isinstance(doc, dict):
-        raise ValueError(f"map file {path} must be a YAML mapping with keys {', '.join(REQUIRED_KEYS)}")
+        raise InputError(f"map file {path} must be a YAML mapping with keys {', '.join(REQUIRED_KEYS)}")
     missing = [k for k in REQUIRED_KEYS if k not in doc]
     if missing:
-        raise ValueError(f"map file {path} is missing key(s): {', '.join(missing)}")
+        raise InputError(f"map file {path} is missing key(s): {', '.join(missing)}")
     if not isinstance(doc["image"], str) or not doc["image"].strip():
-        raise ValueError(f"map file {path}: image must be a file name, got {doc['image']!r}")
+        raise InputError(f"map file {path}: image must be a file name, got {doc['image']!r}")
     res = _number(path, doc, "resolution")
     if res <= 0:
-        raise ValueError(f"map file {path}: resolution must be > 0, got {doc['resolution']!r}")
+        raise InputError(f"map file {path}: resolution must be > 0, got {doc['resolution']!r}")
     occ = _number(path, doc, "occupied_thresh")
     free = _number(path, doc, "free_thresh")
     if not (0.0 <= free <= 1.0 and 0.0 <= occ <= 1.0):
-        raise ValueError(
+        raise InputError(
             f"map file {path}: thresholds must lie in [0, 1], got free_thresh {free}, "
             f"occupied_thresh {occ}"
         )
     if not free < occ:
-        raise ValueError(
+        raise InputError(
             f"map file {path}: free_thresh ({free}) must be below occupied_thresh ({occ})"
         )
     origin = doc["origin"]
@@ -318,20 +319,20 @@ def _parse_yaml(path: Path) -> dict[str, Any]:
         or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                    for v in origin)
     ):
-        raise ValueError(f"map file {path}: origin must be [x, y, yaw] numbers, got {origin!r}")
+        raise InputError(f"map file {path}: origin must be [x, y, yaw] numbers, got {origin!r}")
     if origin[2] != 0:
-        raise ValueError(
+        raise InputError(
             f"map file {path}: origin yaw {origin[2]} is not supported (only axis-aligned maps, yaw 0)"
         )
     negate = doc["negate"]
     if negate not in (0, 1) or isinstance(negate, float):
-        raise ValueError(f"map file {path}: negate must be 0 or 1, got {negate!r}")
+        raise InputError(f"map file {path}: negate must be 0 or 1, got {negate!r}")
     mode = doc.get("mode", "trinary")
     if mode not in MODES:
-        raise ValueError(f"map file {path}: unknown mode {mode!r}; allowed: {', '.join(MODES)}")
+        raise InputError(f"map file {path}: unknown mode {mode!r}; allowed: {', '.join(MODES)}")
     meta = doc.get(METADATA_KEY, {})
     if not isinstance(meta, dict):
-        raise ValueError(f"map file {path}: {METADATA_KEY} must be a mapping of metadata")
+        raise InputError(f"map file {path}: {METADATA_KEY} must be a mapping of metadata")
     return {
         "image": doc["image"], "resolution": res, "origin": (float(origin[0]), float(origin[1])),
         "negate": bool(negate), "occupied_thresh": occ, "free_thresh": free, "mode": mode,
@@ -347,16 +348,16 @@ def _read_image(path: Path, image_path: Path) -> np.ndarray:
     try:
         img = iio.imread(image_path, plugin="pillow")  # PGM, PNG, BMP, JPEG ...
     except Exception as exc:  # imageio/Pillow raise many types for bad or truncated data
-        raise ValueError(
+        raise InputError(
             f"map file {path}: image {image_path.name} is not a readable image ({_short(exc)})"
         ) from None
     img = np.asarray(img)
     if img.ndim not in (2, 3) or img.shape[0] < 1 or img.shape[1] < 1 or (
         img.ndim == 3 and img.shape[2] not in (1, 2, 3, 4)
     ):
-        raise ValueError(f"map file {path}: image {image_path.name} has unsupported shape {img.shape}")
+        raise InputError(f"map file {path}: image {image_path.name} has unsupported shape {img.shape}")
     if img.dtype not in (np.uint8, np.uint16):
-        raise ValueError(
+        raise InputError(
             f"map file {path}: image {image_path.name} has unsupported pixel type {img.dtype}"
         )
     return img
@@ -398,7 +399,7 @@ def _load_yaml(path: Path) -> MapBundle:
         image_path = path.parent / image_path
     img = _read_image(path, image_path)
     if spec["mode"] == "raw" and img.dtype != np.uint8:
-        raise ValueError(f"map file {path}: raw mode needs an 8-bit image, got {img.dtype}")
+        raise InputError(f"map file {path}: raw mode needs an 8-bit image, got {img.dtype}")
     cells = image_to_cells(
         img, negate=spec["negate"], occupied_thresh=spec["occupied_thresh"],
         free_thresh=spec["free_thresh"], mode=spec["mode"],
@@ -411,14 +412,14 @@ def _load_yaml(path: Path) -> MapBundle:
             with np.load(side, allow_pickle=False) as data:
                 raw = data["labels"]
         except Exception as exc:  # zip, pickle and key errors alike
-            raise ValueError(f"labels file {side} is not readable ({_short(exc)})") from None
+            raise InputError(f"labels file {side} is not readable ({_short(exc)})") from None
         if raw.shape != grid.shape:
-            raise ValueError(
+            raise InputError(
                 f"labels file {side} has shape {raw.shape}, but image {image_path.name} of "
                 f"{path.name} is {grid.shape}"
             )
         try:
             labels = _check_labels(raw, grid)
         except ValueError as exc:
-            raise ValueError(f"labels file {side}: {exc}") from None
+            raise InputError(f"labels file {side}: {exc}") from None
     return MapBundle(grid, labels, dict(spec["metadata"]))

@@ -35,6 +35,7 @@ from collections.abc import Iterable
 import numpy as np
 from scipy import ndimage
 
+from genexplore.errors import InputError
 from genexplore.grid import OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells, coverage
 
 
@@ -48,9 +49,9 @@ def _prob(pred_prob, shape: tuple[int, int]) -> np.ndarray:
     if p.ndim == 3:
         p = p.mean(axis=0)
     if p.shape != shape:
-        raise ValueError(f"pred_prob must be [H, W] or [K, H, W] with (H, W) = {shape}, got {np.shape(pred_prob)}")
+        raise InputError(f"pred_prob must be [H, W] or [K, H, W] with (H, W) = {shape}, got {np.shape(pred_prob)}")
     if not np.all((p >= 0) & (p <= 1)):
-        raise ValueError("pred_prob must hold occupancy probabilities in [0, 1]")
+        raise InputError("pred_prob must hold occupancy probabilities in [0, 1]")
     return p
 
 
@@ -95,7 +96,7 @@ def exploration_metrics(observed_cells, truth_cells, observable: np.ndarray, pre
     obs = _cells("observed_cells", observed_cells)
     truth = _cells("truth_cells", truth_cells)
     if obs.shape != truth.shape or observable.shape != truth.shape:
-        raise ValueError(
+        raise InputError(
             f"observed {obs.shape}, truth {truth.shape} and observable {observable.shape} shapes differ"
         )
     out = {
@@ -149,7 +150,7 @@ def prediction_metrics(pred_prob, observed_cells, truth_cells, labels: np.ndarra
     obs = _cells("observed_cells", observed_cells)
     truth = _cells("truth_cells", truth_cells)
     if obs.shape != truth.shape:
-        raise ValueError(f"observed_cells shape {obs.shape} differs from truth_cells shape {truth.shape}")
+        raise InputError(f"observed_cells shape {obs.shape} differs from truth_cells shape {truth.shape}")
     occ = predicted_occupied(pred_prob, obs)
     true_occ = truth == OCCUPIED
     unknown = obs == UNKNOWN
@@ -163,7 +164,7 @@ def prediction_metrics(pred_prob, observed_cells, truth_cells, labels: np.ndarra
     else:
         lab = np.asarray(labels)
         if lab.shape != truth.shape or not np.issubdtype(lab.dtype, np.integer) or (lab.size and lab.min() < 0):
-            raise ValueError(f"labels must be a non-negative integer [H, W] map of shape {truth.shape}")
+            raise InputError(f"labels must be a non-negative integer [H, W] map of shape {truth.shape}")
         n = int(lab.max()) if lab.size else 0
     flat = lab.ravel()
     size = np.bincount(flat, minlength=n + 1)

@@ -62,6 +62,7 @@ import numpy as np
 
 from genexplore.config import check_choice, check_positive, check_range, from_dict, to_dict
 from genexplore.entropy import EntropyConfig, GenerativeEntropy
+from genexplore.errors import InputError
 from genexplore.grid import OCCUPIED, OccupancyGrid, observable_mask
 from genexplore.lidar import Lidar, LidarConfig
 from genexplore.planner import polyline_hits, segment_hits, stamp_offsets
@@ -92,16 +93,16 @@ def _default_network():
 
 def _check_int(name: str, value: Any, low: int, high: int) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+        raise InputError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
     check_range(name, int(value), low, high)
 
 
 def _check_finite_positive(name: str, value: Any) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ValueError(f"{name} must be a positive number, got {value!r}")
+        raise InputError(f"{name} must be a positive number, got {value!r}")
     check_positive(name, float(value))
     if not math.isfinite(float(value)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+        raise InputError(f"{name} must be finite, got {value!r}")
 
 
 def check_predictor_name(name: str) -> None:
@@ -109,10 +110,10 @@ def check_predictor_name(name: str) -> None:
     from genexplore.predictors import available_predictors
 
     if not isinstance(name, str) or not name:
-        raise ValueError(f"predictor must be a name or a checkpoint folder, got {name!r}")
+        raise InputError(f"predictor must be a name or a checkpoint folder, got {name!r}")
     if name in available_predictors() or Path(name).is_dir():
         return
-    raise ValueError(
+    raise InputError(
         f"unknown predictor {name!r}; allowed: {', '.join(available_predictors())} "
         f"or a checkpoint folder"
     )
@@ -165,26 +166,26 @@ class MissionConfig:
         check_range("start_spacing_m", self.start_spacing_m, 0.0, 100.0)
         check_range("stop_coverage", self.stop_coverage, 0.0, 1.0)
         if self.stop_coverage == 0.0:
-            raise ValueError("stop_coverage must be in (0, 1], got 0.0")
+            raise InputError("stop_coverage must be in (0, 1], got 0.0")
         check_choice("start", self.start, START_MODES)
         check_choice("travel", self.travel, TRAVEL_MODES)
         _check_int("acbba_max_messages", self.acbba_max_messages, 1, 10_000_000)
         ratio = self.prediction_period_s / self.dt_s
         if abs(ratio - round(ratio)) > 1e-6:
-            raise ValueError(
+            raise InputError(
                 f"prediction_period_s ({self.prediction_period_s}) must be a whole multiple of "
                 f"dt_s ({self.dt_s})"
             )
         snaps = tuple(float(v) for v in self.snapshot_coverages)
         if any(not 0.0 < v <= 1.0 for v in snaps) or list(snaps) != sorted(set(snaps)):
-            raise ValueError(
+            raise InputError(
                 f"snapshot_coverages must be increasing fractions in (0, 1], got {self.snapshot_coverages!r}"
             )
         object.__setattr__(self, "snapshot_coverages", snaps)
         check_range("frame_period_s", self.frame_period_s, 0.0, 1e6)
         for name, cls in (("lidar", LidarConfig), ("entropy", EntropyConfig)):
             if not isinstance(getattr(self, name), cls):
-                raise ValueError(f"{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}")
+                raise InputError(f"{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}")
         from genexplore.acbba import ACBBAConfig, NetworkConfig
         from genexplore.tasks import TaskConfig
 
@@ -194,7 +195,7 @@ class MissionConfig:
                 value = from_dict(cls, value)
                 object.__setattr__(self, name, value)
             if not isinstance(value, cls):
-                raise ValueError(f"{name} must be a {cls.__name__}, got {type(value).__name__}")
+                raise InputError(f"{name} must be a {cls.__name__}, got {type(value).__name__}")
         if getattr(self.acbba, "speed_mps", self.speed_mps) != self.speed_mps:
             object.__setattr__(self, "acbba", dataclasses.replace(self.acbba, speed_mps=self.speed_mps))
 
@@ -326,7 +327,7 @@ class TrialLog:
             raise FileNotFoundError(f"no trial log in {folder} (missing log.json)")
         payload = json.loads(path.read_text())
         if payload.get("format") != LOG_FORMAT:
-            raise ValueError(f"{path} is not a genexplore trial log (format {payload.get('format')!r})")
+            raise InputError(f"{path} is not a genexplore trial log (format {payload.get('format')!r})")
         config = MissionConfig.from_dict(payload["config"])
         series = pd.read_parquet(folder / "series.parquet")
         snapshots: dict[str, dict[str, np.ndarray]] = {}
@@ -392,7 +393,7 @@ def choose_starts(truth: OccupancyGrid, config: MissionConfig, rng: np.random.Ge
             if len(picked) == n:
                 break
         if len(picked) < n:
-            raise ValueError(
+            raise InputError(
                 f"map has no {n} free edge cells at least start_spacing_m={config.start_spacing_m} m "
                 f"apart for the team"
             )
@@ -773,9 +774,9 @@ def run_trial(
     robots than start cells) raises ``ValueError`` before any work.
     """
     if not isinstance(config, MissionConfig):
-        raise ValueError(f"config must be a MissionConfig, got {type(config).__name__}")
+        raise InputError(f"config must be a MissionConfig, got {type(config).__name__}")
     if not isinstance(rng, np.random.Generator):
-        raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        raise InputError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     town_meta = None
     if isinstance(truth, OccupancyGrid):
         grid = truth
@@ -783,7 +784,7 @@ def run_trial(
         grid = truth.grid
         town_meta = truth.metadata() if hasattr(truth, "metadata") else None
     else:
-        raise ValueError(f"truth must be a Town or an OccupancyGrid, got {type(truth).__name__}")
+        raise InputError(f"truth must be a Town or an OccupancyGrid, got {type(truth).__name__}")
     rng_starts, *streams = rng.spawn(4)
     starts = choose_starts(grid, config, rng_starts)
     if predictor is None:

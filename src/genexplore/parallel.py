@@ -28,6 +28,7 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from genexplore.config import check_choice
+from genexplore.errors import InputError
 
 BACKENDS = ("local", "ray")
 WINDOW_PER_WORKER = 2  # jobs in flight per worker: one running, one queued
@@ -40,7 +41,7 @@ def check_workers(workers: Any) -> None:
     if workers is not None and (
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
     ):
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+        raise InputError(f"workers must be a positive integer, got {workers!r}")
 
 
 def check_backend(backend: str, workers: Any, address: str | None = None) -> None:
@@ -48,7 +49,7 @@ def check_backend(backend: str, workers: Any, address: str | None = None) -> Non
     check_choice("backend", backend, BACKENDS)
     check_workers(workers)
     if address is not None and backend != "ray":
-        raise ValueError("a Ray address needs --backend ray")
+        raise InputError("a Ray address needs --backend ray")
 
 
 def default_workers(n_jobs: int) -> int:
@@ -144,7 +145,7 @@ def _run_ray(fn: Callable[..., Any], tasks: list[tuple], shared: Any, workers: i
     try:
         import ray
     except ImportError:
-        raise ValueError("--backend ray needs the ray package (pip install 'genexplore[ray]')") \
+        raise InputError("--backend ray needs the ray package (pip install 'genexplore[ray]')") \
             from None
     started = False
     if not ray.is_initialized():

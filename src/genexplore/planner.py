@@ -40,6 +40,7 @@ import numpy as np
 from numba import njit
 
 from genexplore.config import check_positive
+from genexplore.errors import InputError
 from genexplore.grid import OCCUPIED, OccupancyGrid, _check_cells
 
 _CACHE_SIZE = 32
@@ -271,7 +272,7 @@ class GridPlanner:
         """
         if isinstance(observed_cells, OccupancyGrid):
             if observed_cells.resolution_m != self.resolution_m or observed_cells.origin_m != self.origin_m:
-                raise ValueError(
+                raise InputError(
                     f"observed grid frame (resolution_m={observed_cells.resolution_m}, "
                     f"origin_m={observed_cells.origin_m}) differs from the planner's "
                     f"(resolution_m={self.resolution_m}, origin_m={self.origin_m})"
@@ -301,7 +302,7 @@ class GridPlanner:
 
     def _require_map(self) -> np.ndarray:
         if self._blocked is None:
-            raise ValueError("GridPlanner has no map yet: call update(observed_cells) first")
+            raise InputError("GridPlanner has no map yet: call update(observed_cells) first")
         return self._blocked
 
     @property
@@ -337,7 +338,7 @@ class GridPlanner:
         if arr.ndim == 1:
             arr = arr[None]
         if arr.ndim != 2 or arr.shape[1] != 2 or not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} must be finite (x_m, y_m) points of shape [N, 2], got shape {np.shape(xy)}")
+            raise InputError(f"{name} must be finite (x_m, y_m) points of shape [N, 2], got shape {np.shape(xy)}")
         return arr
 
     def _search(self, cell: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from genexplore.config import check_positive
+from genexplore.errors import InputError
 from genexplore.grid import OccupancyGrid
 
 
@@ -41,7 +42,7 @@ def _positions(task_positions_m) -> np.ndarray:
     if pos.size == 0:
         return np.zeros((0, 2))
     if pos.ndim != 2 or pos.shape[1] != 2 or not np.all(np.isfinite(pos)):
-        raise ValueError(
+        raise InputError(
             f"task_positions_m must be finite (x_m, y_m) points of shape [N, 2], got shape {pos.shape}"
         )
     return pos
@@ -49,7 +50,7 @@ def _positions(task_positions_m) -> np.ndarray:
 
 def _check_observed(observed) -> OccupancyGrid:
     if not isinstance(observed, OccupancyGrid):
-        raise ValueError(f"observed must be an OccupancyGrid, got {type(observed).__name__}")
+        raise InputError(f"observed must be an OccupancyGrid, got {type(observed).__name__}")
     return observed
 
 
@@ -89,7 +90,7 @@ class VisibleEntropyReward:
     def __post_init__(self) -> None:
         check_positive("range_m", self.range_m)
         if isinstance(self.n_rays, bool) or not isinstance(self.n_rays, (int, np.integer)) or self.n_rays < 1:
-            raise ValueError(f"n_rays must be an integer >= 1, got {self.n_rays!r}")
+            raise InputError(f"n_rays must be an integer >= 1, got {self.n_rays!r}")
 
     def __call__(self, observed: OccupancyGrid, entropy: np.ndarray | None, task_positions_m) -> np.ndarray:
         from genexplore.lidar import count_visible_unknown
@@ -121,10 +122,10 @@ class GenerativeEntropyReward:
     def __call__(self, observed: OccupancyGrid, entropy: np.ndarray | None, task_positions_m) -> np.ndarray:
         grid = _check_observed(observed)
         if entropy is None:
-            raise ValueError("the generative reward needs the generative entropy map, got entropy=None")
+            raise InputError("the generative reward needs the generative entropy map, got entropy=None")
         ent = np.asarray(entropy, dtype=np.float64)
         if ent.shape != grid.shape:
-            raise ValueError(f"entropy shape {ent.shape} differs from the observed grid {grid.shape}")
+            raise InputError(f"entropy shape {ent.shape} differs from the observed grid {grid.shape}")
         pos = _positions(task_positions_m)
         if len(pos) == 0:
             return np.zeros(0)
@@ -149,12 +150,12 @@ REWARDS = {cls.name: cls for cls in (ConstantReward, VisibleEntropyReward, Gener
 def make_reward(name: str, **kw):
     """The reward registered as ``name`` (one of :data:`REWARDS`) with options ``kw``."""
     if name not in REWARDS:
-        raise ValueError(f"unknown reward {name!r}; allowed: {', '.join(REWARDS)}")
+        raise InputError(f"unknown reward {name!r}; allowed: {', '.join(REWARDS)}")
     cls = REWARDS[name]
     allowed = [f.name for f in dataclasses.fields(cls)]
     unknown = sorted(set(kw) - set(allowed))
     if unknown:
-        raise ValueError(
+        raise InputError(
             f"unknown option(s) {', '.join(unknown)} for reward {name!r}; "
             f"allowed: {', '.join(allowed) if allowed else 'none'}"
         )

@@ -36,6 +36,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from genexplore.config import check_bool, check_choice, check_positive
+from genexplore.errors import InputError
 from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells
 
 SAMPLERS = ("halton", "sobol")
@@ -66,9 +67,9 @@ class TaskConfig:
         for name in ("n_initial", "min_frontier_cells"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-                raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
+                raise InputError(f"{name} must be an integer >= 0, got {value!r}")
         if self.min_frontier_cells < 1:
-            raise ValueError(f"min_frontier_cells must be >= 1, got {self.min_frontier_cells!r}")
+            raise InputError(f"min_frontier_cells must be >= 1, got {self.min_frontier_cells!r}")
         check_choice("sampler", self.sampler, SAMPLERS)
         check_bool("frontier", self.frontier)
         check_positive("min_task_spacing_m", self.min_task_spacing_m, allow_zero=True)
@@ -127,9 +128,9 @@ class TaskPool:
 
     def __init__(self, grid_frame: OccupancyGrid, config: TaskConfig | None, rng: np.random.Generator):
         if not isinstance(grid_frame, OccupancyGrid):
-            raise ValueError(f"grid_frame must be an OccupancyGrid, got {type(grid_frame).__name__}")
+            raise InputError(f"grid_frame must be an OccupancyGrid, got {type(grid_frame).__name__}")
         if not isinstance(rng, np.random.Generator):
-            raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+            raise InputError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         self.config = config if config is not None else TaskConfig()
         self.shape = grid_frame.shape
         self.resolution_m = grid_frame.resolution_m
@@ -164,7 +165,7 @@ class TaskPool:
         """Add tasks at world points ``[N, 2]``; returns their new ids."""
         points = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
         if not np.all(np.isfinite(points)):
-            raise ValueError("task points_m must be finite (x_m, y_m) pairs")
+            raise InputError("task points_m must be finite (x_m, y_m) pairs")
         ids = np.arange(self._next_id, self._next_id + len(points), dtype=np.int64)
         self._next_id += len(points)
         self._ids = np.concatenate([self._ids, ids])
@@ -214,7 +215,7 @@ class TaskPool:
         cells = observed_cells.cells if isinstance(observed_cells, OccupancyGrid) else observed_cells
         _check_cells(cells, "observed_cells")
         if cells.shape != self.shape:
-            raise ValueError(f"observed_cells shape {cells.shape} differs from the task grid {self.shape}")
+            raise InputError(f"observed_cells shape {cells.shape} differs from the task grid {self.shape}")
         robots = np.asarray(robot_positions_m, dtype=np.float64).reshape(-1, 2)
         cfg = self.config
         res = self.resolution_m

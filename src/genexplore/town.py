@@ -46,6 +46,7 @@ from shapely.geometry import LineString, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
 from genexplore.config import check_positive, check_range, to_dict
+from genexplore.errors import InputError
 from genexplore.grid import FREE, OCCUPIED, OccupancyGrid
 
 TOWN_VERSION = "town-v1"
@@ -60,11 +61,11 @@ def _check_interval(name: str, value: Range, *, low: float = 0.0, allow_low: boo
     try:
         a, b = (float(v) for v in value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a (min, max) pair of numbers, got {value!r}") from None
+        raise InputError(f"{name} must be a (min, max) pair of numbers, got {value!r}") from None
     ok_low = a >= low if allow_low else a > low
     if not (math.isfinite(a) and math.isfinite(b) and ok_low and a <= b):
         bound = ">=" if allow_low else ">"
-        raise ValueError(f"{name} must be (min, max) with {bound} {low} and min <= max, got {value!r}")
+        raise InputError(f"{name} must be (min, max) with {bound} {low} and min <= max, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -102,14 +103,14 @@ class TownConfig:
         try:
             w, h = (float(v) for v in self.size_m)
         except (TypeError, ValueError):
-            raise ValueError(f"size_m must be (width_m, height_m), got {self.size_m!r}") from None
+            raise InputError(f"size_m must be (width_m, height_m), got {self.size_m!r}") from None
         object.__setattr__(self, "size_m", (w, h))
         check_positive("resolution_m", self.resolution_m)
         for name, v in (("size_m width", w), ("size_m height", h)):
             check_positive(name, v)
             cells = v / self.resolution_m
             if abs(cells - round(cells)) > 1e-6 or round(cells) < 1:
-                raise ValueError(
+                raise InputError(
                     f"{name} {v} must be a whole number (>= 1) of cells of "
                     f"resolution_m {self.resolution_m}"
                 )
@@ -126,19 +127,19 @@ class TownConfig:
             or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in nb)
             or not 0 <= nb[0] <= nb[1]
         ):
-            raise ValueError(f"n_buildings must be (min, max) integers with 0 <= min <= max, got {nb!r}")
+            raise InputError(f"n_buildings must be (min, max) integers with 0 <= min <= max, got {nb!r}")
         types = tuple(self.building_types)
         object.__setattr__(self, "building_types", types)
         if not types or len(set(types)) != len(types):
-            raise ValueError(
+            raise InputError(
                 f"building_types must be a non-empty list of distinct types from "
                 f"{', '.join(BUILDING_TYPES)}, got {self.building_types!r}"
             )
         for t in types:
             if t not in BUILDING_TYPES:
-                raise ValueError(f"unknown building type {t!r}; allowed: {', '.join(BUILDING_TYPES)}")
+                raise InputError(f"unknown building type {t!r}; allowed: {', '.join(BUILDING_TYPES)}")
         if self.arm_thickness_m[0] < 2 * self.resolution_m:
-            raise ValueError(
+            raise InputError(
                 f"arm_thickness_m min {self.arm_thickness_m[0]} must be at least two cells "
                 f"({2 * self.resolution_m} m) so wings rasterise as solid walls"
             )
@@ -279,9 +280,9 @@ def generate_town(
     says how to regenerate it (see :func:`town_from_seed`).
     """
     if not isinstance(config, TownConfig):
-        raise ValueError(f"config must be a TownConfig, got {type(config).__name__}")
+        raise InputError(f"config must be a TownConfig, got {type(config).__name__}")
     if not isinstance(rng, np.random.Generator):
-        raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        raise InputError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     cfg = config
     w_m, h_m = cfg.size_m
     map_box = box(0.0, 0.0, w_m, h_m)
@@ -396,8 +397,8 @@ def town_from_seed(seed: int | tuple[int, ...], config: TownConfig | None = None
     elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
         seed = int(seed)
     else:
-        raise ValueError(f"seed must be a non-negative integer or a tuple of them, got {seed!r}")
+        raise InputError(f"seed must be a non-negative integer or a tuple of them, got {seed!r}")
     if any(v < 0 for v in (seed if isinstance(seed, tuple) else (seed,))):
-        raise ValueError(f"seed must be non-negative, got {seed!r}")
+        raise InputError(f"seed must be non-negative, got {seed!r}")
     rng = np.random.default_rng(np.random.SeedSequence(seed))
     return generate_town(config if config is not None else TownConfig(), rng, seed=seed)

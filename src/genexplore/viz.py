@@ -14,6 +14,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from genexplore.errors import InputError
 from genexplore.fileio import atomic_path
 from genexplore.grid import FREE, OCCUPIED, OccupancyGrid, _check_cells
 
@@ -89,12 +90,12 @@ def draw_paths(ax, paths_m: Sequence[np.ndarray], grid: OccupancyGrid, *,
     ends with a triangle; the axes are kept to the map's extent.
     """
     if not isinstance(grid, OccupancyGrid):
-        raise ValueError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+        raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
     colours = robot_colours(len(paths_m))
     for i, (path, colour) in enumerate(zip(paths_m, colours)):
         p = np.asarray(path, dtype=float)
         if p.ndim != 2 or p.shape[1] != 2:
-            raise ValueError(f"path {i} must be [T, 2] of (x_m, y_m), got shape {p.shape}")
+            raise InputError(f"path {i} must be [T, 2] of (x_m, y_m), got shape {p.shape}")
         if len(p) == 0:
             continue
         ax.plot(p[:, 0], p[:, 1], color=colour, linewidth=linewidth, label=f"robot {i}")
@@ -119,10 +120,10 @@ def prediction_error_image(pred_binary: np.ndarray, truth_cells: OccupancyGrid |
     )
     pred = np.asarray(pred_binary)
     if pred.shape != truth.shape:
-        raise ValueError(f"pred_binary shape {pred.shape} differs from truth shape {truth.shape}")
+        raise InputError(f"pred_binary shape {pred.shape} differs from truth shape {truth.shape}")
     if pred.dtype != bool:
         if not np.isin(pred, (0, 1)).all():
-            raise ValueError("pred_binary must be boolean or 0/1 (1 = predicted occupied)")
+            raise InputError("pred_binary must be boolean or 0/1 (1 = predicted occupied)")
         pred = pred.astype(bool)
     out = np.empty(truth.shape + (3,), dtype=np.uint8)
     out[:] = UNKNOWN_TRUTH_RGB
@@ -139,9 +140,9 @@ def save_figure(fig, path: str | Path, *, dpi: int = 120, close: bool = True) ->
     path = Path(path)
     fmt = path.suffix.lstrip(".").lower()
     if not fmt:
-        raise ValueError(f"figure path {path} needs a suffix such as .png or .pdf")
+        raise InputError(f"figure path {path} needs a suffix such as .png or .pdf")
     if fmt not in fig.canvas.get_supported_filetypes():
-        raise ValueError(
+        raise InputError(
             f"cannot save figure as {path}: unknown format {fmt!r}; allowed: "
             f"{', '.join(sorted(fig.canvas.get_supported_filetypes()))}"
         )
@@ -164,15 +165,15 @@ def save_gif(frames: Iterable[np.ndarray], path: str | Path, fps: float = 5.0) -
 
     path = Path(path)
     if path.suffix.lower() != ".gif":
-        raise ValueError(f"GIF path must end in .gif, got {path}")
+        raise InputError(f"GIF path must end in .gif, got {path}")
     if not (isinstance(fps, (int, float)) and np.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a positive number, got {fps!r}")
+        raise InputError(f"fps must be a positive number, got {fps!r}")
     stack = [np.asarray(f) for f in frames]
     if not stack:
-        raise ValueError("save_gif needs at least one frame")
+        raise InputError("save_gif needs at least one frame")
     for i, f in enumerate(stack):
         if f.dtype != np.uint8 or f.ndim not in (2, 3) or f.shape != stack[0].shape:
-            raise ValueError(
+            raise InputError(
                 f"frame {i} must be uint8 [H, W] or [H, W, 3] like frame 0 {stack[0].shape}, "
                 f"got {f.dtype} {f.shape}"
             )

@@ -17,6 +17,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from genexplore.config import check_positive, check_range
+from genexplore.errors import InputError
 
 __all__ = ["Message", "Network", "NetworkConfig"]
 
@@ -40,7 +41,7 @@ class NetworkConfig:
         check_range("loss_prob", self.loss_prob, 0.0, 0.99)
         if isinstance(self.topology, str):
             if self.topology not in ("all", "line"):
-                raise ValueError(
+                raise InputError(
                     f"unknown topology {self.topology!r}; allowed: all, line, or an adjacency "
                     "mapping {agent_id: [neighbour ids]}"
                 )
@@ -49,17 +50,17 @@ class NetworkConfig:
             for node, nbrs in self.topology.items():
                 nbrs = tuple(int(n) for n in nbrs)
                 if int(node) in nbrs:
-                    raise ValueError(f"topology: agent {node} lists itself as a neighbour")
+                    raise InputError(f"topology: agent {node} lists itself as a neighbour")
                 frozen[int(node)] = nbrs
             object.__setattr__(self, "topology", frozen)
         else:
-            raise ValueError(
+            raise InputError(
                 f"topology must be 'all', 'line' or a mapping, got {type(self.topology).__name__}"
             )
         if self.range_m is not None:
             check_positive("range_m", self.range_m)
             if not math.isfinite(self.range_m):
-                raise ValueError(f"range_m must be finite or None, got {self.range_m!r}")
+                raise InputError(f"range_m must be finite or None, got {self.range_m!r}")
 
 
 class Message:

@@ -32,6 +32,7 @@ from typing import Protocol
 import numpy as np
 
 from genexplore.config import check_positive, check_range
+from genexplore.errors import InputError
 
 __all__ = [
     "ACBBAConfig",
@@ -61,14 +62,14 @@ class Task:
 
     def __post_init__(self) -> None:
         if not isinstance(self.task_id, (int, np.integer)) or isinstance(self.task_id, bool):
-            raise ValueError(f"task_id must be an int, got {self.task_id!r}")
+            raise InputError(f"task_id must be an int, got {self.task_id!r}")
         for name in ("x_m", "y_m"):
             value = getattr(self, name)
             if not math.isfinite(value):
-                raise ValueError(f"Task {self.task_id}: {name} must be finite, got {value!r}")
+                raise InputError(f"Task {self.task_id}: {name} must be finite, got {value!r}")
         check_positive(f"Task {self.task_id}: reward", self.reward, allow_zero=True)
         if not math.isfinite(self.reward):
-            raise ValueError(f"Task {self.task_id}: reward must be finite, got {self.reward!r}")
+            raise InputError(f"Task {self.task_id}: reward must be finite, got {self.reward!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,9 +97,9 @@ class ACBBAConfig:
 
     def __post_init__(self) -> None:
         if not isinstance(self.bundle_size, (int, np.integer)) or self.bundle_size < 1:
-            raise ValueError(f"bundle_size must be an int >= 1, got {self.bundle_size!r}")
+            raise InputError(f"bundle_size must be an int >= 1, got {self.bundle_size!r}")
         if not (0.0 < self.discount <= 1.0):
-            raise ValueError(f"discount must be in (0, 1], got {self.discount!r}")
+            raise InputError(f"discount must be in (0, 1], got {self.discount!r}")
         check_positive("speed_mps", self.speed_mps)
         if self.rebroadcast_period_s is not None:
             check_positive("rebroadcast_period_s", self.rebroadcast_period_s, allow_zero=True)
@@ -138,11 +139,11 @@ class TravelCache:
         self.n_calls += 1
         out = np.asarray(self.travel_time(self.agent_id, src, dst), dtype=float)
         if out.shape != (dst.shape[0],):
-            raise ValueError(
+            raise InputError(
                 f"travel_time returned shape {out.shape}, expected ({dst.shape[0]},) seconds"
             )
         if np.any(out < 0) or np.any(np.isnan(out)):
-            raise ValueError("travel_time returned a negative or NaN time")
+            raise InputError("travel_time returned a negative or NaN time")
         return out
 
     def row(self, key: object, src_xy: np.ndarray, task_xy: np.ndarray) -> np.ndarray:

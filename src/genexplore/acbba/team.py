@@ -19,6 +19,7 @@ import numpy as np
 from genexplore.acbba.agent import Agent
 from genexplore.acbba.network import Message, Network, NetworkConfig
 from genexplore.acbba.scoring import ACBBAConfig, Task, TravelTime, straight_line_travel
+from genexplore.errors import InputError
 
 __all__ = ["Allocation", "Team"]
 
@@ -74,9 +75,9 @@ class Team:
         record_trace: bool = False,
     ) -> None:
         if rng is None:
-            raise ValueError("rng: pass a numpy.random.Generator (explicit randomness)")
+            raise InputError("rng: pass a numpy.random.Generator (explicit randomness)")
         if not isinstance(rng, np.random.Generator):
-            raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+            raise InputError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         self.config = config or ACBBAConfig()
         self.network_config = network_config or NetworkConfig()
         self.network = Network(self.network_config, rng)
@@ -94,7 +95,7 @@ class Team:
         for agent_id, pos in agent_positions.items():
             self._new_agent(int(agent_id), pos)
         if not self.agents:
-            raise ValueError("agent_positions: need at least one agent")
+            raise InputError("agent_positions: need at least one agent")
         period = self.config.rebroadcast_period_s
         if period is None:
             net = self.network_config
@@ -109,10 +110,10 @@ class Team:
     # ------------------------------------------------------------------ environment
     def _new_agent(self, agent_id: int, pos: tuple[float, float]) -> None:
         if agent_id in self.agents:
-            raise ValueError(f"agent {agent_id} is already in the team")
+            raise InputError(f"agent {agent_id} is already in the team")
         xy = np.asarray(pos, dtype=float)
         if xy.shape != (2,) or not np.all(np.isfinite(xy)):
-            raise ValueError(f"agent {agent_id}: position must be a finite (x, y), got {pos!r}")
+            raise InputError(f"agent {agent_id}: position must be a finite (x, y), got {pos!r}")
         agent = Agent(agent_id, (float(xy[0]), float(xy[1])), self.config, self.travel_time)
         agent.add_tasks(self.tasks.values())
         self.agents[agent_id] = agent
@@ -150,7 +151,7 @@ class Team:
         tasks = _unique(tasks)
         dup = [t.task_id for t in tasks if t.task_id in self.tasks]
         if dup:
-            raise ValueError(f"add_tasks: task id(s) {dup} already exist; use update_rewards")
+            raise InputError(f"add_tasks: task id(s) {dup} already exist; use update_rewards")
         if not tasks:
             return
         for t in tasks:
@@ -164,7 +165,7 @@ class Team:
         ids = [int(j) for j in task_ids]
         unknown = [j for j in ids if j not in self.tasks]
         if unknown:
-            raise ValueError(f"remove_tasks: unknown task id(s) {unknown}")
+            raise InputError(f"remove_tasks: unknown task id(s) {unknown}")
         for j in ids:
             del self.tasks[j]
         for agent_id, agent in self.agents.items():
@@ -177,7 +178,7 @@ class Team:
         """New rewards ``{task_id: reward}``; every agent re-bids (scores changed)."""
         unknown = [j for j in rewards if int(j) not in self.tasks]
         if unknown:
-            raise ValueError(f"update_rewards: unknown task id(s) {unknown}")
+            raise InputError(f"update_rewards: unknown task id(s) {unknown}")
         for j, reward in rewards.items():
             old = self.tasks[int(j)]
             self.tasks[int(j)] = Task(old.task_id, old.x_m, old.y_m, float(reward))
@@ -191,7 +192,7 @@ class Team:
             agent = self._agent(agent_id, "set_positions")
             xy = np.asarray(pos, dtype=float)
             if xy.shape != (2,) or not np.all(np.isfinite(xy)):
-                raise ValueError(f"set_positions: agent {agent_id} position {pos!r} is not (x, y)")
+                raise InputError(f"set_positions: agent {agent_id} position {pos!r} is not (x, y)")
             if not np.array_equal(xy, agent.position):
                 agent.set_position((float(xy[0]), float(xy[1])))
                 self._mark(int(agent_id), "replan")
@@ -225,7 +226,7 @@ class Team:
     def _agent(self, agent_id: int, where: str) -> Agent:
         agent = self.agents.get(int(agent_id))
         if agent is None:
-            raise ValueError(f"{where}: unknown agent {agent_id}; agents: {sorted(self.agents)}")
+            raise InputError(f"{where}: unknown agent {agent_id}; agents: {sorted(self.agents)}")
         return agent
 
     # ------------------------------------------------------------------ simulation
@@ -254,9 +255,9 @@ class Team:
     def run(self, max_time_s: float = 60.0, max_messages: int = 10_000_000) -> Allocation:
         """Run the asynchronous protocol until the network is quiet (or a limit is hit)."""
         if not max_time_s > 0:
-            raise ValueError(f"max_time_s must be > 0, got {max_time_s!r}")
+            raise InputError(f"max_time_s must be > 0, got {max_time_s!r}")
         if max_messages < 1:
-            raise ValueError(f"max_messages must be >= 1, got {max_messages!r}")
+            raise InputError(f"max_messages must be >= 1, got {max_messages!r}")
         self._trace = []
         counters = {"broadcasts": 0, "messages": 0, "lost": 0}
         t0 = self.time_s
@@ -376,9 +377,9 @@ def _unique(tasks: Iterable[Task]) -> list[Task]:
     seen: set[int] = set()
     for t in tasks:
         if not isinstance(t, Task):
-            raise ValueError(f"expected Task, got {type(t).__name__}")
+            raise InputError(f"expected Task, got {type(t).__name__}")
         if t.task_id in seen:
-            raise ValueError(f"task id {t.task_id} appears twice")
+            raise InputError(f"task id {t.task_id} appears twice")
         seen.add(t.task_id)
     return tasks
 

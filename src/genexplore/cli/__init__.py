@@ -13,6 +13,8 @@ import sys
 import click
 import typer
 
+from genexplore.errors import InputError
+
 # typer >= 0.29 vendors its own click; catch both families of exceptions.
 try:  # pragma: no cover - depends on the installed typer
     from typer._click.exceptions import ClickException as _TyperClickException
@@ -70,12 +72,19 @@ for _module, _name in _COMMANDS:
     app.command(name=_name)(getattr(_mod, _name))
 
 
-class UserError(Exception):
+class UserError(InputError):
     """An error caused by the user's input; printed as one line, exit code 2."""
 
 
-_USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError,
-                NotADirectoryError, PermissionError, UserError, KeyError)
+# Only these are the user's doing.  Any other exception (a ValueError or KeyError from deep
+# inside numpy or from our own code) is a bug and keeps its traceback.
+_USER_ERRORS = (InputError, FileNotFoundError, FileExistsError, IsADirectoryError,
+                NotADirectoryError, PermissionError)
+
+
+def _one_line(text: str) -> str:
+    text = " ".join(str(text).split())
+    return text or "invalid input"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -88,12 +97,14 @@ def main(argv: list[str] | None = None) -> int:
         click.echo("error: aborted", err=True)
         return 130
     except _CLICK_ERRORS as exc:
-        exc.show()
+        # an option-parser error: one line, like every other user error (click's own form
+        # spends three lines on the usage and a hint)
+        ctx = getattr(exc, "ctx", None)
+        where = f"{ctx.command_path}: " if ctx is not None and getattr(ctx, "command_path", None) else ""
+        click.echo(f"error: {where}{_one_line(exc.format_message())}", err=True)
         return int(getattr(exc, "exit_code", 2) or 2)
     except _USER_ERRORS as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        if isinstance(exc, KeyError):
-            msg = msg.strip("'\"")
         click.echo(f"error: {msg}", err=True)
         return 2
     return 0

@@ -14,6 +14,8 @@ from typing import Optional
 
 import typer
 
+from genexplore.errors import InputError
+
 app = typer.Typer(
     help="Generate and inspect the snapshot data set (maps + exploration snapshots).",
     no_args_is_help=True,
@@ -34,12 +36,12 @@ def _load_config_file(path: Path):
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
-        raise ValueError(f"--config file {path} is not valid JSON/YAML: {exc}".splitlines()[0]) \
+        raise InputError(f"--config file {path} is not valid JSON/YAML: {exc}".splitlines()[0]) \
             from None
     if isinstance(data, dict) and isinstance(data.get("config"), dict):
         data = data["config"]
     if not isinstance(data, dict):
-        raise ValueError(f"--config file {path} must hold a mapping of DatasetConfig fields")
+        raise InputError(f"--config file {path} must hold a mapping of DatasetConfig fields")
     return from_dict(DatasetConfig, data)
 
 
@@ -60,7 +62,7 @@ def resolve_config(
     from genexplore.datagen.generate import DatasetConfig
 
     if config_file is not None and paper_scale:
-        raise ValueError("give either --config or --paper-scale, not both")
+        raise InputError("give either --config or --paper-scale, not both")
     if config_file is not None:
         cfg = _load_config_file(config_file)
     elif paper_scale:
@@ -76,7 +78,7 @@ def resolve_config(
             continue
         names = [s.name for s in cfg.splits]
         if split not in names:
-            raise ValueError(f"--{split}-{field.removeprefix('n_')} given but the config has no "
+            raise InputError(f"--{split}-{field.removeprefix('n_')} given but the config has no "
                              f"{split!r} split (splits: {', '.join(names)})")
         cfg = cfg.with_split(split, **{field: value})
     return cfg

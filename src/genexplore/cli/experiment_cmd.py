@@ -12,13 +12,15 @@ from typing import Optional
 
 import typer
 
+from genexplore.errors import InputError
+
 def parse_rewards(text: str) -> tuple[str, ...]:
     from genexplore.mission import REWARDS
 
     names = tuple(p.strip() for p in text.split(",") if p.strip())
     bad = [n for n in names if n not in REWARDS]
     if not names or bad:
-        raise ValueError(
+        raise InputError(
             f"--rewards must be a comma-separated list of {', '.join(REWARDS)}, got {text!r}"
         )
     return names

@@ -13,6 +13,8 @@ from typing import Optional
 
 import typer
 
+from genexplore.errors import InputError
+
 app = typer.Typer(
     help="Generate, convert and draw occupancy maps (ROS map_server YAML, .npz, .npy).",
     no_args_is_help=True,
@@ -31,7 +33,7 @@ def parse_size_m(text: str) -> tuple[float, float]:
     if len(values) == 1:
         values = values * 2
     if len(values) != 2 or not all(v > 0 and v != float("inf") for v in values):
-        raise ValueError(f"--size-m must be a positive size such as 100 or 120x80, got {text!r}")
+        raise InputError(f"--size-m must be a positive size such as 100 or 120x80, got {text!r}")
     return (values[0], values[1])
 
 
@@ -116,7 +118,7 @@ def show(
     truth = grid.with_cells(np.where(grid.cells == UNKNOWN, OCCUPIED, grid.cells).astype(np.uint8))
     rollout = run_rollout(truth, (coverage,), np.random.default_rng(rollout_seed))
     if not rollout.snapshots:
-        raise ValueError(
+        raise InputError(
             f"rollout seed {rollout_seed} did not reach {coverage:.0%} coverage of {path} "
             f"(reached {rollout.final_coverage:.0%})"
         )

@@ -21,6 +21,8 @@ from typing import Optional
 
 import typer
 
+from genexplore.errors import InputError
+
 app = typer.Typer(help="Train, evaluate and list map predictors.", no_args_is_help=True,
                   add_completion=False, pretty_exceptions_enable=False)
 
@@ -31,7 +33,7 @@ def _parse_options(items: list[str]) -> dict:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
-            raise ValueError(f"--model-option must be KEY=VALUE, got {item!r}")
+            raise InputError(f"--model-option must be KEY=VALUE, got {item!r}")
         try:
             out[key] = json.loads(value)
         except json.JSONDecodeError:
@@ -112,11 +114,11 @@ def evaluate_cmd(
 
     specs = [m.strip() for m in models.split(",") if m.strip()]
     if not specs:
-        raise ValueError("--models must name at least one model")
+        raise InputError("--models must name at least one model")
     try:
         level_values = tuple(float(v) for v in levels.split(",") if v.strip())
     except ValueError:
-        raise ValueError(f"--levels must be comma-separated fractions, got {levels!r}") from None
+        raise InputError(f"--levels must be comma-separated fractions, got {levels!r}") from None
     if not data.exists():
         raise FileNotFoundError(f"--data: dataset store {data} does not exist")
     result = evaluate(data, specs, out, levels=level_values, max_per_level=max_per_level,

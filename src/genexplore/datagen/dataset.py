@@ -54,6 +54,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from genexplore.errors import InputError
+
 DATASET_FORMAT = "genexplore-dataset-v1"
 SMALL_CHUNK_MAPS = 256
 """Maps per chunk of the small per-map arrays (coverage, time_s, valid, map_seed, done)."""
@@ -79,7 +81,7 @@ class SplitLayout:
     def __post_init__(self) -> None:
         seeds = np.asarray(self.map_seeds, dtype=np.uint64)
         if seeds.shape != (self.n_maps,):
-            raise ValueError(
+            raise InputError(
                 f"split {self.name!r}: map_seeds has shape {seeds.shape}, expected ({self.n_maps},)"
             )
         object.__setattr__(self, "map_seeds", seeds)
@@ -198,7 +200,7 @@ class StoreWriter:
                 diff = _differences(reader.attrs.get(key), attrs.get(key))
                 if diff:
                     where = ", ".join(f"{key}.{d}" if key == "config" else d for d in diff[:6])
-                    raise ValueError(
+                    raise InputError(
                         f"dataset store {path} was made with a different {key} "
                         f"(differs in {where}); rerun with the same options to resume, or "
                         "choose another --out"
@@ -236,7 +238,7 @@ class StoreWriter:
         snaps = arrays["snapshots"]
         expected = snaps.shape[1:]
         if block.snapshots.shape != expected:
-            raise ValueError(
+            raise InputError(
                 f"map {split}/{m}: snapshots shape {block.snapshots.shape}, expected {expected}"
             )
         arrays["truth"][m] = block.truth.astype(np.uint8, copy=False)
@@ -276,14 +278,14 @@ class SnapshotStore:
         if not path.exists():
             raise FileNotFoundError(f"dataset store {path} does not exist")
         if not path.is_dir() or not (path / "zarr.json").is_file():
-            raise ValueError(f"{path} is not a genexplore dataset store (no zarr.json)")
+            raise InputError(f"{path} is not a genexplore dataset store (no zarr.json)")
         try:
             group = zarr.open_group(str(path), mode="r")
         except Exception as exc:  # zarr raises several types for a bad store
-            raise ValueError(f"{path} is not a readable zarr group: {exc}") from None
+            raise InputError(f"{path} is not a readable zarr group: {exc}") from None
         fmt = group.attrs.get("format")
         if fmt != DATASET_FORMAT:
-            raise ValueError(
+            raise InputError(
                 f"{path} has format {fmt!r}; this version of genexplore reads {DATASET_FORMAT!r}"
             )
         return cls(path, group)
@@ -340,7 +342,7 @@ class SnapshotStore:
     def _check_map(self, split: str, map_id: int) -> int:
         n = self.n_maps(split)
         if not 0 <= int(map_id) < n:
-            raise ValueError(f"map id {map_id} out of range for split {split!r} (0..{n - 1})")
+            raise InputError(f"map id {map_id} out of range for split {split!r} (0..{n - 1})")
         return int(map_id)
 
     def truth(self, split: str, map_id: int) -> np.ndarray:
@@ -369,7 +371,7 @@ class SnapshotStore:
             for lv in levels:
                 hit = np.flatnonzero(np.isclose(stored, float(lv), atol=1e-9))
                 if hit.size == 0:
-                    raise ValueError(
+                    raise InputError(
                         f"level {lv} is not stored in split {split!r}; levels: "
                         + ", ".join(f"{v:g}" for v in stored)
                     )
@@ -388,7 +390,7 @@ class SnapshotStore:
         """
         idx = np.asarray(idx)
         if idx.ndim != 2 or idx.shape[1] != 3 or not np.issubdtype(idx.dtype, np.integer):
-            raise ValueError(f"idx must be an integer array [B, 3] (map, rollout, level_idx), "
+            raise InputError(f"idx must be an integer array [B, 3] (map, rollout, level_idx), "
                              f"got {idx.dtype} {idx.shape}")
         grp = self._group(split)
         snaps = grp["snapshots"]
@@ -396,7 +398,7 @@ class SnapshotStore:
         for col, (name, bound) in enumerate((("map", n), ("rollout", r), ("level_idx", lv))):
             bad = (idx[:, col] < 0) | (idx[:, col] >= bound)
             if bad.any():
-                raise ValueError(f"idx {name} {int(idx[bad, col][0])} out of range 0..{bound - 1}")
+                raise InputError(f"idx {name} {int(idx[bad, col][0])} out of range 0..{bound - 1}")
         out = np.empty((len(idx), h, w), dtype=np.uint8)
         truth = np.empty((len(idx), h, w), dtype=np.uint8)
         order = np.lexsort((idx[:, 2], idx[:, 1], idx[:, 0]))

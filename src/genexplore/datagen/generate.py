@@ -34,6 +34,7 @@ import numpy as np
 from genexplore.config import to_dict
 from genexplore.datagen.dataset import MapBlock, SplitLayout, StoreWriter
 from genexplore.datagen.robots import BounceConfig, run_rollout, start_cells
+from genexplore.errors import InputError
 from genexplore.grid import observable_mask
 from genexplore.lidar import LidarConfig
 from genexplore.parallel import check_backend, run_jobs
@@ -48,10 +49,10 @@ MAX_TOWN_ATTEMPTS = 20
 
 def _check_int(name: str, value: Any, low: int, high: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer, got {value!r}")
+        raise InputError(f"{name} must be an integer, got {value!r}")
     if value < low or (high is not None and value > high):
         allowed = f">= {low}" if high is None else f"in [{low}, {high}]"
-        raise ValueError(f"{name} must be {allowed}, got {value!r}")
+        raise InputError(f"{name} must be {allowed}, got {value!r}")
     return int(value)
 
 
@@ -66,20 +67,20 @@ class SplitConfig:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.isidentifier():
-            raise ValueError(
+            raise InputError(
                 f"split name must be a non-empty identifier (letters, digits, _), got {self.name!r}"
             )
         _check_int(f"split {self.name}: n_maps", self.n_maps, 1)
         _check_int(f"split {self.name}: n_rollouts", self.n_rollouts, 1)
         levels = tuple(float(v) for v in self.levels)
         if not levels:
-            raise ValueError(f"split {self.name}: levels must not be empty")
+            raise InputError(f"split {self.name}: levels must not be empty")
         if any(not (0.0 < v < 1.0) or not math.isfinite(v) for v in levels):
-            raise ValueError(
+            raise InputError(
                 f"split {self.name}: levels must be coverage fractions in (0, 1), got {levels}"
             )
         if any(b <= a for a, b in zip(levels, levels[1:])):
-            raise ValueError(f"split {self.name}: levels must be strictly increasing, got {levels}")
+            raise InputError(f"split {self.name}: levels must be strictly increasing, got {levels}")
         object.__setattr__(self, "levels", levels)
 
     @property
@@ -112,17 +113,17 @@ class DatasetConfig:
         _check_int("seed", self.seed, 0, 2**63 - 1)
         splits = tuple(self.splits)
         if not splits:
-            raise ValueError("splits must hold at least one SplitConfig")
+            raise InputError("splits must hold at least one SplitConfig")
         for s in splits:
             if not isinstance(s, SplitConfig):
-                raise ValueError(f"splits must hold SplitConfig values, got {type(s).__name__}")
+                raise InputError(f"splits must hold SplitConfig values, got {type(s).__name__}")
         names = [s.name for s in splits]
         if len(set(names)) != len(names):
-            raise ValueError(f"split names must be unique, got {names}")
+            raise InputError(f"split names must be unique, got {names}")
         object.__setattr__(self, "splits", splits)
         for name, cls in (("town", TownConfig), ("bounce", BounceConfig), ("lidar", LidarConfig)):
             if not isinstance(getattr(self, name), cls):
-                raise ValueError(f"{name} must be a {cls.__name__}, got "
+                raise InputError(f"{name} must be a {cls.__name__}, got "
                                  f"{type(getattr(self, name)).__name__}")
 
     @classmethod
@@ -186,7 +187,7 @@ def generate_map_block(config: DatasetConfig, split: str, map_index: int) -> Map
         if _robots_fit(town, config.bounce):
             break
     else:
-        raise ValueError(
+        raise InputError(
             f"map {split}/{map_index}: in {MAX_TOWN_ATTEMPTS} towns in a row the robots found no "
             "free edge cells to start from; check the town and bounce configs"
         )
@@ -335,14 +336,14 @@ def rollout_gif(
     from genexplore.viz import grid_rgb, robot_colours, save_gif
 
     if Path(out).suffix.lower() != ".gif":
-        raise ValueError(f"GIF path must end in .gif, got {out}")
+        raise InputError(f"GIF path must end in .gif, got {out}")
     _check_int("seed", seed, 0, 2**63 - 1)
     _check_int("frame_every", frame_every, 1)
     _check_int("scale", scale, 1, 16)
     town_ss, rollout_ss = np.random.SeedSequence(int(seed)).spawn(2)
     town = generate_town(config.town, np.random.default_rng(town_ss), seed=int(seed))
     if not _robots_fit(town, config.bounce):
-        raise ValueError(f"seed {seed}: the robots cannot start in this town (no free edge "
+        raise InputError(f"seed {seed}: the robots cannot start in this town (no free edge "
                          "cells with room for them); try another --seed")
     rollout = run_rollout(town.grid, levels, np.random.default_rng(rollout_ss),
                           config=config.bounce, lidar=config.lidar, frame_every=frame_every)

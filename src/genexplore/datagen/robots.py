@@ -48,6 +48,7 @@ import numpy as np
 from numba import njit
 
 from genexplore.config import check_positive, check_range
+from genexplore.errors import InputError
 from genexplore.grid import OCCUPIED, OccupancyGrid, observable_mask
 from genexplore.lidar import LidarConfig, ray_directions, scan_kernel
 
@@ -74,25 +75,25 @@ class BounceConfig:
 
     def __post_init__(self) -> None:
         if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, (int, np.integer)):
-            raise ValueError(f"n_robots must be an integer in [1, 64], got {self.n_robots!r}")
+            raise InputError(f"n_robots must be an integer in [1, 64], got {self.n_robots!r}")
         check_range("n_robots", int(self.n_robots), 1, 64)
         for name in ("speed_mps", "dt_s", "repulsion_gain", "max_time_s"):
             value = getattr(self, name)
             check_positive(name, value)
             if not math.isfinite(value):
-                raise ValueError(f"{name} must be finite, got {value!r}")
+                raise InputError(f"{name} must be finite, got {value!r}")
         check_range("heading_spread_rad", self.heading_spread_rad, 0.0, math.pi)
         check_range("robot_radius_m", self.robot_radius_m, 0.0, 100.0)
         check_range("repulsion_range_m", self.repulsion_range_m, 0.0, 1000.0)
         if isinstance(self.stuck_window_steps, bool) or not isinstance(self.stuck_window_steps, (int, np.integer)):
-            raise ValueError(f"stuck_window_steps must be an integer >= 1, got {self.stuck_window_steps!r}")
+            raise InputError(f"stuck_window_steps must be an integer >= 1, got {self.stuck_window_steps!r}")
         check_range("stuck_window_steps", int(self.stuck_window_steps), 1, 10_000)
         check_range("stuck_progress", self.stuck_progress, 0.0, 1.0)
         check_range("stop_coverage", self.stop_coverage, 0.0, 1.0)
         if self.stop_coverage == 0.0:
-            raise ValueError("stop_coverage must be in (0, 1], got 0.0")
+            raise InputError("stop_coverage must be in (0, 1], got 0.0")
         if self.max_time_s / self.dt_s > 1_000_000:
-            raise ValueError(
+            raise InputError(
                 f"max_time_s / dt_s must be at most 1000000 steps, got {self.max_time_s} / {self.dt_s}"
             )
 
@@ -291,13 +292,13 @@ def _start_cells(truth: OccupancyGrid, config: BounceConfig, dist: np.ndarray | 
     ring[0, :] = ring[-1, :] = ring[:, 0] = ring[:, -1] = True
     free_edge = ring & (cells != OCCUPIED)
     if not free_edge.any():
-        raise ValueError(f"map of shape {cells.shape} has no free cell on its edge to start robots from")
+        raise InputError(f"map of shape {cells.shape} has no free cell on its edge to start robots from")
     if dist is None:
         dist = _obstacle_distance(truth)
     ok = free_edge & (dist >= _clearance_cells(config, truth.resolution_m))
     rows, cols = np.nonzero(ok)
     if rows.size < config.n_robots:
-        raise ValueError(
+        raise InputError(
             f"map has {rows.size} edge cell(s) with room for a robot of radius "
             f"{config.robot_radius_m} m, fewer than n_robots={config.n_robots}"
         )
@@ -308,9 +309,9 @@ def _level_counts(levels: Sequence[float], n_observable: int) -> tuple[np.ndarra
     """Sorted levels and, for each, the least number of known observable cells reaching it."""
     arr = np.asarray(list(levels), dtype=np.float64)
     if arr.ndim != 1 or not np.all(np.isfinite(arr)) or np.any((arr <= 0) | (arr > 1)):
-        raise ValueError(f"snapshot levels must be coverage fractions in (0, 1], got {list(levels)!r}")
+        raise InputError(f"snapshot levels must be coverage fractions in (0, 1], got {list(levels)!r}")
     if np.unique(arr).size != arr.size:
-        raise ValueError(f"snapshot levels must be distinct, got {list(levels)!r}")
+        raise InputError(f"snapshot levels must be distinct, got {list(levels)!r}")
     arr = np.sort(arr)
     need = np.ceil(arr * n_observable - 1e-9).astype(np.int64)
     return arr, np.maximum(need, 1)
@@ -334,13 +335,13 @@ def run_rollout(
     All randomness comes from ``rng``: one seed gives one rollout.
     """
     if not isinstance(truth, OccupancyGrid):
-        raise ValueError(f"truth must be an OccupancyGrid, got {type(truth).__name__}")
+        raise InputError(f"truth must be an OccupancyGrid, got {type(truth).__name__}")
     if observable is None:
         observable = observable_mask(truth)
     elif observable.shape != truth.shape or observable.dtype != np.bool_:
-        raise ValueError(f"observable must be a boolean mask of shape {truth.shape}")
+        raise InputError(f"observable must be a boolean mask of shape {truth.shape}")
     if frame_every is not None and (isinstance(frame_every, bool) or int(frame_every) < 1):
-        raise ValueError(f"frame_every must be a positive number of steps or None, got {frame_every!r}")
+        raise InputError(f"frame_every must be a positive number of steps or None, got {frame_every!r}")
     n_observable = int(observable.sum())
     levels_arr, level_need = _level_counts(levels, n_observable)
     stop_need = int(np.ceil(config.stop_coverage * n_observable - 1e-9))

@@ -23,6 +23,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from genexplore.errors import InputError
 from genexplore.grid import OccupancyGrid, _check_cells
 
 CHECKPOINT_FORMAT = "genexplore-predictor-v1"
@@ -34,7 +35,7 @@ def _as_cells(observed: OccupancyGrid | np.ndarray) -> np.ndarray:
     if isinstance(observed, OccupancyGrid):
         return observed.cells
     if isinstance(observed, np.ndarray) and observed.dtype.kind == "f" and np.isnan(observed).any():
-        raise ValueError("observed map contains NaN; expected uint8 cell states 0/1/2")
+        raise InputError("observed map contains NaN; expected uint8 cell states 0/1/2")
     return _check_cells(observed, "observed map")
 
 
@@ -46,7 +47,7 @@ def check_generator(generator: Any) -> None:
         return
     if type(generator).__module__.startswith("torch") and type(generator).__name__ == "Generator":
         return
-    raise ValueError(
+    raise InputError(
         "generator must be None, an int seed, a numpy.random.Generator or a torch.Generator, "
         f"got {type(generator).__name__}"
     )
@@ -70,7 +71,7 @@ class MapPredictor(ABC):
 
     def __init__(self, config: Any) -> None:
         if not isinstance(config, self.config_class):
-            raise ValueError(
+            raise InputError(
                 f"{type(self).__name__} needs a {self.config_class.__name__}, "
                 f"got {type(config).__name__}"
             )
@@ -106,18 +107,18 @@ class MapPredictor(ABC):
 
         if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) \
                 or n_samples < 1:
-            raise ValueError(f"n_samples must be a positive integer, got {n_samples!r}")
+            raise InputError(f"n_samples must be a positive integer, got {n_samples!r}")
         check_generator(generator)
         if len(observed) == 0:
-            raise ValueError("predict_many needs at least one observed map")
+            raise InputError("predict_many needs at least one observed map")
         cells = [_as_cells(o) for o in observed]
         shapes = {c.shape for c in cells}
         if len(shapes) != 1:
-            raise ValueError(f"all maps in one batch must have one shape, got {sorted(shapes)}")
+            raise InputError(f"all maps in one batch must have one shape, got {sorted(shapes)}")
         shape = cells[0].shape
         limit = int(self.config.max_scale * self.resolution)
         if max(shape) > limit:
-            raise ValueError(
+            raise InputError(
                 f"map of {shape[0]}x{shape[1]} cells is larger than this {self.name!r} model "
                 f"handles ({limit} cells = {self.config.max_scale} x its {self.resolution}-pixel "
                 f"input); downsampling further would erase walls; crop or tile the map"
@@ -151,7 +152,7 @@ class MapPredictor(ABC):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         if state:
-            raise ValueError(f"{self.name} has no weights, got {len(state)} tensors")
+            raise InputError(f"{self.name} has no weights, got {len(state)} tensors")
 
     def save_pretrained(self, folder: str | Path, **card: Any) -> Path:
         """Write ``config.json`` and ``model.safetensors`` into ``folder`` (atomically)."""
@@ -194,24 +195,24 @@ class MapPredictor(ABC):
         try:
             payload = json.loads(cfg_path.read_text())
         except json.JSONDecodeError as exc:
-            raise ValueError(f"checkpoint config {cfg_path} is not valid JSON: {exc}") from None
+            raise InputError(f"checkpoint config {cfg_path} is not valid JSON: {exc}") from None
         if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-            raise ValueError(
+            raise InputError(
                 f"{cfg_path} is not a genexplore predictor checkpoint (format "
                 f"{payload.get('format') if isinstance(payload, dict) else None!r}, "
                 f"expected {CHECKPOINT_FORMAT!r})"
             )
         family = payload.get("predictor")
         if family not in _REGISTRY:
-            raise ValueError(f"checkpoint {folder} names unknown predictor {family!r}")
+            raise InputError(f"checkpoint {folder} names unknown predictor {family!r}")
         wanted = expect or (cls.name or None)
         if wanted and family != wanted:
-            raise ValueError(f"checkpoint {folder} holds a {family!r} predictor, not {wanted!r}")
+            raise InputError(f"checkpoint {folder} holds a {family!r} predictor, not {wanted!r}")
         target = predictor_class(family)
         try:
             config = from_dict(target.config_class, payload.get("config", {}))
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"checkpoint {folder}: config does not match {family!r}: {exc}") from None
+            raise InputError(f"checkpoint {folder}: config does not match {family!r}: {exc}") from None
         predictor = target(config, **kwargs)
         weights = folder / WEIGHTS_NAME
         if target.requires_checkpoint:
@@ -223,7 +224,7 @@ class MapPredictor(ABC):
             try:
                 state = load_file(str(weights))
             except (SafetensorError, OSError, ValueError) as exc:
-                raise ValueError(f"cannot read weights {weights}: {exc}") from None
+                raise InputError(f"cannot read weights {weights}: {exc}") from None
             predictor.load_state_dict(state)
         predictor.card = {k: v for k, v in payload.items() if k not in ("config",)}
         predictor.checkpoint_path = folder

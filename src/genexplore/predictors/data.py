@@ -48,6 +48,7 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 
 from genexplore.config import check_range
+from genexplore.errors import InputError
 from genexplore.grid import UNKNOWN
 
 BATCH_KEYS = ("image", "mask", "target", "truth_image", "level", "index")
@@ -68,15 +69,15 @@ class DataConfig:
 
     def __post_init__(self) -> None:
         if not isinstance(self.split, str) or not self.split:
-            raise ValueError(f"split must be a non-empty string, got {self.split!r}")
+            raise InputError(f"split must be a non-empty string, got {self.split!r}")
         if self.levels is not None:
             levels = tuple(float(v) for v in self.levels)
             if not levels or any(not 0.0 < v <= 1.0 for v in levels):
-                raise ValueError(f"levels must be coverage fractions in (0, 1], got {self.levels!r}")
+                raise InputError(f"levels must be coverage fractions in (0, 1], got {self.levels!r}")
             object.__setattr__(self, "levels", levels)
         if isinstance(self.maps_per_chunk, bool) or not isinstance(self.maps_per_chunk, int) \
                 or self.maps_per_chunk < 1:
-            raise ValueError(f"maps_per_chunk must be a positive integer, got {self.maps_per_chunk!r}")
+            raise InputError(f"maps_per_chunk must be a positive integer, got {self.maps_per_chunk!r}")
         check_range("large_mask_prob", self.large_mask_prob, 0.0, 1.0)
 
 
@@ -190,18 +191,18 @@ class SnapshotBatches:
         self.store = store
         self.config = config or DataConfig()
         if self.config.split not in store.splits:
-            raise ValueError(
+            raise InputError(
                 f"dataset store {store.path} has no split {self.config.split!r}; "
                 f"splits: {', '.join(store.splits) or 'none'}"
             )
         if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-            raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
+            raise InputError(f"batch_size must be a positive integer, got {batch_size!r}")
         self.resolution = int(resolution)
         self.batch_size = batch_size
         self.seed = int(seed)
         self.rows = store.index(self.config.split, levels=self.config.levels)
         if len(self.rows) < batch_size:
-            raise ValueError(
+            raise InputError(
                 f"split {self.config.split!r} of {store.path} has {len(self.rows)} snapshots"
                 f"{' at levels ' + str(list(self.config.levels)) if self.config.levels else ''}, "
                 f"fewer than one batch of {batch_size}"
@@ -225,7 +226,7 @@ class SnapshotBatches:
 
     def load_state_dict(self, state: dict[str, int]) -> None:
         if int(state.get("n_rows", len(self.rows))) != len(self.rows):
-            raise ValueError(
+            raise InputError(
                 f"data position was saved for {state['n_rows']} snapshots, but split "
                 f"{self.config.split!r} of {self.store.path} has {len(self.rows)}; the store "
                 "changed since the checkpoint"

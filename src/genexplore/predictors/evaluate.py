@@ -36,6 +36,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from genexplore.errors import InputError
 from genexplore.fileio import atomic_path, atomic_write_text
 
 DEFAULT_LEVELS = (0.2, 0.35, 0.5, 0.65, 0.8)
@@ -128,19 +129,19 @@ def evaluate(
     from genexplore.predictors.registry import load_predictor
 
     if not models:
-        raise ValueError("evaluate needs at least one model")
+        raise InputError("evaluate needs at least one model")
     if max_per_level is not None and (not isinstance(max_per_level, int) or max_per_level < 1):
-        raise ValueError(f"max_per_level must be a positive integer, got {max_per_level!r}")
+        raise InputError(f"max_per_level must be a positive integer, got {max_per_level!r}")
     if not isinstance(n_threads, int) or n_threads < 1:
-        raise ValueError(f"n_threads must be a positive integer, got {n_threads!r}")
+        raise InputError(f"n_threads must be a positive integer, got {n_threads!r}")
     store = SnapshotStore.open(data_path)
     if split not in store.splits:
-        raise ValueError(f"dataset store {store.path} has no split {split!r}; "
+        raise InputError(f"dataset store {store.path} has no split {split!r}; "
                          f"splits: {', '.join(store.splits) or 'none'}")
     levels = tuple(float(v) for v in levels)
     level_rows = {lv: select_rows(store, split, lv, max_per_level, seed) for lv in levels}
     if not any(len(r) for r in level_rows.values()):
-        raise ValueError(f"split {split!r} of {store.path} has no snapshots at levels {levels}")
+        raise InputError(f"split {split!r} of {store.path} has no snapshots at levels {levels}")
     predictors, labels, taken = [], [], set()
     for spec in models:
         p = load_predictor(spec)

@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from genexplore.config import check_positive, check_range
+from genexplore.errors import InputError
 from genexplore.predictors.prior import check_resolution
 from genexplore.predictors.torch_base import TorchPredictor
 
@@ -81,11 +82,11 @@ class LamaConfig:
         for name in ("base_channels", "n_downsample", "n_blocks"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+                raise InputError(f"{name} must be a positive integer, got {value!r}")
         if self.n_downsample > 4:
-            raise ValueError(f"n_downsample must be in [1, 4], got {self.n_downsample!r}")
+            raise InputError(f"n_downsample must be in [1, 4], got {self.n_downsample!r}")
         if self.resolution % (2 ** self.n_downsample):
-            raise ValueError(
+            raise InputError(
                 f"resolution {self.resolution} must be divisible by 2 ** n_downsample "
                 f"= {2 ** self.n_downsample}"
             )
@@ -93,7 +94,7 @@ class LamaConfig:
         bottleneck = self.base_channels * 2 ** self.n_downsample
         n_global = int(round(bottleneck * self.ratio_global))
         if not 0 < n_global < bottleneck or n_global % 2:
-            raise ValueError(
+            raise InputError(
                 f"ratio_global {self.ratio_global} gives {n_global} of {bottleneck} bottleneck "
                 "channels to the global branch; it needs an even number of global channels "
                 "and at least one local channel"
@@ -102,7 +103,7 @@ class LamaConfig:
         check_positive("gradient_weight", self.gradient_weight, allow_zero=True)
         check_positive("focal_gamma", self.focal_gamma, allow_zero=True)
         if self.inference_dtype not in ("float32", "bfloat16"):
-            raise ValueError(
+            raise InputError(
                 f"inference_dtype must be 'float32' or 'bfloat16', got {self.inference_dtype!r}"
             )
 

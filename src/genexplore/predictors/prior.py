@@ -13,19 +13,20 @@ from typing import Any
 
 import numpy as np
 
+from genexplore.errors import InputError
 from genexplore.predictors.base import MapPredictor
 
 
 def check_resolution(resolution: int, max_scale: float) -> None:
     """Shared validation of the two fields every predictor config has."""
     if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)):
-        raise ValueError(f"resolution must be an integer number of pixels, got {resolution!r}")
+        raise InputError(f"resolution must be an integer number of pixels, got {resolution!r}")
     if not 8 <= int(resolution) <= 1024 or int(resolution) % 8:
-        raise ValueError(
+        raise InputError(
             f"resolution must be a multiple of 8 in [8, 1024] pixels, got {resolution!r}"
         )
     if not (isinstance(max_scale, (int, float)) and 1.0 <= float(max_scale) <= 8.0):
-        raise ValueError(
+        raise InputError(
             f"max_scale (largest map side / resolution) must be in [1, 8], got {max_scale!r}"
         )
 

@@ -6,6 +6,8 @@ import importlib
 from pathlib import Path
 from typing import Any
 
+from genexplore.errors import InputError
+
 # name -> "module:Class"; classes are imported only when asked for.
 _REGISTRY: dict[str, str] = {
     "prior": "genexplore.predictors.prior:PriorPredictor",
@@ -31,7 +33,7 @@ _entry_points_loaded = False
 def register_predictor(name: str, target: str) -> None:
     """Register ``"module:Class"`` under ``name`` (for plug-ins in this process)."""
     if ":" not in target:
-        raise ValueError(f"predictor target must be 'module:Class', got {target!r}")
+        raise InputError(f"predictor target must be 'module:Class', got {target!r}")
     _REGISTRY[name] = target
 
 
@@ -58,7 +60,7 @@ def _resolve_name(name: str) -> str:
         return DEFAULT_PREDICTOR
     _load_entry_points()  # once per process; a no-op after that
     if name not in _REGISTRY:
-        raise ValueError(
+        raise InputError(
             f"unknown predictor {name!r}; allowed: {', '.join(available_predictors())}"
         )
     return name
@@ -82,7 +84,7 @@ def make_predictor(name: str, config: Any = None, **overrides: Any):
     if config is None:
         config = cls.config_class(**overrides)
     elif overrides:
-        raise ValueError("pass either a config or keyword overrides, not both")
+        raise InputError("pass either a config or keyword overrides, not both")
     return cls(config)
 
 
@@ -114,6 +116,6 @@ def load_predictor(name_or_path: str | Path, **kwargs: Any):
         message = (f"unknown predictor {text!r}: neither a predictor name "
                    f"({', '.join(available_predictors())}) nor an existing checkpoint folder")
         if len(path.parts) == 1:  # a bare word: most likely a mistyped name
-            raise ValueError(message)
+            raise InputError(message)
         raise FileNotFoundError(message)
     return MapPredictor.from_pretrained(path, **kwargs)

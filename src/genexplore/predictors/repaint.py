@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from genexplore.config import check_bool, check_choice, check_positive, check_range
+from genexplore.errors import InputError
 from genexplore.predictors.prior import check_resolution
 from genexplore.predictors.torch_base import TorchPredictor, torch_generator
 
@@ -45,21 +46,21 @@ def check_unet_shape(
     if len(channels) < 2 or any(
         isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c < 1 for c in channels
     ):
-        raise ValueError(
+        raise InputError(
             f"{prefix}block_out_channels must be at least two positive integers, got "
             f"{block_out_channels!r}"
         )
     if isinstance(layers_per_block, bool) or not isinstance(layers_per_block, (int, np.integer)):
-        raise ValueError(f"{prefix}layers_per_block must be an integer, got {layers_per_block!r}")
+        raise InputError(f"{prefix}layers_per_block must be an integer, got {layers_per_block!r}")
     check_range(f"{prefix}layers_per_block", layers_per_block, 1, 4)
     if any(c % norm_num_groups for c in channels):
-        raise ValueError(
+        raise InputError(
             f"{prefix}norm_num_groups={norm_num_groups} must divide every entry of "
             f"{prefix}block_out_channels {channels}"
         )
     factor = 2 ** (len(channels) - 1)
     if resolution % factor:
-        raise ValueError(
+        raise InputError(
             f"{prefix}block_out_channels {channels} downsample by {factor}, which must divide "
             f"the side {resolution}"
         )
@@ -129,10 +130,10 @@ def batch_tensors(predictor: TorchPredictor, batch: dict[str, Any], keys: tuple[
     s = predictor.resolution
     for key in keys:
         if key not in batch:
-            raise ValueError(f"{predictor.name} training batch has no {key!r} (has {sorted(batch)})")
+            raise InputError(f"{predictor.name} training batch has no {key!r} (has {sorted(batch)})")
         t = batch[key]
         if t.ndim != 4 or t.shape[1] != 1 or tuple(t.shape[-2:]) != (s, s):
-            raise ValueError(
+            raise InputError(
                 f"{predictor.name} training batch {key!r} has shape {tuple(t.shape)}, expected "
                 f"[B, 1, {s}, {s}] (the model resolution)"
             )

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from genexplore.config import check_choice, check_positive, check_range
+from genexplore.errors import InputError
 from genexplore.predictors.data import DataConfig
 from genexplore.predictors.prior import check_resolution
 from genexplore.predictors.torch_base import TorchPredictor, torch_generator
@@ -51,7 +52,7 @@ def check_pipeline_dir(pipeline_dir: str | Path) -> Path:
     """The folder of a diffusers SD-inpainting pipeline, or a clear error naming what is missing."""
     path = Path(pipeline_dir).expanduser()
     if not str(pipeline_dir):
-        raise ValueError(
+        raise InputError(
             "pipeline_dir is empty: the sd predictor needs a local diffusers "
             "StableDiffusionInpaintPipeline folder (nothing is downloaded)"
         )
@@ -95,7 +96,7 @@ class StableDiffusionConfig:
             object.__setattr__(self, "pipeline_dir", str(self.pipeline_dir))
         check_resolution(self.resolution, self.max_scale)
         if not isinstance(self.prompt, str):
-            raise ValueError(f"prompt must be a string, got {self.prompt!r}")
+            raise InputError(f"prompt must be a string, got {self.prompt!r}")
         check_range("num_inference_steps", self.num_inference_steps, 1, 1000)
         check_range("guidance_scale", self.guidance_scale, 0.0, 50.0)
         check_choice("dtype", self.dtype, DTYPES)
@@ -129,13 +130,13 @@ class SDFinetuneConfig:
         for name in ("steps", "batch_size", "gradient_accumulation_steps", "checkpoint_every"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+                raise InputError(f"{name} must be a positive integer, got {value!r}")
         check_positive("lr", self.lr)
         check_positive("warmup_steps", self.warmup_steps, allow_zero=True)
         check_positive("grad_clip", self.grad_clip, allow_zero=True)
         check_choice("mixed_precision", self.mixed_precision, MIXED_PRECISION)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+            raise InputError(f"seed must be an integer >= 0, got {self.seed!r}")
 
 
 class StableDiffusionPredictor(TorchPredictor):
@@ -154,7 +155,7 @@ class StableDiffusionPredictor(TorchPredictor):
         common = dict(local_files_only=True, torch_dtype=dtype)
         unet = UNet2DConditionModel.from_pretrained(path, subfolder="unet", **common)
         if unet.config.in_channels != 9:
-            raise ValueError(
+            raise InputError(
                 f"{path}/unet has {unet.config.in_channels} input channels; an inpainting "
                 "pipeline's UNet has 9 (latent 4 + mask 1 + masked-image latent 4)"
             )
@@ -210,7 +211,7 @@ def _load_scheduler(path: Path):
     cfg = json.loads((path / "scheduler" / "scheduler_config.json").read_text())
     cls = getattr(diffusers, cfg.get("_class_name", "PNDMScheduler"), None)
     if cls is None:
-        raise ValueError(f"{path}/scheduler names an unknown scheduler {cfg.get('_class_name')!r}")
+        raise InputError(f"{path}/scheduler names an unknown scheduler {cfg.get('_class_name')!r}")
     return cls.from_pretrained(path, subfolder="scheduler", local_files_only=True)
 
 
@@ -255,7 +256,7 @@ def finetune(
         diff = sorted(k for k in set(stored) | set(wanted)
                       if k not in ("steps", "checkpoint_every") and stored.get(k) != wanted.get(k))
         if diff:
-            raise ValueError(
+            raise InputError(
                 f"cannot resume {out_dir}: option(s) {', '.join(diff)} differ from the "
                 "checkpoint's; use the same options (only steps and checkpoint_every may change) "
                 "or choose another out_dir"

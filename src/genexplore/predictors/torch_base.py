@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from genexplore.errors import InputError
 from genexplore.predictors.base import MapPredictor
 
 
@@ -45,7 +46,7 @@ def torch_generator(generator: Any, device: str = "cpu"):
     elif isinstance(generator, (int, np.integer)):
         g.manual_seed(int(generator))
     else:
-        raise ValueError(
+        raise InputError(
             "generator must be None, an int seed, a numpy.random.Generator or a "
             f"torch.Generator, got {type(generator).__name__}"
         )
@@ -88,7 +89,7 @@ class TorchPredictor(MapPredictor):
         """Select the stage that :meth:`training_loss` and :meth:`trainable_parameters` use."""
         stages = self.training_stages()
         if stage not in stages:
-            raise ValueError(
+            raise InputError(
                 f"unknown training stage {stage!r} for {self.name!r}; allowed: {', '.join(stages)}"
             )
         self.training_stage = stage
@@ -130,7 +131,7 @@ class TorchPredictor(MapPredictor):
                     f"{len(wrong)} of another shape (e.g. {k}: {tuple(state[k].shape)} vs "
                     f"{tuple(own[k].shape)})"
                 )
-            raise ValueError(f"{self.name} weights do not match its config: " + "; ".join(parts))
+            raise InputError(f"{self.name} weights do not match its config: " + "; ".join(parts))
         self.model.load_state_dict(state, strict=True)
 
     def to_tensor(self, array: np.ndarray):

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from genexplore.config import check_choice, check_positive, from_dict, to_dict
+from genexplore.errors import InputError
 from genexplore.fileio import atomic_path, atomic_write_text
 from genexplore.predictors.data import DataConfig
 
@@ -84,24 +85,24 @@ class TrainConfig:
         for name in ("steps", "batch_size", "checkpoint_every", "log_every"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+                raise InputError(f"{name} must be a positive integer, got {value!r}")
         if isinstance(self.warmup_steps, bool) or not isinstance(self.warmup_steps, int) \
                 or self.warmup_steps < 0:
-            raise ValueError(f"warmup_steps must be an integer >= 0, got {self.warmup_steps!r}")
+            raise InputError(f"warmup_steps must be an integer >= 0, got {self.warmup_steps!r}")
         check_positive("lr", self.lr)
         check_positive("weight_decay", self.weight_decay, allow_zero=True)
         check_positive("grad_clip", self.grad_clip, allow_zero=True)
         check_choice("lr_schedule", self.lr_schedule, ("constant", "cosine"))
         if not 0.0 <= self.ema_decay < 1.0:
-            raise ValueError(f"ema_decay must be in [0, 1), got {self.ema_decay!r}")
+            raise InputError(f"ema_decay must be in [0, 1), got {self.ema_decay!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+            raise InputError(f"seed must be an integer >= 0, got {self.seed!r}")
         if self.threads is not None and (not isinstance(self.threads, int) or self.threads < 1):
-            raise ValueError(f"threads must be a positive integer or None, got {self.threads!r}")
+            raise InputError(f"threads must be a positive integer or None, got {self.threads!r}")
         if not (self.device in ("auto", "cpu") or str(self.device).startswith("cuda")):
-            raise ValueError(f"device must be 'auto', 'cpu' or 'cuda[:n]', got {self.device!r}")
+            raise InputError(f"device must be 'auto', 'cpu' or 'cuda[:n]', got {self.device!r}")
         if not isinstance(self.data, DataConfig):
-            raise ValueError(f"data must be a DataConfig, got {type(self.data).__name__}")
+            raise InputError(f"data must be a DataConfig, got {type(self.data).__name__}")
 
     def lr_at(self, step: int) -> float:
         """Learning rate for optimizer step ``step`` (0-based)."""
@@ -129,7 +130,7 @@ def resolve_device(device: str) -> str:
     if device == "auto":
         return "cuda" if torch.cuda.is_available() else "cpu"
     if device.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(f"device {device!r} was asked for, but torch sees no CUDA GPU")
+        raise InputError(f"device {device!r} was asked for, but torch sees no CUDA GPU")
     return device
 
 
@@ -158,13 +159,13 @@ def _model_config(model_name: str, model_config: Any):
 
     cls = predictor_class(model_name)
     if not issubclass(cls, TorchPredictor):
-        raise ValueError(f"predictor {model_name!r} has no weights to train")
+        raise InputError(f"predictor {model_name!r} has no weights to train")
     if model_config is None:
         model_config = cls.config_class()
     elif isinstance(model_config, dict):
         model_config = from_dict(cls.config_class, model_config)
     elif not isinstance(model_config, cls.config_class):
-        raise ValueError(
+        raise InputError(
             f"model_config for {model_name!r} must be a {cls.config_class.__name__} or a dict, "
             f"got {type(model_config).__name__}"
         )
@@ -258,9 +259,9 @@ def train(
         try:
             payload = torch.load(ckpt_path, map_location="cpu", weights_only=False)
         except Exception as exc:  # a truncated or foreign file
-            raise ValueError(f"cannot read training checkpoint {ckpt_path}: {exc}") from None
+            raise InputError(f"cannot read training checkpoint {ckpt_path}: {exc}") from None
         if payload.get("model_name") != model_name:
-            raise ValueError(
+            raise InputError(
                 f"{ckpt_path} is a checkpoint of {payload.get('model_name')!r}, not "
                 f"{model_name!r}; choose another --out"
             )
@@ -268,7 +269,7 @@ def train(
         wanted_train = to_dict(config)
         diff = [k for k in _config_diff(stored_train, wanted_train) if k not in RESUMABLE_CHANGES]
         if diff:
-            raise ValueError(
+            raise InputError(
                 f"cannot resume {ckpt_path}: training option(s) {', '.join(diff)} differ from the "
                 "checkpoint's; use the same options (only steps, checkpoint_every, log_every, "
                 "threads, device may change) or choose another --out"
@@ -279,7 +280,7 @@ def train(
             # since (at its default) does not block the resume
             stored_model = to_dict(_model_config(model_name, payload["model_config"])[1])
             if wanted_model != stored_model:
-                raise ValueError(
+                raise InputError(
                     f"cannot resume {ckpt_path}: the model config differs from the checkpoint's "
                     f"(fields {', '.join(_config_diff(stored_model, wanted_model))})"
                 )
@@ -296,7 +297,7 @@ def train(
         predictor.load_state_dict(source.state_dict())
     params = predictor.trainable_parameters()
     if not params:
-        raise ValueError(f"{model_name!r} stage {predictor.training_stage!r} has no trainable parameters")
+        raise InputError(f"{model_name!r} stage {predictor.training_stage!r} has no trainable parameters")
     optimizer = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
     data = SnapshotBatches(store, resolution=predictor.resolution, batch_size=config.batch_size,
                            seed=config.seed, config=config.data)
