@@ -55,18 +55,18 @@ def test_exploration_metrics_on_a_small_map():
     obs = np.zeros((6, 6), np.uint8)
     obs[:, :3] = truth[:, :3]  # left half known (18 cells, all observable)
     m = exploration_metrics(obs, truth, observable)
-    assert m["explored_fraction"] == pytest.approx(18 / 35)
-    assert m["known_fraction_all"] == pytest.approx(18 / 36)
-    assert m["observed_accuracy_observable"] == pytest.approx((18 + 0.5 * 17) / 35)
-    assert m["observed_accuracy_all"] == pytest.approx((18 + 0.5 * 18) / 36)
-    assert math.isnan(m["pred_accuracy_all"]) and math.isnan(m["pred_accuracy_observable"])
+    assert m["explored"] == pytest.approx(18 / 35)
+    assert m["known_all"] == pytest.approx(18 / 36)
+    assert m["obs_acc_observable"] == pytest.approx((18 + 0.5 * 17) / 35)
+    assert m["obs_acc_all"] == pytest.approx((18 + 0.5 * 18) / 36)
+    assert math.isnan(m["pred_acc_all"]) and math.isnan(m["pred_acc_observable"])
     # a perfect prediction is 100 % everywhere; an all-free one misses the 6 unknown building cells
     perfect = (truth == O).astype(float)
     m = exploration_metrics(OccupancyGrid(obs), OccupancyGrid(truth), observable, perfect)
-    assert m["pred_accuracy_all"] == 1.0 and m["pred_accuracy_observable"] == 1.0
+    assert m["pred_acc_all"] == 1.0 and m["pred_acc_observable"] == 1.0
     m = exploration_metrics(obs, truth, observable, np.zeros((6, 6)))
-    assert m["pred_accuracy_all"] == pytest.approx(30 / 36)
-    assert m["pred_accuracy_observable"] == pytest.approx(30 / 35)  # the hidden centre is excluded
+    assert m["pred_acc_all"] == pytest.approx(30 / 36)
+    assert m["pred_acc_observable"] == pytest.approx(30 / 35)  # the hidden centre is excluded
 
 
 def test_prediction_metrics_known_answer():

@@ -92,6 +92,10 @@ def exploration_metrics(observed_cells, truth_cells, observable: np.ndarray, pre
 
     ``observable`` is :func:`genexplore.grid.observable_mask` of the truth (computed once per
     trial).  Without a prediction (``pred_prob=None``) the predicted-map accuracies are NaN.
+    The keys are the trial log's column names (:data:`genexplore.mission.SERIES_COLUMNS`):
+    ``explored`` (share of the observable cells known), ``known_all``, ``obs_acc_*``
+    (observed-only accuracy, unknown cells counted as a 50 % guess) and ``pred_acc_*``
+    (predicted-map accuracy), each over the observable cells and over all cells.
     """
     obs = _cells("observed_cells", observed_cells)
     truth = _cells("truth_cells", truth_cells)
@@ -100,17 +104,17 @@ def exploration_metrics(observed_cells, truth_cells, observable: np.ndarray, pre
             f"observed {obs.shape}, truth {truth.shape} and observable {observable.shape} shapes differ"
         )
     out = {
-        "explored_fraction": coverage(obs, observable),
-        "known_fraction_all": float(np.count_nonzero(obs != UNKNOWN) / obs.size),
-        "observed_accuracy_observable": observed_only_accuracy(obs, truth, observable),
-        "observed_accuracy_all": observed_only_accuracy(obs, truth),
-        "pred_accuracy_observable": float("nan"),
-        "pred_accuracy_all": float("nan"),
+        "explored": coverage(obs, observable),
+        "known_all": float(np.count_nonzero(obs != UNKNOWN) / obs.size),
+        "obs_acc_observable": observed_only_accuracy(obs, truth, observable),
+        "obs_acc_all": observed_only_accuracy(obs, truth),
+        "pred_acc_observable": float("nan"),
+        "pred_acc_all": float("nan"),
     }
     if pred_prob is not None:
         occ = predicted_occupied(pred_prob, obs)
-        out["pred_accuracy_observable"] = accuracy(occ, truth, observable)
-        out["pred_accuracy_all"] = accuracy(occ, truth)
+        out["pred_acc_observable"] = accuracy(occ, truth, observable)
+        out["pred_acc_all"] = accuracy(occ, truth)
     return out
 
 

@@ -1,4 +1,4 @@
-"""The mission loop: config validation, safety of the motion, logging, persistence, determinism."""
+"""The simulation loop: safety of the motion, logging, persistence, determinism."""
 
 from __future__ import annotations
 
@@ -9,97 +9,9 @@ import pytest
 
 from genexplore.grid import FREE, OCCUPIED, OccupancyGrid
 from genexplore.mission import REWARDS, SERIES_COLUMNS, MissionConfig, TrialLog, choose_starts, run_trial
-from genexplore.town import TownConfig, town_from_seed
+from genexplore.town import town_from_seed
 
-TINY = TownConfig(size_m=(30.0, 30.0), n_buildings=(2, 4), building_width_m=(5.0, 8.0),
-                  building_depth_m=(4.0, 7.0))
-
-
-@pytest.fixture(scope="module")
-def town():
-    return town_from_seed((1, 0), TINY)
-
-
-def _config(**kw) -> MissionConfig:
-    base = dict(predictor="prior", reward="generative", time_cap_s=15.0, dt_s=0.5,
-                snapshot_coverages=(0.2, 0.35))
-    base.update(kw)
-    return MissionConfig(**base)
-
-
-@pytest.fixture(scope="module")
-def log(town):
-    return run_trial(town, _config(time_cap_s=20.0, frame_period_s=5.0), np.random.default_rng(3))
-
-
-class _Exploding:
-    """A predictor that fails if it is ever asked: proves errors come before any work."""
-
-    name = "exploding"
-
-    def predict(self, *args, **kwargs):  # pragma: no cover - must never run
-        raise AssertionError("predictor called before input validation")
-
-
-# -- config ---------------------------------------------------------------------------------
-def test_unknown_reward_lists_allowed():
-    with pytest.raises(ValueError, match="allowed: constant, visible, generative"):
-        MissionConfig(reward="mutual-information", predictor="prior")
-
-
-def test_unknown_predictor_lists_allowed():
-    with pytest.raises(ValueError, match=r"unknown predictor 'nope'.*prior"):
-        MissionConfig(predictor="nope")
-
-
-@pytest.mark.parametrize("field,value", [("dt_s", 0.0), ("speed_mps", -1.0), ("n_robots", 0),
-                                         ("prediction_period_s", 1.1), ("stop_coverage", 1.5),
-                                         ("snapshot_coverages", (0.5, 0.2)), ("n_samples", 0)])
-def test_bad_values_name_the_field(field, value):
-    with pytest.raises(ValueError, match=field):
-        _config(**{field: value})
-
-
-def test_acbba_speed_follows_mission_speed():
-    cfg = _config(speed_mps=2.5)
-    assert cfg.acbba.speed_mps == 2.5
-
-
-def test_config_round_trips_through_dict():
-    cfg = _config(reward="visible", speed_mps=1.5)
-    assert MissionConfig.from_dict(cfg.to_dict()) == cfg
-
-
-# -- bad input ------------------------------------------------------------------------------
-def test_map_without_free_edge_is_refused_before_work():
-    cells = np.full((40, 40), OCCUPIED, dtype=np.uint8)
-    cells[5:35, 5:35] = FREE
-    with pytest.raises(ValueError, match="no free cell on its edge"):
-        run_trial(OccupancyGrid(cells), _config(), np.random.default_rng(0), predictor=_Exploding())
-
-
-def test_more_robots_than_start_cells_is_refused_before_work():
-    cells = np.full((40, 40), OCCUPIED, dtype=np.uint8)
-    cells[1:39, 1:39] = FREE
-    cells[0, 18:21] = FREE  # a three-cell gate: room for at most a robot or two
-    with pytest.raises(ValueError, match="n_robots"):
-        run_trial(OccupancyGrid(cells), _config(n_robots=8), np.random.default_rng(0), predictor=_Exploding())
-
-
-def test_truth_must_be_a_map():
-    with pytest.raises(ValueError, match="Town or an OccupancyGrid"):
-        run_trial(np.zeros((10, 10)), _config(), np.random.default_rng(0))
-
-
-# -- starts ---------------------------------------------------------------------------------
-def test_team_starts_together_on_free_edge_cells(town):
-    starts = choose_starts(town.grid, _config(), np.random.default_rng(0))
-    rows, cols = town.grid.world_to_cell(starts[:, 0], starts[:, 1])
-    h, w = town.grid.shape
-    assert np.all(town.grid.cells[rows, cols] == FREE)
-    assert np.all((rows == 0) | (rows == h - 1) | (cols == 0) | (cols == w - 1))
-    gaps = np.linalg.norm(starts[:, None] - starts[None], axis=2)[np.triu_indices(3, 1)]
-    assert gaps.min() >= 2.0 - 1e-9 and gaps.max() < 10.0  # together, but not on top of each other
+from .conftest import TINY, Exploding, mission_config as _config
 
 
 # -- the trial ------------------------------------------------------------------------------
@@ -213,13 +125,13 @@ def test_runs_with_a_tiny_untrained_learned_predictor(town):
 
 def _open_mission(shape=(40, 40)):
     """A bare mission on an all-free 20 m map (no trial run), for the path checks."""
-    from genexplore.mission import _Mission
+    from genexplore.mission import Simulation
     from genexplore.predictors import load_predictor
 
     truth = OccupancyGrid(np.full(shape, FREE, dtype=np.uint8), 0.5)
     starts = np.array([[2.25, 2.25], [2.25, 4.25], [2.25, 6.25]])
     streams = np.random.default_rng(0).spawn(3)
-    return _Mission(truth, _config(), load_predictor("prior"), starts, None, streams)
+    return Simulation(truth, _config(), load_predictor("prior"), starts, None, streams)
 
 
 def test_new_obstacle_near_a_path_forces_a_replan_and_a_far_one_does_not():
@@ -228,23 +140,24 @@ def test_new_obstacle_near_a_path_forces_a_replan_and_a_far_one_does_not():
     path = np.array([[2.25, 2.25], [17.25, 2.25]])  # along row 4
     # an obstacle three rows above the path: outside its footprint (the 8 neighbours at 0.5 m)
     robot.path, robot.leg, robot.goal_id = path.copy(), 1, 0
-    mission.new_occupied = [np.array([[7, 20]])]
+    mission.map.new_occupied = [np.array([[7, 20]])]
     mission.check_paths()
-    assert robot.path is not None and mission.new_occupied == []
+    assert robot.path is not None and mission.map.new_occupied == []
     # an obstacle diagonally next to the path's cells: its footprint covers them
-    mission.new_occupied = [np.array([[5, 20]])]
+    mission.map.new_occupied = [np.array([[5, 20]])]
     mission.check_paths()
     assert robot.path is None
     # the robot's own cell never blocks it, so a robot can drive out of a fresh footprint
     robot.path, robot.leg, robot.goal_id = path.copy(), 1, 0
-    mission.new_occupied = [np.array([[3, 3]])]  # on row 4 it covers cols 2-4: only the start cell
+    mission.map.new_occupied = [np.array([[3, 3]])]  # on row 4 it covers cols 2-4: only the start cell
     mission.check_paths()
     assert robot.path is not None
 
 
 def test_motion_refuses_segments_into_occupied_or_off_the_map():
     mission = _open_mission()
-    mission.occupied_truth[4, 10] = True
+    mission.world.occupied[4, 10] = True
     assert mission._free_segment(np.array([2.25, 2.25]), np.array([4.75, 2.25]))
     assert not mission._free_segment(np.array([2.25, 2.25]), np.array([5.25, 2.25]))  # enters col 10
     assert not mission._free_segment(np.array([0.25, 0.25]), np.array([-0.25, 0.25]))
+

@@ -1,0 +1,140 @@
+"""The mission's configuration: everything that defines one trial except the map and the seed.
+
+The config is a value: it is valid or not by itself, whatever the file system holds and
+whichever predictor plug-ins are installed.  A predictor is named here by a string (a
+registered name, ``default`` or a checkpoint folder); whether that name can be loaded is
+checked where it is loaded (:func:`genexplore.mission.run_trial`, the experiment's start), so a
+finished experiment stays readable after its checkpoint folder was moved.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from genexplore.acbba import ACBBAConfig, NetworkConfig
+from genexplore.config import (
+    check_choice,
+    check_instance,
+    check_int,
+    check_number,
+    check_positive,
+    check_range,
+    from_dict,
+    to_dict,
+)
+from genexplore.entropy import EntropyConfig
+from genexplore.errors import InputError
+from genexplore.lidar import LidarConfig
+from genexplore.tasks import TaskConfig
+
+REWARDS = ("constant", "visible", "generative")
+START_MODES = ("together", "scattered")
+TRAVEL_MODES = ("geodesic", "straight")
+
+#: Upper bound on the robots' speed: far above any ground robot, low enough that one time step
+#: cannot jump across the map (and past every wall check) on a city-sized map.
+MAX_SPEED_MPS = 100.0
+
+
+def check_predictor_spec(name: Any) -> str:
+    """A predictor is named by a non-empty string; what it names is checked when it is loaded."""
+    if not isinstance(name, str) or not name.strip():
+        raise InputError(f"predictor must be a predictor name or a checkpoint folder, got {name!r}")
+    return name
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """Everything that defines one trial except the map and the seed.
+
+    ``speed_mps`` is not given in the paper.  The default 1.0 m/s is calibrated on the paper's
+    one observed-only figure: with the visible reward, 3 robots and the 10 m lidar the team
+    explores 90 % of the observable cells in 240 / 292 / 245 / 200 / 230 s on towns
+    (0, 0)..(0, 4) (mean 241 s; paper: 241 s).  It also sets the speed ACBBA assumes for travel
+    times (``acbba.speed_mps`` is overridden with it).
+    ``snapshot_coverages`` are the explored fractions at which the team map, the entropy and
+    the tasks are kept for the paper's Figures 1-2.  ``frame_period_s`` > 0 records a small
+    animation frame (team map + entropy) every that many seconds; 0 records none.
+    """
+
+    n_robots: int = 3
+    speed_mps: float = 1.0
+    dt_s: float = 0.5
+    prediction_period_s: float = 2.5
+    n_samples: int = 1
+    reward: str = "generative"
+    predictor: str = "default"
+    time_cap_s: float = 400.0
+    stop_coverage: float = 0.999
+    robot_radius_m: float = 0.5
+    start: str = "together"
+    start_spacing_m: float = 2.0
+    travel: str = "geodesic"
+    acbba_max_messages: int = 3000
+    snapshot_coverages: tuple[float, ...] = (0.2, 0.35, 0.5)
+    frame_period_s: float = 0.0
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    tasks: TaskConfig = field(default_factory=TaskConfig)
+    entropy: EntropyConfig = field(default_factory=EntropyConfig)
+    acbba: ACBBAConfig = field(default_factory=ACBBAConfig)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+
+    def __post_init__(self) -> None:
+        check_choice("reward", self.reward, REWARDS)
+        check_predictor_spec(self.predictor)
+        check_int("n_robots", self.n_robots, 1, 64)
+        check_int("n_samples", self.n_samples, 1, 256)
+        check_number("speed_mps", self.speed_mps, high=MAX_SPEED_MPS)
+        for name in ("speed_mps", "dt_s", "prediction_period_s", "time_cap_s"):
+            check_positive(name, getattr(self, name))
+        check_number("time_cap_s", self.time_cap_s, high=1e7)
+        check_range("robot_radius_m", self.robot_radius_m, 0.0, 10.0)
+        check_range("start_spacing_m", self.start_spacing_m, 0.0, 100.0)
+        check_range("stop_coverage", self.stop_coverage, 0.0, 1.0)
+        if self.stop_coverage == 0.0:
+            raise InputError("stop_coverage must be in (0, 1], got 0.0")
+        check_choice("start", self.start, START_MODES)
+        check_choice("travel", self.travel, TRAVEL_MODES)
+        check_int("acbba_max_messages", self.acbba_max_messages, 1, 10_000_000)
+        ratio = self.prediction_period_s / self.dt_s
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise InputError(
+                f"prediction_period_s ({self.prediction_period_s}) must be a whole multiple of "
+                f"dt_s ({self.dt_s})"
+            )
+        if not isinstance(self.snapshot_coverages, (tuple, list)):
+            raise InputError(f"snapshot_coverages must be a list of fractions, got {self.snapshot_coverages!r}")
+        snaps = tuple(check_number("snapshot_coverages", v) for v in self.snapshot_coverages)
+        if any(not 0.0 < v <= 1.0 for v in snaps) or list(snaps) != sorted(set(snaps)):
+            raise InputError(
+                f"snapshot_coverages must be increasing fractions in (0, 1], got {self.snapshot_coverages!r}"
+            )
+        object.__setattr__(self, "snapshot_coverages", snaps)
+        check_range("frame_period_s", self.frame_period_s, 0.0, 1e6)
+        for name, cls in (("lidar", LidarConfig), ("tasks", TaskConfig), ("entropy", EntropyConfig),
+                          ("acbba", ACBBAConfig), ("network", NetworkConfig)):
+            value = getattr(self, name)
+            if isinstance(value, dict):
+                value = from_dict(cls, value)
+                object.__setattr__(self, name, value)
+            check_instance(name, value, cls)
+        if self.acbba.speed_mps != self.speed_mps:
+            object.__setattr__(self, "acbba", dataclasses.replace(self.acbba, speed_mps=self.speed_mps))
+
+    @property
+    def steps_per_prediction(self) -> int:
+        return int(round(self.prediction_period_s / self.dt_s))
+
+    @property
+    def max_steps(self) -> int:
+        return int(math.ceil(self.time_cap_s / self.dt_s - 1e-9))
+
+    def to_dict(self) -> dict[str, Any]:
+        return to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "MissionConfig":
+        return from_dict(cls, data)

@@ -1,0 +1,45 @@
+"""TrialLog persistence: a damaged or incomplete log folder is refused with one line."""
+
+from __future__ import annotations
+
+import pytest
+
+from genexplore.errors import DataError
+from genexplore.mission import TrialLog
+
+
+@pytest.fixture()
+def saved(log, tmp_path):
+    return log.save(tmp_path / "trial")
+
+
+def test_missing_arrays_is_named(saved):
+    (saved / "arrays.npz").unlink()
+    with pytest.raises(DataError, match="arrays.npz is missing"):
+        TrialLog.load(saved)
+
+
+def test_truncated_arrays_is_refused(saved):
+    data = (saved / "arrays.npz").read_bytes()
+    (saved / "arrays.npz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(DataError, match="arrays.npz: damaged"):
+        TrialLog.load(saved)
+
+
+def test_damaged_series_is_refused(saved):
+    (saved / "series.parquet").write_bytes(b"not parquet at all")
+    with pytest.raises(DataError, match="series.parquet: damaged"):
+        TrialLog.load(saved)
+
+
+def test_broken_json_is_refused(saved):
+    (saved / "log.json").write_bytes(b"\xff\xfe{")
+    with pytest.raises(DataError, match="log.json: not valid JSON"):
+        TrialLog.load(saved)
+
+
+def test_recorder_rows_match_metric_columns(log):
+    from genexplore.mission import METRIC_COLUMNS, SERIES_COLUMNS
+
+    assert list(log.series.columns[: len(SERIES_COLUMNS)]) == list(SERIES_COLUMNS)
+    assert set(METRIC_COLUMNS) <= set(SERIES_COLUMNS)
