@@ -34,6 +34,15 @@ def _path_cells(planner, path):
     return np.floor(pts[:, 1] / RES).astype(int), np.floor(pts[:, 0] / RES).astype(int)
 
 
+def _crosses_blocked(planner, path):
+    """True when the path crosses a blocked cell after leaving the blocked cells it starts in
+    (a robot standing inside a freshly grown footprint may drive out of it)."""
+    rows, cols = _path_cells(planner, path)
+    hit = planner.blocked[rows, cols]
+    free = np.flatnonzero(~hit)
+    return True if len(free) == 0 else bool(hit[free[0]:].any())
+
+
 def test_straight_path_in_open_space():
     p = _planner(_grid())
     path = p.plan((2.25, 2.25), (15.25, 2.25))
@@ -57,7 +66,7 @@ def test_path_goes_around_a_wall():
     length = np.linalg.norm(np.diff(path, axis=0), axis=1).sum()
     # at least twice the distance from a side to the wall end (5 m across, 10.75 m up)
     assert length > 2 * np.hypot(5.0, 10.75) - 1.0
-    assert not p.is_path_blocked(path)
+    assert not _crosses_blocked(p, path)
 
 
 def test_unknown_cells_are_free_for_planning():
@@ -132,7 +141,7 @@ def test_start_on_inflated_cell_is_snapped_and_goal_near_wall_reachable():
     assert p.blocked[r, c]
     path = p.plan(next_to_wall, (2.0, 2.0))
     assert path is not None
-    assert not p.is_path_blocked(path)  # leading blocked cells are where the robot stands
+    assert not _crosses_blocked(p, path)  # leading blocked cells are where the robot stands
     assert p.plan((2.0, 2.0), next_to_wall) is not None  # goal snapped within tolerance
     tight = _planner(cells, robot_radius_m=0.5, goal_tolerance_m=0.0)
     assert tight.plan((2.0, 2.0), next_to_wall) is None
@@ -141,11 +150,15 @@ def test_start_on_inflated_cell_is_snapped_and_goal_near_wall_reachable():
 def test_path_blocked_after_new_obstacle():
     p = _planner(_grid())
     path = p.plan((2.0, 5.0), (18.0, 5.0))
-    assert not p.is_path_blocked(path)
+    assert not _crosses_blocked(p, path)
     p.update(_wall_map())
-    assert p.is_path_blocked(path)
+    assert _crosses_blocked(p, path)
+    # the mission's test (polyline_hits, the one segment-against-grid test) agrees
+    from genexplore.planner import polyline_hits
+
+    assert polyline_hits(p.blocked, path, 0.0, 0.0, RES, True, True)
     replanned = p.plan((2.0, 5.0), (18.0, 5.0))
-    assert replanned is not None and not p.is_path_blocked(replanned)
+    assert replanned is not None and not _crosses_blocked(p, replanned)
 
 
 def test_frame_and_input_checks():
@@ -237,7 +250,7 @@ def test_planned_path_length_matches_the_cost_map_and_avoids_blocked_cells():
         n_checked += 1
         length = np.linalg.norm(np.diff(path, axis=0), axis=1).sum()
         assert length == pytest.approx(cost[r, c], abs=1e-9)
-        assert not p.is_path_blocked(path)
+        assert not _crosses_blocked(p, path)
         rows, cols = _path_cells(p, path)
         assert not p.blocked[rows, cols].any()
     assert n_checked >= 10

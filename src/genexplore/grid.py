@@ -54,6 +54,23 @@ def _check_cells(cells: np.ndarray, name: str = "cells") -> np.ndarray:
     return cells
 
 
+def world_to_cell(x_m, y_m, origin_m: tuple[float, float], resolution_m: float):
+    """World coordinates (m) to integer ``(row, col)`` arrays: ``floor((x - ox) / res)`` for the
+    column, the same along y for the row (cell ``[r, c]`` spans ``[ox + c res, ox + (c+1) res)``).
+    Points outside the grid give indices outside it.  The numba kernels of the lidar and the
+    planner inline the same rule on scalars."""
+    col = np.floor((np.asarray(x_m, dtype=float) - origin_m[0]) / resolution_m)
+    row = np.floor((np.asarray(y_m, dtype=float) - origin_m[1]) / resolution_m)
+    return row.astype(np.int64), col.astype(np.int64)
+
+
+def cell_to_world(row, col, origin_m: tuple[float, float], resolution_m: float):
+    """Integer ``(row, col)`` to the world coordinates ``(x_m, y_m)`` of the cell centre."""
+    x = origin_m[0] + (np.asarray(col, dtype=float) + 0.5) * resolution_m
+    y = origin_m[1] + (np.asarray(row, dtype=float) + 0.5) * resolution_m
+    return x, y
+
+
 @dataclass(frozen=True, eq=False)
 class OccupancyGrid:
     """A tri-state occupancy grid with its metric frame.
@@ -81,11 +98,6 @@ class OccupancyGrid:
         object.__setattr__(self, "origin_m", (ox, oy))
 
     # -- construction ---------------------------------------------------------------------
-    @classmethod
-    def unknown_like(cls, other: "OccupancyGrid") -> "OccupancyGrid":
-        """An all-unknown grid in the same frame as ``other``."""
-        return cls(np.zeros_like(other.cells), other.resolution_m, other.origin_m)
-
     @classmethod
     def full(
         cls,
@@ -126,15 +138,11 @@ class OccupancyGrid:
 
     def world_to_cell(self, x_m, y_m):
         """World coordinates to integer (row, col); points outside give indices outside."""
-        col = np.floor((np.asarray(x_m, dtype=float) - self.origin_m[0]) / self.resolution_m)
-        row = np.floor((np.asarray(y_m, dtype=float) - self.origin_m[1]) / self.resolution_m)
-        return row.astype(np.int64), col.astype(np.int64)
+        return world_to_cell(x_m, y_m, self.origin_m, self.resolution_m)
 
     def cell_to_world(self, row, col):
         """Integer (row, col) to the world coordinates (x_m, y_m) of the cell centre."""
-        x = self.origin_m[0] + (np.asarray(col, dtype=float) + 0.5) * self.resolution_m
-        y = self.origin_m[1] + (np.asarray(row, dtype=float) + 0.5) * self.resolution_m
-        return x, y
+        return cell_to_world(row, col, self.origin_m, self.resolution_m)
 
     def in_bounds(self, row, col):
         row = np.asarray(row)
@@ -153,18 +161,6 @@ class OccupancyGrid:
     @property
     def occupied_mask(self) -> np.ndarray:
         return self.cells == OCCUPIED
-
-    @property
-    def free_mask(self) -> np.ndarray:
-        return self.cells == FREE
-
-    def fraction_known(self, within: np.ndarray | None = None) -> float:
-        """Fraction of cells (optionally of the cells in the boolean mask ``within``) known."""
-        known = self.known_mask
-        if within is None:
-            return float(known.mean())
-        n = int(within.sum())
-        return float((known & within).sum() / n) if n else 1.0
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, OccupancyGrid):

@@ -4,7 +4,8 @@ Rules (tested in ``tests/test_planner.py``):
 
 * **What blocks.**  Known occupied cells, grown by the robot radius, block; unknown cells are
   treated as free (optimistic planning: the mission re-plans when a newly seen obstacle cuts a
-  path, see :meth:`GridPlanner.is_path_blocked`).  A cell is blocked when the distance between
+  path: the mission tests each remaining path against the footprints of the obstacles seen
+  since the last check with :func:`polyline_hits`, the one segment-against-grid test).  A cell is blocked when the distance between
   its centre and the centre of the nearest occupied cell is below
   ``robot_radius_m + resolution_m / 2`` (the robot, standing on a cell centre, overlaps the
   occupied cell's square).  Occupied cells are always grown by at least their 8 neighbours:
@@ -41,7 +42,7 @@ from numba import njit
 
 from genexplore.config import check_positive
 from genexplore.errors import InputError
-from genexplore.grid import OCCUPIED, OccupancyGrid, _check_cells
+from genexplore.grid import OCCUPIED, OccupancyGrid, _check_cells, cell_to_world, world_to_cell
 
 _CACHE_SIZE = 32
 _SQRT2 = math.sqrt(2.0)
@@ -314,14 +315,12 @@ class GridPlanner:
     def _to_cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World points ``[N, 2]`` to (row, col, inside) integer cell indices."""
         shape = self._require_map().shape
-        col = np.floor((xy[:, 0] - self.origin_m[0]) / self.resolution_m).astype(np.int64)
-        row = np.floor((xy[:, 1] - self.origin_m[1]) / self.resolution_m).astype(np.int64)
+        row, col = world_to_cell(xy[:, 0], xy[:, 1], self.origin_m, self.resolution_m)
         inside = (row >= 0) & (row < shape[0]) & (col >= 0) & (col < shape[1])
         return np.where(inside, row, 0), np.where(inside, col, 0), inside
 
     def _to_world(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        x = self.origin_m[0] + (cols + 0.5) * self.resolution_m
-        y = self.origin_m[1] + (rows + 0.5) * self.resolution_m
+        x, y = cell_to_world(rows, cols, self.origin_m, self.resolution_m)
         return np.stack([x, y], axis=-1).astype(np.float64)
 
     def _snap(self, xy: np.ndarray, tolerance_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -366,7 +365,7 @@ class GridPlanner:
         Waypoints: the exact start, the centre of the start cell (of the cell it was snapped
         to), the centres of the cells where the grid path turns, the centre of the goal cell,
         and the exact goal when it lies in that cell.  Consecutive waypoints are joined by
-        straight 8-connected runs of grid cells, so :meth:`is_path_blocked` can check them.
+        straight 8-connected runs of grid cells (:func:`polyline_hits` checks them).
         """
         start = self._as_points("start_xy", start_xy)[:1]
         goal = self._as_points("goal_xy", goal_xy)[:1]
@@ -390,33 +389,6 @@ class GridPlanner:
         path = np.vstack(waypoints)
         same = np.concatenate([[False], np.all(np.diff(path, axis=0) == 0, axis=1)])
         return path[~same]
-
-    def is_path_blocked(self, path_xy: np.ndarray) -> bool:
-        """True when the grid cells joining consecutive waypoints cross a blocked cell.
-
-        Consecutive waypoints are joined by Bresenham lines (``skimage.draw.line``) between
-        their cells, which is exactly the run of cells a path from :meth:`plan` follows.  The
-        leading blocked cells (a robot standing inside an inflated zone that a new
-        observation grew around it) are ignored, so such a robot can still drive out.
-        """
-        from skimage.draw import line
-
-        path = self._as_points("path_xy", path_xy)
-        rows, cols, inside = self._to_cells(path)
-        blocked = self.blocked
-        rr = [rows[:1]]
-        cc = [cols[:1]]
-        for i in range(len(path) - 1):
-            r, c = line(int(rows[i]), int(cols[i]), int(rows[i + 1]), int(cols[i + 1]))
-            rr.append(r[1:])
-            cc.append(c[1:])
-        hit = blocked[np.concatenate(rr), np.concatenate(cc)]
-        if not inside.all():
-            return True
-        free = np.flatnonzero(~hit)
-        if len(free) == 0:
-            return True
-        return bool(hit[free[0]:].any())
 
     # -- allocator cost ---------------------------------------------------------------------
     def cost_map_m(self, start_xy) -> np.ndarray:

@@ -217,12 +217,6 @@ class Team:
             other.forget_agent(int(agent_id), self.time_s)
             self._mark(other_id, "replan")
 
-    def clear_travel_cache(self) -> None:
-        """Forget cached travel times (the map behind ``travel_time`` changed); agents replan."""
-        for agent_id, agent in self.agents.items():
-            agent.cache.clear()
-            self._mark(agent_id, "replan")
-
     def _agent(self, agent_id: int, where: str) -> Agent:
         agent = self.agents.get(int(agent_id))
         if agent is None:

@@ -78,9 +78,8 @@ class _TeamMap:
             return
         self.n_known_observable += n_new
         k = self.reach_cells
-        res, origin = self.grid.resolution_m, self.grid.origin_m
-        r0 = max(int((xy[1] - origin[1]) / res) - k, 0)
-        c0 = max(int((xy[0] - origin[0]) / res) - k, 0)
+        row, col = self.grid.world_to_cell(xy[0], xy[1])
+        r0, c0 = max(int(row) - k, 0), max(int(col) - k, 0)
         win = (slice(r0, r0 + 2 * k + 1), slice(c0, c0 + 2 * k + 1))
         fresh = (self.cells[win] == OCCUPIED) & ~self.occupied_known[win]
         if fresh.any():
