@@ -48,6 +48,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from genexplore.config import check_int
 from genexplore.errors import InputError
 from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells
 
@@ -82,9 +83,7 @@ class EncodedMap:
 
 
 def _check_size(size: object) -> int:
-    if isinstance(size, (bool, np.bool_)) or not isinstance(size, (int, np.integer)) or size < 1:
-        raise InputError(f"size must be a positive integer (e.g. 64, 128, 256), got {size!r}")
-    return int(size)
+    return check_int("size", size, 1, 8192)
 
 
 def _cells_of(observed: OccupancyGrid | np.ndarray, name: str = "observed") -> np.ndarray:

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_choice, from_dict, to_dict
+from genexplore.config import check_choice, check_int, check_positive, from_dict, to_dict
 from genexplore.errors import InputError
 from genexplore.fileio import atomic_write_text
 from genexplore.mission import REWARDS, MissionConfig, TrialLog, run_trial
@@ -70,10 +70,8 @@ class ExperimentConfig:
         if len(set(rewards)) != len(rewards):
             raise InputError(f"rewards must not repeat, got {', '.join(rewards)}")
         object.__setattr__(self, "rewards", rewards)
-        if isinstance(self.trials, bool) or not isinstance(self.trials, (int, np.integer)) or not 1 <= self.trials <= 100_000:
-            raise InputError(f"trials must be an integer in [1, 100000], got {self.trials!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise InputError(f"seed must be a non-negative integer, got {self.seed!r}")
+        check_int("trials", self.trials, 1, 100_000)
+        check_int("seed", self.seed, 0)
         if not isinstance(self.mission, MissionConfig):
             raise InputError(f"mission must be a MissionConfig, got {type(self.mission).__name__}")
         if not isinstance(self.town, TownConfig):
@@ -81,11 +79,8 @@ class ExperimentConfig:
         if self.animate_reward is None:
             object.__setattr__(self, "animate_reward", "generative" if "generative" in rewards else rewards[0])
         check_choice("animate_reward", self.animate_reward, rewards)
-        if isinstance(self.animate_trial, bool) or not isinstance(self.animate_trial, (int, np.integer)) \
-                or not 0 <= self.animate_trial < self.trials:
-            raise InputError(f"animate_trial must be in [0, {self.trials - 1}], got {self.animate_trial!r}")
-        if not (self.frame_period_s > 0):
-            raise InputError(f"frame_period_s must be > 0, got {self.frame_period_s!r}")
+        check_int("animate_trial", self.animate_trial, 0, self.trials - 1)
+        check_positive("frame_period_s", self.frame_period_s)
 
     def jobs(self) -> list[Job]:
         """Every (reward, trial) pair, trial-major so partial results cover all rewards."""

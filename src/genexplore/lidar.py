@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from genexplore.config import check_positive
+from genexplore.config import check_int, check_number, check_positive
 from genexplore.errors import InputError
 
 _UNKNOWN = 0
@@ -51,13 +51,9 @@ class LidarConfig:
     n_rays: int = 360
 
     def __post_init__(self) -> None:
+        check_number("range_m", self.range_m, low=0.0, high=1e4)
         check_positive("range_m", self.range_m)
-        if not math.isfinite(self.range_m):
-            raise InputError(f"range_m must be finite, got {self.range_m!r}")
-        if isinstance(self.n_rays, bool) or not isinstance(self.n_rays, (int, np.integer)):
-            raise InputError(f"n_rays must be an integer in [1, 100000], got {self.n_rays!r}")
-        if not 1 <= int(self.n_rays) <= 100_000:
-            raise InputError(f"n_rays must be in [1, 100000], got {self.n_rays!r}")
+        check_int("n_rays", self.n_rays, 1, 100_000)
 
 
 def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray]:

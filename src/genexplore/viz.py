@@ -14,6 +14,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from genexplore.config import check_positive
 from genexplore.errors import InputError
 from genexplore.fileio import atomic_path
 from genexplore.grid import FREE, OCCUPIED, OccupancyGrid, _check_cells
@@ -166,8 +167,7 @@ def save_gif(frames: Iterable[np.ndarray], path: str | Path, fps: float = 5.0) -
     path = Path(path)
     if path.suffix.lower() != ".gif":
         raise InputError(f"GIF path must end in .gif, got {path}")
-    if not (isinstance(fps, (int, float)) and np.isfinite(fps) and fps > 0):
-        raise InputError(f"fps must be a positive number, got {fps!r}")
+    check_positive("fps", fps)
     stack = [np.asarray(f) for f in frames]
     if not stack:
         raise InputError("save_gif needs at least one frame")

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 import pytest
 
-from genexplore.grid import FREE, OCCUPIED, OccupancyGrid
-from genexplore.mission import REWARDS, SERIES_COLUMNS, MissionConfig, TrialLog, choose_starts, run_trial
+from genexplore.mission import MissionConfig, run_trial
 from genexplore.town import TownConfig, town_from_seed
 
 TINY = TownConfig(size_m=(30.0, 30.0), n_buildings=(2, 4), building_width_m=(5.0, 8.0),

@@ -7,11 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from genexplore.grid import FREE, OCCUPIED, OccupancyGrid
-from genexplore.mission import REWARDS, SERIES_COLUMNS, MissionConfig, TrialLog, choose_starts, run_trial
-from genexplore.town import town_from_seed
+from genexplore.grid import FREE, OccupancyGrid
+from genexplore.mission import REWARDS, SERIES_COLUMNS, TrialLog, choose_starts, run_trial
 
-from .conftest import TINY, Exploding, mission_config as _config
+from .conftest import mission_config as _config
 
 
 # -- the trial ------------------------------------------------------------------------------

@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 import pytest
 
 from genexplore.grid import FREE, OCCUPIED, OccupancyGrid
-from genexplore.mission import REWARDS, SERIES_COLUMNS, MissionConfig, TrialLog, choose_starts, run_trial
-from genexplore.town import town_from_seed
+from genexplore.mission import choose_starts, run_trial
 
-from .conftest import TINY, Exploding, mission_config as _config
+from .conftest import Exploding, mission_config as _config
 
 
 # -- bad input ------------------------------------------------------------------------------

@@ -11,7 +11,6 @@ so one seed gives one message trace.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Iterable, Mapping
 
 import numpy as np
@@ -59,8 +58,6 @@ class NetworkConfig:
             )
         if self.range_m is not None:
             check_positive("range_m", self.range_m)
-            if not math.isfinite(self.range_m):
-                raise InputError(f"range_m must be finite or None, got {self.range_m!r}")
 
 
 class Message:

@@ -25,13 +25,12 @@ path and the marginal score that brings: the inner loop of bundle construction.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
 
-from genexplore.config import check_positive, check_range
+from genexplore.config import check_int, check_number, check_positive, check_range
 from genexplore.errors import InputError
 
 __all__ = [
@@ -61,15 +60,10 @@ class Task:
     reward: float
 
     def __post_init__(self) -> None:
-        if not isinstance(self.task_id, (int, np.integer)) or isinstance(self.task_id, bool):
-            raise InputError(f"task_id must be an int, got {self.task_id!r}")
+        check_int("task_id", self.task_id)
         for name in ("x_m", "y_m"):
-            value = getattr(self, name)
-            if not math.isfinite(value):
-                raise InputError(f"Task {self.task_id}: {name} must be finite, got {value!r}")
+            check_number(f"Task {self.task_id}: {name}", getattr(self, name))
         check_positive(f"Task {self.task_id}: reward", self.reward, allow_zero=True)
-        if not math.isfinite(self.reward):
-            raise InputError(f"Task {self.task_id}: reward must be finite, got {self.reward!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,9 +90,8 @@ class ACBBAConfig:
     time_eps_s: float = 0.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.bundle_size, (int, np.integer)) or self.bundle_size < 1:
-            raise InputError(f"bundle_size must be an int >= 1, got {self.bundle_size!r}")
-        if not (0.0 < self.discount <= 1.0):
+        check_int("bundle_size", self.bundle_size, 1, 1000)
+        if not (0.0 < check_number("discount", self.discount) <= 1.0):
             raise InputError(f"discount must be in (0, 1], got {self.discount!r}")
         check_positive("speed_mps", self.speed_mps)
         if self.rebroadcast_period_s is not None:

@@ -19,6 +19,7 @@ import numpy as np
 from genexplore.acbba.agent import Agent
 from genexplore.acbba.network import Message, Network, NetworkConfig
 from genexplore.acbba.scoring import ACBBAConfig, Task, TravelTime, straight_line_travel
+from genexplore.config import check_int, check_positive
 from genexplore.errors import InputError
 
 __all__ = ["Allocation", "Team"]
@@ -248,10 +249,8 @@ class Team:
 
     def run(self, max_time_s: float = 60.0, max_messages: int = 10_000_000) -> Allocation:
         """Run the asynchronous protocol until the network is quiet (or a limit is hit)."""
-        if not max_time_s > 0:
-            raise InputError(f"max_time_s must be > 0, got {max_time_s!r}")
-        if max_messages < 1:
-            raise InputError(f"max_messages must be >= 1, got {max_messages!r}")
+        check_positive("max_time_s", max_time_s)
+        check_int("max_messages", max_messages, 1)
         self._trace = []
         counters = {"broadcasts": 0, "messages": 0, "lost": 0}
         t0 = self.time_s
