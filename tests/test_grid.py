@@ -48,3 +48,13 @@ def test_observable_mask_excludes_building_interiors():
     observed = np.zeros_like(cells)
     observed[0, :] = CellState.FREE
     assert coverage(observed, obs) == pytest.approx(7 / 40)
+
+
+def test_grid_larger_than_max_cells_refused():
+    from genexplore.grid import MAX_CELLS
+
+    assert MAX_CELLS == 25_000_000
+    OccupancyGrid(np.zeros((5000, 5000), np.uint8))  # exactly the limit is fine
+    with pytest.raises(ValueError, match=r"cells of 5001 x 5000 = 2.5e\+07 cells is more than "
+                                         r"the limit of 25000000 cells \(genexplore.grid.MAX_CELLS\)"):
+        OccupancyGrid(np.zeros((5001, 5000), np.uint8))

@@ -142,9 +142,23 @@ def good_yaml(tmp_path, grid, **changes):
     [
         ({"image": None}, "missing key.*image"),
         ({"resolution": None, "origin": None}, "missing key.*resolution, origin"),
-        ({"resolution": 0.0}, "resolution must be > 0"),
-        ({"resolution": -1}, "resolution must be > 0"),
-        ({"resolution": "fine"}, "resolution must be a finite number"),
+        ({"resolution": 0.0}, r"resolution must be in \[0.001, 1000\]"),
+        ({"resolution": -1}, r"resolution must be in \[0.001, 1000\]"),
+        ({"resolution": "fine"}, "resolution must be a number, got 'fine'"),
+        # nonsense that was accepted (issue 11 A6): cell sizes far outside 1 mm .. 1 km
+        ({"resolution": 1e-300}, r"resolution must be in \[0.001, 1000\], got 1e-300"),
+        ({"resolution": 1e300}, r"resolution must be in \[0.001, 1000\], got 1e\+300"),
+        ({"resolution": "1e300"}, r"resolution must be in \[0.001, 1000\]"),
+        ({"resolution": float("nan")}, "resolution must be a finite number"),
+        ({"resolution": "nan"}, "resolution must be a finite number"),
+        ({"origin": [1e308, -1e308, 0]}, r"origin x must be in \[-1e\+07, 1e\+07\]"),
+        ({"origin": [0, "abc", 0]}, "origin y must be a number, got 'abc'"),
+        ({"origin": [0, 0, True]}, "origin yaw must be a number, got True"),
+        ({"occupied_thresh": "abc"}, "occupied_thresh must be a number, got 'abc'"),
+        # ROS map_server reads negate as an integer and refuses true/false
+        ({"negate": True}, r"negate \(0 or 1, as in ROS map_server\) must be an integer"),
+        ({"negate": 1.0}, "negate"),
+        ({"mode": ["trinary"]}, "unknown mode"),
         ({"occupied_thresh": 0.1, "free_thresh": 0.5}, "must be below occupied_thresh"),
         ({"occupied_thresh": 1.5}, r"\[0, 1\]"),
         ({"free_thresh": -0.1}, r"\[0, 1\]"),
@@ -183,7 +197,7 @@ def test_bad_files_refused(tmp_path, grid, labels):
         load_map(path)
     assert str(path) in str(info.value) and "\n" not in str(info.value)
     image.write_bytes(b"this is not an image at all")
-    with pytest.raises(ValueError, match="not a readable image"):
+    with pytest.raises(ValueError, match="m.pgm is not an image file .*first bytes b'this is '"):
         load_map(path)
     image.unlink()
     with pytest.raises(FileNotFoundError, match="image .*m.pgm not found"):
@@ -194,7 +208,7 @@ def test_bad_files_refused(tmp_path, grid, labels):
     with pytest.raises(ValueError, match="labels file .* has shape"):
         load_map_bundle(path)
     labels_path(path).write_bytes(b"garbage")
-    with pytest.raises(ValueError, match="labels file .* not readable"):
+    with pytest.raises(ValueError, match="labels file .* not a readable .npz"):
         load_map_bundle(path)
 
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
@@ -242,3 +256,198 @@ def test_failed_writes_leave_nothing(tmp_path, grid, labels, monkeypatch):
     monkeypatch.undo()
     assert path.read_text() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.pgm", "m.yaml"]
+
+
+# --------------------------------------------------------------------------------------------
+# issue 11: inputs that cost gigabytes, paths that are no image, values out of range
+# --------------------------------------------------------------------------------------------
+BILLION_LAUGHS = """\
+a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]
+b: &b [*a,*a,*a,*a,*a,*a,*a,*a,*a]
+c: &c [*b,*b,*b,*b,*b,*b,*b,*b,*b]
+d: &d [*c,*c,*c,*c,*c,*c,*c,*c,*c]
+e: &e [*d,*d,*d,*d,*d,*d,*d,*d,*d]
+f: &f [*e,*e,*e,*e,*e,*e,*e,*e,*e]
+g: &g [*f,*f,*f,*f,*f,*f,*f,*f,*f]
+h: &h [*g,*g,*g,*g,*g,*g,*g,*g,*g]
+i: &i [*h,*h,*h,*h,*h,*h,*h,*h,*h]
+image: m.pgm
+resolution: 0.5
+origin: [0, 0, 0]
+negate: 0
+occupied_thresh: 0.65
+free_thresh: 0.196
+genexplore: *i
+"""
+
+
+def test_yaml_aliases_and_deep_nesting_refused(tmp_path):
+    from genexplore.mapio import MAX_YAML_BYTES, read_yaml_file
+
+    path = tmp_path / "laughs.yaml"
+    path.write_text(BILLION_LAUGHS)
+    with pytest.raises(ValueError, match=r"laughs.yaml is not valid YAML \(YAML aliases \(\*a\) "
+                                         r"are not allowed at line 2") as info:
+        load_map(path)
+    assert "\n" not in str(info.value)
+    # a merge key is an alias too
+    (tmp_path / "merge.yaml").write_text("base: &b {x: 1}\nother:\n  <<: *b\n")
+    with pytest.raises(ValueError, match="aliases"):
+        read_yaml_file(tmp_path / "merge.yaml", "--config file")
+    # an anchor alone is harmless and stays readable
+    (tmp_path / "anchor.yaml").write_text("base: &b {x: 1}\n")
+    assert read_yaml_file(tmp_path / "anchor.yaml") == {"base": {"x": 1}}
+    (tmp_path / "deep.yaml").write_text("[" * 100_000)
+    with pytest.raises(ValueError, match="deep.yaml is not valid YAML .*nesting deeper than"):
+        load_map(tmp_path / "deep.yaml")
+    (tmp_path / "deep.json").write_text('{"a": ' * 50 + "1" + "}" * 50)
+    with pytest.raises(ValueError, match="--config file .*deep.json.*nesting deeper"):
+        read_yaml_file(tmp_path / "deep.json", "--config file")
+    big = tmp_path / "big.yaml"
+    big.write_text("x: " + "a" * MAX_YAML_BYTES + "\n")
+    with pytest.raises(ValueError, match=f"big.yaml is larger than {MAX_YAML_BYTES} bytes"):
+        load_map(big)
+
+
+def test_non_utf8_yaml_names_the_file(tmp_path):
+    path = tmp_path / "latin.yaml"
+    path.write_bytes(b"image: caf\xe9.pgm\n")
+    with pytest.raises(ValueError, match=r"map file .*latin.yaml is not UTF-8 text \(byte 0xe9 "
+                                         r"at offset 10\)"):
+        load_map(path)
+
+
+def _png_header(width: int, height: int) -> bytes:
+    """A PNG whose header declares ``width x height`` gray pixels, with a one-byte IDAT."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0"))
+            + chunk(b"IEND", b""))
+
+
+@pytest.mark.parametrize("image,header", [
+    ("big.png", _png_header(12000, 12000)),  # once took 3.8 GB
+    ("bigger.png", _png_header(20000, 20000)),  # beyond Pillow's own bomb limit
+    ("just.png", _png_header(5001, 5000)),  # just over 25 M cells
+    ("big.pgm", b"P5\n12000 12000\n255\n" + b"\0" * 64),
+], ids=["png-12000", "png-20000", "png-5001x5000", "pgm-12000"])
+def test_image_declaring_too_many_cells_refused_before_decoding(tmp_path, grid, image, header):
+    from genexplore.grid import MAX_CELLS
+
+    path = good_yaml(tmp_path, grid, image=image)
+    (tmp_path / image).write_bytes(header)
+    with pytest.raises(ValueError, match=f"{image} .*more than the limit of {MAX_CELLS} cells") \
+            as info:
+        load_map(path)
+    assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_image_must_be_a_regular_image_file(tmp_path, grid):
+    import os
+
+    cases = {
+        "/dev/zero": "image /dev/zero is not a regular file",
+        ".": "image .* is a folder, not a file",
+        "/etc/passwd": r"image /etc/passwd is not an image file \(its first bytes",
+    }
+    fifo = tmp_path / "pipe.pgm"
+    os.mkfifo(fifo)  # opening it would block: it must be refused from its stat alone
+    cases[str(fifo)] = "pipe.pgm is not a regular file"
+    for image, match in cases.items():
+        path = good_yaml(tmp_path, grid, image=image)
+        with pytest.raises(ValueError, match=match) as info:
+            load_map(path)
+        assert str(path) in str(info.value) and "\n" not in str(info.value)
+    # ROS allows absolute image paths; a real image there is read
+    (tmp_path / "sub").mkdir()
+    path = save_map(tmp_path / "sub" / "m.yaml", grid)
+    abs_yaml = good_yaml(tmp_path, grid, image=str(tmp_path / "sub" / "m.pgm"))
+    assert load_map(abs_yaml) == load_map(path)
+    # the map file itself must be a regular file too
+    os.mkfifo(tmp_path / "pipe.npy")
+    with pytest.raises(ValueError, match="pipe.npy is not a regular file"):
+        load_map(tmp_path / "pipe.npy")
+    (tmp_path / "dir.yaml").mkdir()
+    with pytest.raises(ValueError, match="dir.yaml is a folder"):
+        load_map(tmp_path / "dir.yaml")
+
+
+def test_numeric_strings_accepted_like_map_server(tmp_path, grid):
+    # PyYAML reads 5e-2 (no dot) as text; map_server (yaml-cpp) reads it as 0.05
+    path = save_map(tmp_path / "m.yaml", grid)
+    text = path.read_text().replace("resolution: 0.25", "resolution: 5e-2")
+    text = text.replace("negate: 0", "negate: '0'").replace("free_thresh: 0.196", "free_thresh: 19e-2")
+    path.write_text(text)
+    assert yaml.safe_load(text)["resolution"] == "5e-2"
+    g = load_map(path)
+    assert g.resolution_m == 0.05 and g.shape == grid.shape
+    np.testing.assert_array_equal(g.cells, grid.cells)
+
+
+def _npy_bytes(shape, dtype) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        buf, {"descr": np.lib.format.dtype_to_descr(np.dtype(dtype)), "fortran_order": False,
+              "shape": shape})
+    return buf.getvalue()
+
+
+def test_npy_and_npz_headers_checked_before_loading(tmp_path):
+    import zipfile
+
+    from genexplore.grid import MAX_CELLS
+
+    huge = _npy_bytes((200_000, 200_000), np.float64)
+    assert len(huge) < 300  # a 228-byte file that once raised _ArrayMemoryError
+    (tmp_path / "huge.npy").write_bytes(huge)
+    with pytest.raises(ValueError, match=r"huge.npy: cells of 200000 x 200000 = 4e\+10 cells is "
+                                         f"more than the limit of {MAX_CELLS}"):
+        load_map(tmp_path / "huge.npy")
+    (tmp_path / "cube.npy").write_bytes(_npy_bytes((4, 4, 4), np.uint8) + bytes(64))
+    with pytest.raises(ValueError, match=r"cube.npy: cells must be 2-D .*\(4, 4, 4\)"):
+        load_map(tmp_path / "cube.npy")
+    with zipfile.ZipFile(tmp_path / "huge.npz", "w") as zf:
+        zf.writestr("cells.npy", huge)
+    with pytest.raises(ValueError, match="huge.npz: array cells of 200000 x 200000"):
+        load_map(tmp_path / "huge.npz")
+    with zipfile.ZipFile(tmp_path / "meta.npz", "w") as zf:
+        zf.writestr("cells.npy", _npy_bytes((2, 2), np.uint8) + bytes(4))
+        zf.writestr("metadata.npy", _npy_bytes((10**9,), "U100"))
+    with pytest.raises(ValueError, match="meta.npz: array metadata declares shape"):
+        load_map(tmp_path / "meta.npz")
+    # a truncated .npy is refused, not zero-filled
+    (tmp_path / "short.npy").write_bytes(_npy_bytes((10, 10), np.uint8) + bytes(7))
+    with pytest.raises(ValueError, match="short.npy is not a readable .npy"):
+        load_map(tmp_path / "short.npy")
+
+
+def test_npz_numbers_refused_with_file_and_field(tmp_path, grid):
+    cases = [
+        ({"resolution_m": np.array([0.5, 0.5])}, "resolution_m must be one number, got an array "
+                                                 r"of shape \(2,\)"),
+        ({"resolution_m": np.array("abc")}, "resolution_m must be a number, got 'abc'"),
+        ({"resolution_m": np.float64(1e-300)}, r"resolution_m must be in \[0.001, 1000\]"),
+        ({"origin_m": np.array([1e308, 0.0])}, r"origin_m\[0\] must be in \[-1e\+07, 1e\+07\]"),
+        ({"origin_m": np.array(["a", "b"])}, r"origin_m\[0\] must be a number, got 'a'"),
+        ({"metadata": np.frombuffer(b"\xff\xfe", np.uint8)}, "metadata must be one JSON string"),
+    ]
+    for extra, match in cases:
+        path = tmp_path / "m.npz"
+        np.savez(path, cells=grid.cells, **extra)
+        with pytest.raises(ValueError, match=match) as info:
+            load_map(path)
+        assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_save_refuses_a_resolution_no_reader_accepts(tmp_path):
+    g = OccupancyGrid(np.zeros((2, 2), np.uint8), 1e-5)
+    with pytest.raises(ValueError, match=r"resolution_m must be in \[0.001, 1000\]"):
+        save_map(tmp_path / "m.npz", g)
+    assert not (tmp_path / "m.npz").exists()

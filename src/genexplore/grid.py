@@ -34,6 +34,27 @@ UNKNOWN = np.uint8(CellState.UNKNOWN)
 FREE = np.uint8(CellState.FREE)
 OCCUPIED = np.uint8(CellState.OCCUPIED)
 
+#: The most cells a grid may hold (25 M, e.g. 5000 x 5000: a 2.5 km square at 0.5 m, 125 times
+#: the paper's 200 x 200 maps).  Every map reader and generator checks a declared size against
+#: it *before* allocating, so a small file or config that declares a huge map (a PNG or .npy
+#: header, a town of 1e6 m) is refused with one line instead of exhausting memory; grids of
+#: this size already need a few hundred MB in the float64 fields the robots and metrics use.
+MAX_CELLS = 25_000_000
+
+
+def check_cell_count(what: str, shape: tuple[int, ...]) -> None:
+    """Refuse ``shape`` (rows, cols, ...) with :class:`InputError` naming ``what`` when it holds
+    more than :data:`MAX_CELLS` cells; call it on a declared shape before allocating."""
+    n = 1
+    for v in shape:
+        n *= int(v)
+    if n > MAX_CELLS:
+        dims = " x ".join(str(int(v)) for v in shape)
+        raise InputError(
+            f"{what} of {dims} = {n:.4g} cells is more than the limit of {MAX_CELLS} cells "
+            f"(genexplore.grid.MAX_CELLS)"
+        )
+
 
 def _check_cells(cells: np.ndarray, name: str = "cells") -> np.ndarray:
     if not isinstance(cells, np.ndarray):
@@ -42,6 +63,7 @@ def _check_cells(cells: np.ndarray, name: str = "cells") -> np.ndarray:
         raise InputError(f"{name} must be 2-D [rows, cols], got shape {cells.shape}")
     if cells.shape[0] < 1 or cells.shape[1] < 1:
         raise InputError(f"{name} must not be empty, got shape {cells.shape}")
+    check_cell_count(name, cells.shape)
     if cells.dtype != np.uint8:
         raise InputError(
             f"{name} must have dtype uint8 with values in {{0 unknown, 1 free, 2 occupied}}, "

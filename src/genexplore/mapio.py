@@ -30,18 +30,23 @@ files are refused with one line naming the file and the problem.
 
 from __future__ import annotations
 
+import functools
 import io
 import json
-import math
+import os
+import stat
+import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO, Iterator
 
 import numpy as np
 
+from genexplore.config import check_int, check_number
 from genexplore.errors import InputError
 from genexplore.fileio import atomic_path
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from genexplore.grid import FREE, MAX_CELLS, OCCUPIED, UNKNOWN, OccupancyGrid, check_cell_count
 
 #: Pixel values written for each state (ROS map_saver, trinary mode).
 PIXEL_OCCUPIED = 0
@@ -55,6 +60,19 @@ IMAGE_FORMATS = ("pgm", "png")
 REQUIRED_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh")
 METADATA_KEY = "genexplore"
 DEFAULT_NPY_RESOLUTION_M = 0.5
+#: Accepted cell sizes (m): 1 mm to 1 km.  Outside this range a value is a typo or a unit
+#: mistake (``1e-300`` and ``1e300`` were accepted once and gave nonsense distances).
+MIN_RESOLUTION_M = 1e-3
+MAX_RESOLUTION_M = 1e3
+#: Largest accepted ``|x|`` or ``|y|`` of a map origin (m): 10 000 km, any place on Earth in a
+#: projected frame, while ``origin + cells * resolution`` stays exact enough in float64.
+MAX_ORIGIN_M = 1e7
+#: Largest map YAML or config file read (bytes); real ones are a few hundred bytes.
+MAX_YAML_BYTES = 1_000_000
+#: Deepest nesting accepted in a YAML/JSON file (a town's metadata nests 3 levels).
+MAX_YAML_DEPTH = 32
+#: Largest non-map array read from an .npz (resolution, origin, metadata JSON), in bytes.
+MAX_SMALL_ARRAY_BYTES = 4_000_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,6 +132,9 @@ def save_map(
     if not isinstance(grid, OccupancyGrid):
         raise InputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
     kind = _kind(path)
+    # the range every reader accepts, so no map is written that cannot be read back
+    check_number(f"map file {path}: resolution_m", grid.resolution_m, low=MIN_RESOLUTION_M,
+                 high=MAX_RESOLUTION_M)
     labels = _check_labels(labels, grid)
     metadata = _plain_metadata(path, metadata)
     if kind == "yaml":
@@ -215,8 +236,6 @@ def load_map_bundle(path: str | Path) -> MapBundle:
     """Read a map with its labels (``None`` if absent) and metadata (``{}`` if absent)."""
     path = Path(path)
     kind = _kind(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"map file {path} not found")
     if kind == "yaml":
         return _load_yaml(path)
     if kind == "npy":
@@ -233,37 +252,348 @@ def _make_grid(path: Path, cells: np.ndarray, res: float, origin: tuple[float, f
         raise InputError(f"map file {path}: {exc}") from None
 
 
-def _load_npy(path: Path) -> np.ndarray:
-    try:
-        return np.load(path, allow_pickle=False)
-    except (ValueError, OSError, EOFError) as exc:
-        raise InputError(f"map file {path} is not a readable .npy array ({_short(exc)})") from None
-
-
 def _short(exc: BaseException) -> str:
     msg = str(exc).strip().splitlines()
     return msg[0] if msg else type(exc).__name__
 
 
-def _load_npz(path: Path) -> MapBundle:
+@contextmanager
+def _open_regular(path: Path, what: str) -> Iterator[BinaryIO]:
+    """``path`` opened for binary reading, if it is a regular file.
+
+    A map may name any path (ROS allows absolute image paths), so devices, fifos and folders
+    are refused before they are opened: ``/dev/zero`` would be read forever and opening a fifo
+    blocks.  The opened file is checked again (``fstat``) in case the path was swapped.
+    """
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{what} {path} not found") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(f"{what} {path} is a folder, not a file")
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(f"{what} {path} is not a regular file (a device, fifo or socket)")
+    with open(path, "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+            raise InputError(f"{what} {path} is not a regular file")
+        yield fh
+
+
+# -- YAML ------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=1)
+def _yaml_loader() -> type:
+    """PyYAML's SafeLoader without aliases and with bounded nesting.
+
+    ``safe_load`` builds only plain types, but an alias (``*name``) repeats its anchor's whole
+    subtree, so a few hundred bytes of nested aliases (a "billion laughs") expand to billions
+    of nodes; and every nesting level costs a recursion, so ``[[[[...`` ends in a
+    ``RecursionError``.  Neither has a use in a map or a config file, so both are refused
+    while the document is composed, before anything is built.
+    """
+    import yaml
+    from yaml.composer import ComposerError
+    from yaml.events import AliasEvent
+
+    class Loader(yaml.SafeLoader):
+        _depth = 0
+
+        def compose_node(self, parent, index):  # type: ignore[no-untyped-def]
+            if self.check_event(AliasEvent):
+                event = self.peek_event()
+                raise ComposerError(None, None, f"YAML aliases (*{event.anchor}) are not allowed",
+                                    event.start_mark)
+            if self._depth >= MAX_YAML_DEPTH:
+                raise ComposerError(None, None, f"nesting deeper than {MAX_YAML_DEPTH} levels",
+                                    self.peek_event().start_mark)
+            self._depth += 1
+            try:
+                return super().compose_node(parent, index)
+            finally:
+                self._depth -= 1
+
+    return Loader
+
+
+def _yaml_problem(exc: Exception) -> str:
+    """One line for a PyYAML error: the problem and where (its own text spans several lines)."""
+    problem = getattr(exc, "problem", None)
+    mark = getattr(exc, "problem_mark", None)
+    if problem:
+        return f"{problem} at line {mark.line + 1}, column {mark.column + 1}" if mark else problem
+    return _short(exc)
+
+
+def read_yaml_file(path: str | Path, what: str = "file", *,
+                   max_bytes: int | None = None) -> Any:
+    """The plain data (dict, list, str, number ...) of a YAML or JSON file, read safely.
+
+    Only a regular file of at most ``max_bytes`` (default :data:`MAX_YAML_BYTES`) is read; it
+    must be UTF-8; aliases and nesting deeper than :data:`MAX_YAML_DEPTH` are refused (see
+    :func:`_yaml_loader`).  Every problem is one :class:`InputError` line starting with
+    ``what`` and the path.
+    """
+    import yaml
+
+    path = Path(path)
+    limit = MAX_YAML_BYTES if max_bytes is None else max_bytes
+    with _open_regular(path, what) as fh:
+        raw = fh.read(limit + 1)
+    if len(raw) > limit:
+        raise InputError(f"{what} {path} is larger than {limit} bytes; is it the right file?")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(
+            f"{what} {path} is not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset "
+            f"{exc.start})"
+        ) from None
+    try:
+        return yaml.load(text, Loader=_yaml_loader())  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        raise InputError(f"{what} {path} is not valid YAML ({_yaml_problem(exc)})") from None
+
+
+def _yaml_number(path: Path, key: str, value: Any, low: float | None = None,
+                 high: float | None = None) -> float:
+    """A number from a map YAML.  ``map_server`` reads these fields with yaml-cpp, which does
+    not care how a scalar is typed, so a numeric string (PyYAML reads ``5e-2``, without a
+    dot, as text) is accepted like a number."""
+    name = f"map file {path}: {key}"
+    if isinstance(value, str):
+        try:
+            value = float(value.strip())
+        except ValueError:
+            raise InputError(f"{name} must be a number, got {value!r}") from None
+    return check_number(name, value, low=low, high=high)
+
+
+def _parse_yaml(path: Path) -> dict[str, Any]:
+    doc = read_yaml_file(path, "map file")
+    if not isinstance(doc, dict):
+        raise InputError(f"map file {path} must be a YAML mapping with keys {', '.join(REQUIRED_KEYS)}")
+    missing = [k for k in REQUIRED_KEYS if k not in doc]
+    if missing:
+        raise InputError(f"map file {path} is missing key(s): {', '.join(missing)}")
+    if not isinstance(doc["image"], str) or not doc["image"].strip():
+        raise InputError(f"map file {path}: image must be a file name, got {doc['image']!r}")
+    res = _yaml_number(path, "resolution", doc["resolution"], MIN_RESOLUTION_M, MAX_RESOLUTION_M)
+    occ = _yaml_number(path, "occupied_thresh", doc["occupied_thresh"], 0.0, 1.0)
+    free = _yaml_number(path, "free_thresh", doc["free_thresh"], 0.0, 1.0)
+    if not free < occ:
+        raise InputError(
+            f"map file {path}: free_thresh ({free}) must be below occupied_thresh ({occ})"
+        )
+    origin = doc["origin"]
+    if not isinstance(origin, list) or len(origin) != 3:
+        raise InputError(f"map file {path}: origin must be [x, y, yaw] numbers, got {origin!r}")
+    ox, oy = (_yaml_number(path, f"origin {axis}", v, -MAX_ORIGIN_M, MAX_ORIGIN_M)
+              for axis, v in zip("xy", origin[:2]))
+    yaw = _yaml_number(path, "origin yaw", origin[2])
+    if yaw != 0:
+        raise InputError(
+            f"map file {path}: origin yaw {origin[2]} is not supported (only axis-aligned maps, yaw 0)"
+        )
+    negate = doc["negate"]
+    if isinstance(negate, str) and negate.strip() in ("0", "1"):
+        negate = int(negate)
+    # map_server reads negate as an integer (yaml-cpp refuses ``true``), so a YAML bool is
+    # refused here too rather than silently taken as 1.
+    negate = check_int(f"map file {path}: negate (0 or 1, as in ROS map_server)", negate, 0, 1)
+    mode = doc.get("mode", "trinary")
+    if not isinstance(mode, str) or mode not in MODES:
+        raise InputError(f"map file {path}: unknown mode {mode!r}; allowed: {', '.join(MODES)}")
+    meta = doc.get(METADATA_KEY, {})
+    if not isinstance(meta, dict):
+        raise InputError(f"map file {path}: {METADATA_KEY} must be a mapping of metadata")
+    return {
+        "image": doc["image"], "resolution": res, "origin": (ox, oy),
+        "negate": bool(negate), "occupied_thresh": occ, "free_thresh": free, "mode": mode,
+        "metadata": meta,
+    }
+
+
+# -- images ----------------------------------------------------------------------------------
+def _image_format(head: bytes) -> str | None:
+    """The image format a file's first bytes announce, or ``None``."""
+    if head.startswith(b"\x89PNG\r\n\x1a\n"):
+        return "PNG"
+    if len(head) >= 3 and head[:1] == b"P" and head[1:2] in (b"1", b"2", b"3", b"4", b"5", b"6") \
+            and head[2:3] in (b" ", b"\t", b"\n", b"\r", b"#"):
+        return "PNM"
+    if head.startswith(b"BM"):
+        return "BMP"
+    if head.startswith(b"\xff\xd8\xff"):
+        return "JPEG"
+    if head.startswith((b"GIF87a", b"GIF89a")):
+        return "GIF"
+    if head.startswith((b"II*\x00", b"MM\x00*")):
+        return "TIFF"
+    return None
+
+
+def _read_image(path: Path, image_path: Path) -> np.ndarray:
+    """The pixels of a map's image; its header is checked before the pixels are read.
+
+    Order of checks: a regular file (no device or folder), magic bytes of a known format
+    (a text file such as ``/etc/passwd`` is refused after 16 bytes), then the size Pillow reads
+    from the header (``Image.open`` is lazy) against :data:`~genexplore.grid.MAX_CELLS`, and
+    only then the decode.  Pillow's own decompression-bomb limit (``Image.MAX_IMAGE_PIXELS``,
+    about 89 M pixels) is process-wide and lies above ours, so it is left alone: its warning
+    is silenced and its error reported like our limit.
+    """
+    import imageio.v3 as iio
+    from PIL import Image
+
+    where = f"map file {path}: image"
+    with _open_regular(image_path, where) as fh:
+        head = fh.read(16)
+        fmt = _image_format(head)
+        if fmt is None:
+            raise InputError(
+                f"{where} {image_path} is not an image file (its first bytes {head[:8]!r} match "
+                f"none of PNG, PGM/PPM/PBM, BMP, JPEG, GIF, TIFF)"
+            )
+        fh.seek(0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            try:
+                with Image.open(fh) as im:
+                    width, height = im.size
+            except Image.DecompressionBombError:
+                raise InputError(
+                    f"{where} {image_path.name} declares more pixels than Pillow's "
+                    f"decompression-bomb limit, and more than the limit of {MAX_CELLS} cells "
+                    f"(genexplore.grid.MAX_CELLS)"
+                ) from None
+            except (OSError, ValueError, SyntaxError, EOFError) as exc:
+                raise InputError(
+                    f"{where} {image_path.name} is not a readable {fmt} image ({_short(exc)})"
+                ) from None
+            check_cell_count(f"{where} {image_path.name}", (height, width))
+            fh.seek(0)
+            try:
+                # index 0: the first frame only, so an animated GIF/PNG cannot multiply the size
+                img = iio.imread(fh, plugin="pillow", index=0)
+            except Exception as exc:  # imageio/Pillow raise many types for bad or truncated data
+                raise InputError(
+                    f"{where} {image_path.name} is not a readable image ({_short(exc)})"
+                ) from None
+    img = np.asarray(img)
+    if img.ndim not in (2, 3) or img.shape[0] < 1 or img.shape[1] < 1 or (
+        img.ndim == 3 and img.shape[2] not in (1, 2, 3, 4)
+    ):
+        raise InputError(f"{where} {image_path.name} has unsupported shape {img.shape}")
+    if img.dtype not in (np.uint8, np.uint16):
+        raise InputError(f"{where} {image_path.name} has unsupported pixel type {img.dtype}")
+    return img
+
+
+# -- numpy files -----------------------------------------------------------------------------
+def _npy_header(fh: BinaryIO) -> tuple[tuple[int, ...], np.dtype]:
+    """Shape and dtype from a ``.npy`` header, without reading the data."""
+    from numpy.lib import format as npformat
+
+    version = npformat.read_magic(fh)
+    if version == (1, 0):
+        shape, _, dtype = npformat.read_array_header_1_0(fh)
+    elif version == (2, 0):
+        shape, _, dtype = npformat.read_array_header_2_0(fh)
+    else:  # 3.0 only differs in allowing non-Latin-1 field names, which no map array has
+        raise ValueError(f"unsupported .npy format version {version[0]}.{version[1]}")
+    return tuple(int(v) for v in shape), dtype
+
+
+def _check_npy_header(what: str, shape: tuple[int, ...], dtype: np.dtype, *, grid: bool) -> None:
+    """Refuse an array header before its data is read: a map array (``grid``) must be 2-D
+    within :data:`MAX_CELLS`; the small arrays (resolution, origin, metadata) at most
+    :data:`MAX_SMALL_ARRAY_BYTES`."""
+    if grid:
+        if len(shape) != 2:
+            raise InputError(f"{what} must be 2-D [rows, cols], got shape {shape}")
+        check_cell_count(what, shape)
+        return
+    n_bytes = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+    if n_bytes > MAX_SMALL_ARRAY_BYTES:
+        raise InputError(f"{what} declares shape {shape} of {dtype}, larger than "
+                         f"{MAX_SMALL_ARRAY_BYTES} bytes")
+
+
+def _load_npy(path: Path) -> np.ndarray:
+    from numpy.lib import format as npformat
+
+    with _open_regular(path, "map file") as fh:
+        try:
+            shape, dtype = _npy_header(fh)
+        except (ValueError, OSError, EOFError) as exc:
+            raise InputError(f"map file {path} is not a readable .npy array ({_short(exc)})") from None
+        _check_npy_header(f"map file {path}: cells", shape, dtype, grid=True)
+        fh.seek(0)
+        try:
+            return npformat.read_array(fh, allow_pickle=False)
+        except (ValueError, OSError, EOFError) as exc:
+            raise InputError(f"map file {path} is not a readable .npy array ({_short(exc)})") from None
+
+
+def _read_npz(path: Path, what: str, grid_keys: tuple[str, ...], small_keys: tuple[str, ...]
+              ) -> dict[str, np.ndarray]:
+    """The arrays ``grid_keys + small_keys`` present in an ``.npz`` (others are not read); each
+    header is checked (:func:`_check_npy_header`) before its data is read."""
     import zipfile
 
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
-        raise InputError(f"map file {path} is not a readable .npz archive ({_short(exc)})") from None
+    arrays: dict[str, np.ndarray] = {}
+    with _open_regular(path, what) as fh:
+        try:
+            with np.load(fh, allow_pickle=False) as data:
+                names = set(data.zip.namelist())
+                for key in grid_keys + small_keys:
+                    member = key + ".npy"
+                    if member not in names:
+                        continue
+                    with data.zip.open(member) as m:
+                        shape, dtype = _npy_header(m)
+                    _check_npy_header(f"{what} {path}: array {key}", shape, dtype,
+                                      grid=key in grid_keys)
+                    arrays[key] = data[key]
+                found = sorted(data.files)
+        except InputError:
+            raise
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+            raise InputError(f"{what} {path} is not a readable .npz archive ({_short(exc)})") from None
+    arrays["_found"] = np.asarray(found)
+    return arrays
+
+
+def _npz_number(path: Path, key: str, arr: np.ndarray, low: float, high: float) -> float:
+    name = f"map file {path}: {key}"
+    if arr.shape != ():
+        raise InputError(f"{name} must be one number, got an array of shape {arr.shape}")
+    return check_number(name, arr.item(), low=low, high=high)
+
+
+def _load_npz(path: Path) -> MapBundle:
+    arrays = _read_npz(path, "map file", ("cells", "labels"),
+                       ("resolution_m", "origin_m", "metadata"))
+    found = [str(v) for v in arrays.pop("_found")]
     if "cells" not in arrays:
-        raise InputError(f"map file {path} has no 'cells' array (found: {', '.join(arrays) or 'none'})")
-    res = float(arrays["resolution_m"]) if "resolution_m" in arrays else DEFAULT_NPY_RESOLUTION_M
+        raise InputError(f"map file {path} has no 'cells' array (found: {', '.join(found) or 'none'})")
+    res = DEFAULT_NPY_RESOLUTION_M
+    if "resolution_m" in arrays:
+        res = _npz_number(path, "resolution_m", arrays["resolution_m"], MIN_RESOLUTION_M,
+                          MAX_RESOLUTION_M)
     origin_arr = arrays.get("origin_m", np.zeros(2))
     if origin_arr.shape != (2,):
         raise InputError(f"map file {path}: origin_m must hold 2 numbers, got shape {origin_arr.shape}")
-    grid = _make_grid(path, arrays["cells"], res, (float(origin_arr[0]), float(origin_arr[1])))
+    origin = tuple(_npz_number(path, f"origin_m[{i}]", origin_arr[i], -MAX_ORIGIN_M, MAX_ORIGIN_M)
+                   for i in range(2))
+    grid = _make_grid(path, arrays["cells"], res, origin)  # type: ignore[arg-type]
     metadata: dict[str, Any] = {}
     if "metadata" in arrays:
+        meta = arrays["metadata"]
+        if meta.shape != () or meta.dtype.kind != "U":
+            raise InputError(f"map file {path}: metadata must be one JSON string, got an array "
+                             f"of shape {meta.shape} and dtype {meta.dtype}")
         try:
-            metadata = json.loads(str(arrays["metadata"]))
+            metadata = json.loads(str(meta))
         except json.JSONDecodeError as exc:
             raise InputError(f"map file {path}: metadata is not valid JSON ({exc})") from None
         if not isinstance(metadata, dict):
@@ -275,92 +605,6 @@ def _load_npz(path: Path) -> MapBundle:
         except ValueError as exc:
             raise InputError(f"map file {path}: {exc}") from None
     return MapBundle(grid, labels, metadata)
-
-
-def _number(path: Path, doc: dict, key: str) -> float:
-    value = doc[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"map file {path}: {key} must be a finite number, got {value!r}")
-    return float(value)
-
-
-def _parse_yaml(path: Path) -> dict[str, Any]:
-    import yaml
-
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise InputError(f"map file {path} is not valid YAML ({_short(exc)})") from None
-    if not isinstance(doc, dict):
-        raise InputError(f"map file {path} must be a YAML mapping with keys {', '.join(REQUIRED_KEYS)}")
-    missing = [k for k in REQUIRED_KEYS if k not in doc]
-    if missing:
-        raise InputError(f"map file {path} is missing key(s): {', '.join(missing)}")
-    if not isinstance(doc["image"], str) or not doc["image"].strip():
-        raise InputError(f"map file {path}: image must be a file name, got {doc['image']!r}")
-    res = _number(path, doc, "resolution")
-    if res <= 0:
-        raise InputError(f"map file {path}: resolution must be > 0, got {doc['resolution']!r}")
-    occ = _number(path, doc, "occupied_thresh")
-    free = _number(path, doc, "free_thresh")
-    if not (0.0 <= free <= 1.0 and 0.0 <= occ <= 1.0):
-        raise InputError(
-            f"map file {path}: thresholds must lie in [0, 1], got free_thresh {free}, "
-            f"occupied_thresh {occ}"
-        )
-    if not free < occ:
-        raise InputError(
-            f"map file {path}: free_thresh ({free}) must be below occupied_thresh ({occ})"
-        )
-    origin = doc["origin"]
-    if (
-        not isinstance(origin, list)
-        or len(origin) != 3
-        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                   for v in origin)
-    ):
-        raise InputError(f"map file {path}: origin must be [x, y, yaw] numbers, got {origin!r}")
-    if origin[2] != 0:
-        raise InputError(
-            f"map file {path}: origin yaw {origin[2]} is not supported (only axis-aligned maps, yaw 0)"
-        )
-    negate = doc["negate"]
-    if negate not in (0, 1) or isinstance(negate, float):
-        raise InputError(f"map file {path}: negate must be 0 or 1, got {negate!r}")
-    mode = doc.get("mode", "trinary")
-    if mode not in MODES:
-        raise InputError(f"map file {path}: unknown mode {mode!r}; allowed: {', '.join(MODES)}")
-    meta = doc.get(METADATA_KEY, {})
-    if not isinstance(meta, dict):
-        raise InputError(f"map file {path}: {METADATA_KEY} must be a mapping of metadata")
-    return {
-        "image": doc["image"], "resolution": res, "origin": (float(origin[0]), float(origin[1])),
-        "negate": bool(negate), "occupied_thresh": occ, "free_thresh": free, "mode": mode,
-        "metadata": meta,
-    }
-
-
-def _read_image(path: Path, image_path: Path) -> np.ndarray:
-    import imageio.v3 as iio
-
-    if not image_path.is_file():
-        raise FileNotFoundError(f"map file {path}: image {image_path} not found")
-    try:
-        img = iio.imread(image_path, plugin="pillow")  # PGM, PNG, BMP, JPEG ...
-    except Exception as exc:  # imageio/Pillow raise many types for bad or truncated data
-        raise InputError(
-            f"map file {path}: image {image_path.name} is not a readable image ({_short(exc)})"
-        ) from None
-    img = np.asarray(img)
-    if img.ndim not in (2, 3) or img.shape[0] < 1 or img.shape[1] < 1 or (
-        img.ndim == 3 and img.shape[2] not in (1, 2, 3, 4)
-    ):
-        raise InputError(f"map file {path}: image {image_path.name} has unsupported shape {img.shape}")
-    if img.dtype not in (np.uint8, np.uint16):
-        raise InputError(
-            f"map file {path}: image {image_path.name} has unsupported pixel type {img.dtype}"
-        )
-    return img
 
 
 def image_to_cells(img: np.ndarray, *, negate: bool, occupied_thresh: float, free_thresh: float,
@@ -408,11 +652,10 @@ def _load_yaml(path: Path) -> MapBundle:
     labels = None
     side = labels_path(path)
     if side.exists():
-        try:
-            with np.load(side, allow_pickle=False) as data:
-                raw = data["labels"]
-        except Exception as exc:  # zip, pickle and key errors alike
-            raise InputError(f"labels file {side} is not readable ({_short(exc)})") from None
+        arrays = _read_npz(side, "labels file", ("labels",), ())
+        if "labels" not in arrays:
+            raise InputError(f"labels file {side} has no 'labels' array")
+        raw = arrays["labels"]
         if raw.shape != grid.shape:
             raise InputError(
                 f"labels file {side} has shape {raw.shape}, but image {image_path.name} of "
