@@ -181,6 +181,22 @@ def test_open_field_leaves_part_of_street_empty():
         ({"open_field_prob": 1.5}, "open_field_prob"),
         ({"angle_jitter_deg": 90.0}, "angle_jitter_deg"),
         ({"setback_m": (-1.0, 2.0)}, "setback_m"),
+        # issue 11 A4/A6: a town of 1e6 m must not start a 2M x 2M store; cell size bounded
+        ({"size_m": (1e6, 1e6)}, r"size_m 1e\+06 x 1e\+06 m at resolution_m 0.5: a grid of "
+                                 r"2000000 x 2000000 = 4e\+12 cells is more than the limit of "
+                                 r"25000000 cells"),
+        ({"size_m": (2500.5, 2500.0)}, "more than the limit of 25000000 cells"),
+        ({"resolution_m": 1e-300}, r"resolution_m must be in \[0.001, 1000\]"),
+        ({"resolution_m": 1e300}, r"resolution_m must be in \[0.001, 1000\]"),
+        ({"resolution_m": True}, "resolution_m must be a number"),
+        ({"size_m": "100"}, "size_m must be"),
+        ({"size_m": (float("nan"), 100.0)}, "size_m width must be a finite number"),
+        ({"street_width_m": (4.0, float("inf"))}, "street_width_m max must be a finite number"),
+        ({"street_width_m": ("4", 8.0)}, "street_width_m min must be a number"),
+        ({"n_buildings": (0, True)}, "n_buildings max must be an integer"),
+        ({"n_buildings": [1, 2, 3]}, "n_buildings must be"),
+        ({"building_types": (["rect"],)}, "unknown building type"),
+        ({"building_types": "rect"}, "building_types must be a list"),
     ],
 )
 def test_config_validation(kwargs, match):
@@ -195,3 +211,13 @@ def test_bad_arguments():
         town_from_seed(-1)
     with pytest.raises(ValueError, match="seed"):
         town_from_seed("x")
+    with pytest.raises(ValueError, match="seed must be an integer"):
+        town_from_seed((1, True))
+    assert town_from_seed((np.int64(1), 2)).seed == (1, 2)
+
+
+def test_largest_town_within_the_cell_limit_is_accepted():
+    from genexplore.grid import MAX_CELLS
+
+    cfg = TownConfig(size_m=(2500.0, 2500.0))
+    assert cfg.shape[0] * cfg.shape[1] == MAX_CELLS

@@ -45,27 +45,38 @@ import shapely.affinity
 from shapely.geometry import LineString, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
-from genexplore.config import check_positive, check_range, to_dict
+from genexplore.config import (
+    check_choice,
+    check_int,
+    check_number,
+    check_positive,
+    check_range,
+    to_dict,
+)
 from genexplore.errors import InputError
-from genexplore.grid import FREE, OCCUPIED, OccupancyGrid
+from genexplore.grid import FREE, OCCUPIED, OccupancyGrid, check_cell_count
+from genexplore.mapio import MAX_RESOLUTION_M, MIN_RESOLUTION_M
 
 TOWN_VERSION = "town-v1"
 BUILDING_TYPES = ("rect", "L", "C")
 #: Smallest opening between the arms of an L or C building, in metres.
 MIN_COURTYARD_M = 2.0
+#: Most buildings a town may ask for (far more than fit in any map MAX_CELLS allows).
+MAX_BUILDINGS = 100_000
 
 Range = tuple[float, float]
 
 
-def _check_interval(name: str, value: Range, *, low: float = 0.0, allow_low: bool = False) -> None:
-    try:
-        a, b = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a (min, max) pair of numbers, got {value!r}") from None
-    ok_low = a >= low if allow_low else a > low
-    if not (math.isfinite(a) and math.isfinite(b) and ok_low and a <= b):
-        bound = ">=" if allow_low else ">"
-        raise InputError(f"{name} must be (min, max) with {bound} {low} and min <= max, got {value!r}")
+def _check_interval(name: str, value: Range, *, allow_zero: bool = False) -> tuple[float, float]:
+    """A ``(min, max)`` pair of finite numbers with ``0 < min <= max`` (``0 <=`` with
+    ``allow_zero``), as floats."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+        raise InputError(f"{name} must be a (min, max) pair of numbers, got {value!r}")
+    a = check_positive(f"{name} min", value[0], allow_zero=allow_zero)
+    b = check_positive(f"{name} max", value[1], allow_zero=allow_zero)
+    if a > b:
+        raise InputError(f"{name} must be (min, max) with min <= max, got {value!r}")
+    return a, b
 
 
 @dataclass(frozen=True)
@@ -100,48 +111,51 @@ class TownConfig:
     edge_margin_m: float = 1.0
 
     def __post_init__(self) -> None:
-        try:
-            w, h = (float(v) for v in self.size_m)
-        except (TypeError, ValueError):
-            raise InputError(f"size_m must be (width_m, height_m), got {self.size_m!r}") from None
+        if isinstance(self.size_m, (str, bytes)) or not hasattr(self.size_m, "__len__") \
+                or len(self.size_m) != 2:
+            raise InputError(f"size_m must be (width_m, height_m), got {self.size_m!r}")
+        res = check_number("resolution_m", self.resolution_m, low=MIN_RESOLUTION_M,
+                           high=MAX_RESOLUTION_M)
+        w = check_positive("size_m width", self.size_m[0])
+        h = check_positive("size_m height", self.size_m[1])
         object.__setattr__(self, "size_m", (w, h))
-        check_positive("resolution_m", self.resolution_m)
         for name, v in (("size_m width", w), ("size_m height", h)):
-            check_positive(name, v)
-            cells = v / self.resolution_m
+            cells = v / res
             if abs(cells - round(cells)) > 1e-6 or round(cells) < 1:
                 raise InputError(
                     f"{name} {v} must be a whole number (>= 1) of cells of "
                     f"resolution_m {self.resolution_m}"
                 )
+        # before anything is allocated: a town of 1e6 m would otherwise start a 2M x 2M store
+        check_cell_count(f"size_m {w:g} x {h:g} m at resolution_m {res:g}: a grid", self.shape)
         for name in ("street_width_m", "building_width_m", "building_depth_m",
                      "arm_thickness_m", "street_bend_cycles"):
             _check_interval(name, getattr(self, name))
         for name in ("street_bend_m", "setback_m", "spacing_m"):
-            _check_interval(name, getattr(self, name), allow_low=True)
-        _check_interval("open_field_fraction", self.open_field_fraction, allow_low=True)
-        check_range("open_field_fraction max", float(self.open_field_fraction[1]), 0.0, 1.0)
+            _check_interval(name, getattr(self, name), allow_zero=True)
+        _check_interval("open_field_fraction", self.open_field_fraction, allow_zero=True)
+        check_range("open_field_fraction max", self.open_field_fraction[1], 0.0, 1.0)
         nb = self.n_buildings
-        if (
-            len(nb) != 2
-            or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in nb)
-            or not 0 <= nb[0] <= nb[1]
-        ):
+        if isinstance(nb, (str, bytes)) or not hasattr(nb, "__len__") or len(nb) != 2:
             raise InputError(f"n_buildings must be (min, max) integers with 0 <= min <= max, got {nb!r}")
+        lo = check_int("n_buildings min", nb[0], 0, MAX_BUILDINGS)
+        check_int("n_buildings max", nb[1], lo, MAX_BUILDINGS)
+        if isinstance(self.building_types, (str, bytes)):
+            raise InputError(f"building_types must be a list of types from "
+                             f"{', '.join(BUILDING_TYPES)}, got {self.building_types!r}")
         types = tuple(self.building_types)
         object.__setattr__(self, "building_types", types)
+        for t in types:  # first, so that the set below only sees names
+            check_choice("building type", t, BUILDING_TYPES)
         if not types or len(set(types)) != len(types):
             raise InputError(
                 f"building_types must be a non-empty list of distinct types from "
                 f"{', '.join(BUILDING_TYPES)}, got {self.building_types!r}"
             )
-        for t in types:
-            if t not in BUILDING_TYPES:
-                raise InputError(f"unknown building type {t!r}; allowed: {', '.join(BUILDING_TYPES)}")
-        if self.arm_thickness_m[0] < 2 * self.resolution_m:
+        if self.arm_thickness_m[0] < 2 * res:
             raise InputError(
                 f"arm_thickness_m min {self.arm_thickness_m[0]} must be at least two cells "
-                f"({2 * self.resolution_m} m) so wings rasterise as solid walls"
+                f"({2 * res} m) so wings rasterise as solid walls"
             )
         check_range("centre_jitter_frac", self.centre_jitter_frac, 0.0, 0.5)
         check_positive("min_gap_m", self.min_gap_m, allow_zero=True)
@@ -393,12 +407,8 @@ def town_from_seed(seed: int | tuple[int, ...], config: TownConfig | None = None
     recorded in the town's metadata.
     """
     if isinstance(seed, (list, tuple)):
-        seed = tuple(int(v) for v in seed)
-    elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-        seed = int(seed)
+        seed = tuple(check_int("seed", v, 0) for v in seed)
     else:
-        raise InputError(f"seed must be a non-negative integer or a tuple of them, got {seed!r}")
-    if any(v < 0 for v in (seed if isinstance(seed, tuple) else (seed,))):
-        raise InputError(f"seed must be non-negative, got {seed!r}")
+        seed = check_int("seed", seed, 0)
     rng = np.random.default_rng(np.random.SeedSequence(seed))
     return generate_town(config if config is not None else TownConfig(), rng, seed=seed)
