@@ -195,3 +195,40 @@ def test_bad_maps_and_options_raise():
         BounceConfig(speed_mps=0.0)
     with pytest.raises(ValueError, match="stop_coverage"):
         BounceConfig(stop_coverage=1.5)
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 30), (30, 1)])
+def test_map_too_small_for_the_potential_field_refused(shape):
+    # it once ended in numpy's "Shape of array too small to calculate a numerical gradient"
+    truth = OccupancyGrid(np.full(shape, FREE, dtype=np.uint8), RES)
+    with pytest.raises(ValueError, match=f"map of {shape[0]} x {shape[1]} cells is too small for "
+                                         "a rollout.*at least 2 cells along each side") as info:
+        run_rollout(truth, (0.5,), np.random.default_rng(0), config=BounceConfig(n_robots=1))
+    assert "\n" not in str(info.value)
+
+
+def test_smallest_map_runs():
+    truth = OccupancyGrid(np.full((2, 2), FREE, dtype=np.uint8), RES)
+    rollout = run_rollout(truth, (0.5,), np.random.default_rng(0), config=BounceConfig(n_robots=1))
+    assert rollout.final_coverage == 1.0 and len(rollout.snapshots) == 1
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    ({"n_robots": np.int64(2)}, None),  # numpy integers pass, like every config
+    ({"n_robots": True}, "n_robots must be an integer"),
+    ({"n_robots": 2.0}, "n_robots must be an integer"),
+    ({"stuck_window_steps": np.int32(4)}, None),
+    ({"stuck_window_steps": 4.0}, "stuck_window_steps must be an integer"),
+    ({"speed_mps": 1e9}, r"speed_mps must be in \[0, 100\]"),
+    ({"speed_mps": float("nan")}, "speed_mps must be a finite number"),
+    ({"dt_s": 1e6}, r"dt_s must be in \[0, 60\]"),
+    ({"max_time_s": float("inf")}, "max_time_s must be a finite number"),
+    ({"repulsion_gain": "2"}, "repulsion_gain must be a number"),
+    ({"stop_at_last_level": 1}, "stop_at_last_level must be true or false"),
+])
+def test_bounce_config_validation(kwargs, match):
+    if match is None:
+        BounceConfig(**kwargs)
+        return
+    with pytest.raises(ValueError, match=match):
+        BounceConfig(**kwargs)

@@ -47,13 +47,18 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
-from genexplore.config import check_positive, check_range
+from genexplore.config import check_bool, check_int, check_number, check_positive, check_range
 from genexplore.errors import InputError
 from genexplore.grid import OCCUPIED, OccupancyGrid, observable_mask
 from genexplore.lidar import LidarConfig, ray_directions, scan_kernel
 
 TRAIN_LEVELS: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 TEST_LEVELS: tuple[float, ...] = (0.2, 0.35, 0.5, 0.65, 0.8)
+#: Fastest accepted robot (m/s); faster is a unit mistake (km/h or mm/s for m/s).
+MAX_SPEED_MPS = 100.0
+#: Smallest map side (cells) a rollout accepts: the potential field's gradient
+#: (``numpy.gradient``) needs two cells along each axis.
+MIN_ROLLOUT_SIDE_CELLS = 2
 
 
 @dataclass(frozen=True)
@@ -74,24 +79,22 @@ class BounceConfig:
     stop_at_last_level: bool = True
 
     def __post_init__(self) -> None:
-        if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, (int, np.integer)):
-            raise InputError(f"n_robots must be an integer in [1, 64], got {self.n_robots!r}")
-        check_range("n_robots", int(self.n_robots), 1, 64)
+        check_int("n_robots", self.n_robots, 1, 64)
+        # upper bounds catch unit mistakes: 100 m/s is faster than any ground robot, and a
+        # step of a minute or more skips whole streets between scans
+        check_number("speed_mps", self.speed_mps, low=0.0, high=MAX_SPEED_MPS)
+        check_number("dt_s", self.dt_s, low=0.0, high=60.0)
         for name in ("speed_mps", "dt_s", "repulsion_gain", "max_time_s"):
-            value = getattr(self, name)
-            check_positive(name, value)
-            if not math.isfinite(value):
-                raise InputError(f"{name} must be finite, got {value!r}")
+            check_positive(name, getattr(self, name))
         check_range("heading_spread_rad", self.heading_spread_rad, 0.0, math.pi)
         check_range("robot_radius_m", self.robot_radius_m, 0.0, 100.0)
         check_range("repulsion_range_m", self.repulsion_range_m, 0.0, 1000.0)
-        if isinstance(self.stuck_window_steps, bool) or not isinstance(self.stuck_window_steps, (int, np.integer)):
-            raise InputError(f"stuck_window_steps must be an integer >= 1, got {self.stuck_window_steps!r}")
-        check_range("stuck_window_steps", int(self.stuck_window_steps), 1, 10_000)
+        check_int("stuck_window_steps", self.stuck_window_steps, 1, 10_000)
         check_range("stuck_progress", self.stuck_progress, 0.0, 1.0)
         check_range("stop_coverage", self.stop_coverage, 0.0, 1.0)
         if self.stop_coverage == 0.0:
             raise InputError("stop_coverage must be in (0, 1], got 0.0")
+        check_bool("stop_at_last_level", self.stop_at_last_level)
         if self.max_time_s / self.dt_s > 1_000_000:
             raise InputError(
                 f"max_time_s / dt_s must be at most 1000000 steps, got {self.max_time_s} / {self.dt_s}"
@@ -336,12 +339,17 @@ def run_rollout(
     """
     if not isinstance(truth, OccupancyGrid):
         raise InputError(f"truth must be an OccupancyGrid, got {type(truth).__name__}")
+    if min(truth.shape) < MIN_ROLLOUT_SIDE_CELLS:
+        raise InputError(
+            f"map of {truth.shape[0]} x {truth.shape[1]} cells is too small for a rollout: the "
+            f"robots' potential field needs at least {MIN_ROLLOUT_SIDE_CELLS} cells along each side"
+        )
     if observable is None:
         observable = observable_mask(truth)
     elif observable.shape != truth.shape or observable.dtype != np.bool_:
         raise InputError(f"observable must be a boolean mask of shape {truth.shape}")
-    if frame_every is not None and (isinstance(frame_every, bool) or int(frame_every) < 1):
-        raise InputError(f"frame_every must be a positive number of steps or None, got {frame_every!r}")
+    if frame_every is not None:
+        frame_every = check_int("frame_every", frame_every, 1)
     n_observable = int(observable.sum())
     levels_arr, level_need = _level_counts(levels, n_observable)
     stop_need = int(np.ceil(config.stop_coverage * n_observable - 1e-9))
