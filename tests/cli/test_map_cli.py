@@ -129,3 +129,112 @@ def test_parse_size_m():
     for bad in ("", "0", "-5", "1x2x3", "inf", "ax3"):
         with pytest.raises(ValueError, match="--size-m"):
             parse_size_m(bad)
+
+
+# --------------------------------------------------------------------------------------------
+# issue 11: every bad map gets one line naming the file and field, exit 2
+# --------------------------------------------------------------------------------------------
+def _map_yaml(tmp_path, **fields):
+    from genexplore.grid import OccupancyGrid
+    from genexplore.mapio import save_map
+
+    path = save_map(tmp_path / "m.yaml", OccupancyGrid(np.ones((6, 8), np.uint8), 0.5))
+    doc = yaml.safe_load(path.read_text())
+    doc.update(fields)
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+@pytest.mark.parametrize("fields,needle", [
+    ({"image": "/dev/zero"}, "image /dev/zero is not a regular file"),
+    ({"image": "."}, "is a folder, not a file"),
+    ({"image": "/etc/passwd"}, "image /etc/passwd is not an image file"),
+    ({"resolution": "abc"}, "resolution must be a number, got 'abc'"),
+    ({"resolution": 1e-300}, "resolution must be in [0.001, 1000]"),
+    ({"origin": [1e308, -1e308, 0]}, "origin x must be in [-1e+07, 1e+07]"),
+    ({"negate": True}, "negate (0 or 1, as in ROS map_server) must be an integer"),
+], ids=["dev-zero", "folder", "passwd", "abc", "tiny-res", "huge-origin", "negate-true"])
+def test_bad_map_yaml_one_line(tmp_path, capsys, fields, needle):
+    path = _map_yaml(tmp_path, **fields)
+    code, _, err = run(capsys, "map", "convert", str(path), "--out", str(tmp_path / "o.npz"))
+    assert code == 2
+    line = one_line_error(err)
+    assert str(path) in line and needle in line
+    assert not (tmp_path / "o.npz").exists()
+
+
+def test_numeric_string_resolution_converts(tmp_path, capsys):
+    path = _map_yaml(tmp_path)
+    path.write_text(path.read_text().replace("resolution: 0.5", "resolution: 5e-2"))
+    code, _, err = run(capsys, "map", "convert", str(path), "--out", str(tmp_path / "o.npz"))
+    assert code == 0, err
+    assert load_map(tmp_path / "o.npz").resolution_m == 0.05
+
+
+def _npy_bytes(shape, dtype) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        buf, {"descr": np.lib.format.dtype_to_descr(np.dtype(dtype)), "fortran_order": False,
+              "shape": shape})
+    return buf.getvalue()
+
+
+def _png_header(width: int, height: int) -> bytes:
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0"))
+            + chunk(b"IEND", b""))
+
+
+def test_memory_bombs_refused_one_line(tmp_path, capsys):
+    import zipfile
+
+    laughs = "".join(f"{k}: &{k} [{', '.join([f'*{p}'] * 9)}]\n"
+                     for p, k in zip("abcdefgh", "bcdefghi"))
+    (tmp_path / "laughs.yaml").write_text('a: &a ["lol", "lol"]\n' + laughs)
+    (tmp_path / "m.pgm").write_bytes(b"P5\n1 1\n255\n\xfe")
+    path = _map_yaml(tmp_path, image="big.png")
+    (tmp_path / "big.png").write_bytes(_png_header(12000, 12000))
+    (tmp_path / "huge.npy").write_bytes(_npy_bytes((200_000, 200_000), np.float64))
+    with zipfile.ZipFile(tmp_path / "huge.npz", "w") as zf:
+        zf.writestr("cells.npy", _npy_bytes((200_000, 200_000), np.uint8))
+    for src, needle in [("laughs.yaml", "YAML aliases (*a) are not allowed"),
+                        (path.name, "more than the limit of 25000000 cells"),
+                        ("huge.npy", "cells of 200000 x 200000 = 4e+10 cells is more than"),
+                        ("huge.npz", "array cells of 200000 x 200000")]:
+        code, _, err = run(capsys, "map", "convert", str(tmp_path / src), "--out",
+                           str(tmp_path / "o.npz"))
+        assert code == 2, src
+        line = one_line_error(err)
+        assert src in line and needle in line
+    code, _, err = run(capsys, "map", "generate", "--seed", "1", "--out", str(tmp_path / "t.npz"),
+                       "--size-m", "1000000")
+    assert code == 2 and "more than the limit of 25000000 cells" in one_line_error(err)
+    assert not (tmp_path / "o.npz").exists() and not (tmp_path / "t.npz").exists()
+
+
+def test_npz_resolution_array_one_line(tmp_path, capsys):
+    path = tmp_path / "a.npz"
+    np.savez(path, cells=np.ones((4, 4), np.uint8), resolution_m=np.array([0.5, 0.5]))
+    code, _, err = run(capsys, "map", "convert", str(path), "--out", str(tmp_path / "o.npy"))
+    assert code == 2
+    line = one_line_error(err)
+    assert str(path) in line and "resolution_m must be one number" in line
+
+
+def test_rollout_on_a_one_cell_map_one_line(tmp_path, capsys):
+    path = tmp_path / "one.npy"
+    np.save(path, np.ones((1, 1), np.uint8))
+    code, _, err = run(capsys, "map", "show", str(path), "--out", str(tmp_path / "x.png"),
+                       "--rollout-seed", "0")
+    assert code == 2
+    line = one_line_error(err)
+    assert str(path) in line and "too small for a rollout" in line
+    assert not (tmp_path / "x.png").exists()

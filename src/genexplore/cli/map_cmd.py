@@ -25,14 +25,16 @@ app = typer.Typer(
 
 def parse_size_m(text: str) -> tuple[float, float]:
     """``"100"`` -> (100, 100); ``"120x80"`` -> (120, 80) (width along x, height along y)."""
+    from genexplore.config import check_positive
+
     parts = text.lower().split("x")
     try:
-        values = [float(p) for p in parts]
-    except ValueError:
+        values = [check_positive("--size-m", float(p)) for p in parts]
+    except ValueError:  # float() or check_positive (an InputError)
         values = []
     if len(values) == 1:
         values = values * 2
-    if len(values) != 2 or not all(v > 0 and v != float("inf") for v in values):
+    if len(values) != 2:
         raise InputError(f"--size-m must be a positive size such as 100 or 120x80, got {text!r}")
     return (values[0], values[1])
 
@@ -116,7 +118,10 @@ def show(
     from genexplore.datagen.robots import run_rollout
 
     truth = grid.with_cells(np.where(grid.cells == UNKNOWN, OCCUPIED, grid.cells).astype(np.uint8))
-    rollout = run_rollout(truth, (coverage,), np.random.default_rng(rollout_seed))
+    try:
+        rollout = run_rollout(truth, (coverage,), np.random.default_rng(rollout_seed))
+    except InputError as exc:  # the map does not suit the robots: say which map
+        raise InputError(f"map file {path}: {exc}") from None
     if not rollout.snapshots:
         raise InputError(
             f"rollout seed {rollout_seed} did not reach {coverage:.0%} coverage of {path} "
