@@ -31,6 +31,9 @@ def demo(
     from genexplore.cli.map_cmd import generate, show
 
     t0 = time.perf_counter()
+    # Everything is checked before the first file is written, so that a typo (an unknown
+    # --predictor) does not leave a half-made demo folder behind after minutes of work.
+    config = _check_options(out, seed, trials, time_cap_s, predictor, workers, skip_experiment)
     out.mkdir(parents=True, exist_ok=True)
     typer.echo(f"[1/3] town (seed {seed})")
     map_path = out / "town.yaml"
@@ -43,21 +46,41 @@ def demo(
     if not skip_experiment:
         typer.echo(f"[3/3] exploration experiment: 3 rewards x {trials} trials, predictor "
                    f"{predictor!r}, {time_cap_s:.0f} s each")
-        outputs += _experiment(out / "experiment", seed, trials, time_cap_s, predictor, workers)
+        outputs += _experiment(out / "experiment", config, workers)
     typer.echo(f"demo finished in {time.perf_counter() - t0:.0f} s; outputs:")
     for path in outputs:
         typer.echo(f"  {path}")
 
 
-def _experiment(out: Path, seed: int, trials: int, time_cap_s: float, predictor: str,
-                workers: int) -> list[Path]:
+def _check_options(out: Path, seed: int, trials: int, time_cap_s: float, predictor: str,
+                   workers: int, skip_experiment: bool):
+    """The experiment's config (``None`` with ``skip_experiment``) once every option is valid;
+    :class:`~genexplore.errors.InputError` naming the option otherwise."""
     import dataclasses
 
-    from genexplore.experiment import ExperimentConfig, run_experiment
-    from genexplore.mission import MissionConfig
+    from genexplore.config import check_int, check_positive
+    from genexplore.errors import InputError
+    from genexplore.experiment import ExperimentConfig
+    from genexplore.mission import MissionConfig, check_predictor_name
 
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a folder")
+    check_int("--seed", seed, 0)
+    check_int("--workers", workers, 1)
+    if skip_experiment:
+        return None
+    check_int("--trials", trials, 1)
+    check_positive("--time-cap-s", time_cap_s)
+    # checked here by name as well: the predictor itself is only loaded for step 3, after
+    # minutes of work, and a config need not keep checking names (the loader does)
+    check_predictor_name(predictor)
     mission = dataclasses.replace(MissionConfig(predictor=predictor), time_cap_s=time_cap_s)
-    config = ExperimentConfig(rewards=("constant", "visible", "generative"), trials=trials,
-                              seed=seed, mission=mission)
+    return ExperimentConfig(rewards=("constant", "visible", "generative"), trials=trials,
+                            seed=seed, mission=mission)
+
+
+def _experiment(out: Path, config, workers: int) -> list[Path]:
+    from genexplore.experiment import run_experiment
+
     result = run_experiment(config, out, workers=workers, progress=True)
     return list(result.outputs)
