@@ -451,3 +451,49 @@ def test_save_refuses_a_resolution_no_reader_accepts(tmp_path):
     with pytest.raises(ValueError, match=r"resolution_m must be in \[0.001, 1000\]"):
         save_map(tmp_path / "m.npz", g)
     assert not (tmp_path / "m.npz").exists()
+
+
+def _image_to_cells_per_pixel(img, *, negate, occupied_thresh, free_thresh, mode="trinary"):
+    """The per-pixel float64 conversion that image_to_cells replaced by a look-up table."""
+    maxval = 65535.0 if img.dtype == np.uint16 else 255.0
+    alpha = None
+    if img.ndim == 3:
+        if img.shape[2] in (2, 4):
+            alpha = img[..., -1].astype(np.float64) / maxval
+            img = img[..., :-1]
+        value = img.astype(np.float64).mean(axis=2)
+    else:
+        value = img.astype(np.float64)
+    if mode == "raw":
+        occ = value / 100.0
+        unknown = value > 100
+    else:
+        shade = value / maxval
+        occ = shade if negate else 1.0 - shade
+        unknown = np.zeros(value.shape, dtype=bool)
+        if mode == "scale" and alpha is not None:
+            unknown = alpha <= 0.0
+    cells = np.full(value.shape, UNKNOWN, dtype=np.uint8)
+    cells[occ > occupied_thresh] = OCCUPIED
+    cells[occ < free_thresh] = FREE
+    cells[unknown] = UNKNOWN
+    return np.ascontiguousarray(cells[::-1])
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+@pytest.mark.parametrize("channels", [None, 1, 2, 3, 4])
+def test_image_to_cells_table_matches_per_pixel_arithmetic(dtype, channels):
+    from genexplore.mapio import image_to_cells
+
+    rng = np.random.default_rng(channels or 0)
+    shape = (37, 23) if channels is None else (37, 23, channels)
+    top = np.iinfo(dtype).max
+    img = rng.integers(0, top + 1, size=shape, dtype=np.int64)
+    img[:3] = rng.choice([0, 100, 101, 205, 254, top], size=img[:3].shape)  # thresholds, edges
+    img = img.astype(dtype)
+    for mode in ("trinary", "scale", "raw"):
+        for negate in (False, True):
+            for occ_t, free_t in ((0.65, 0.196), (0.5, 0.5 - 1e-9), (1.0, 0.0), (0.2, 0.1)):
+                kw = dict(negate=negate, occupied_thresh=occ_t, free_thresh=free_t, mode=mode)
+                np.testing.assert_array_equal(image_to_cells(img, **kw),
+                                              _image_to_cells_per_pixel(img, **kw), err_msg=str(kw))

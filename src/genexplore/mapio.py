@@ -609,31 +609,41 @@ def _load_npz(path: Path) -> MapBundle:
 
 def image_to_cells(img: np.ndarray, *, negate: bool, occupied_thresh: float, free_thresh: float,
                    mode: str = "trinary") -> np.ndarray:
-    """Convert a ``map_server`` image (top row first) to grid cells (row 0 at the bottom)."""
-    maxval = 65535.0 if img.dtype == np.uint16 else 255.0
-    alpha = None
+    """Convert a ``map_server`` image (top row first) to grid cells (row 0 at the bottom).
+
+    A pixel's state depends only on the sum of its colour channels (and, in ``scale`` mode,
+    on whether its alpha is 0), so the state is computed once per possible sum and looked up:
+    the same float64 arithmetic as per pixel, without float64 images of the whole map (a
+    25 M-cell RGBA map would need 800 MB for one of them).
+    """
+    maxval = 65535 if img.dtype == np.uint16 else 255
+    alpha_zero = None
     if img.ndim == 3:
-        channels = img.shape[2]
-        if channels in (2, 4):
-            alpha = img[..., -1].astype(np.float64) / maxval
+        if img.shape[2] in (2, 4):
+            alpha_zero = img[..., -1] == 0
             img = img[..., :-1]
-        value = img.astype(np.float64).mean(axis=2)
+        n_channels = img.shape[2]
+        key = img[..., 0] if n_channels == 1 else img.sum(axis=2, dtype=np.uint32)
     else:
-        value = img.astype(np.float64)
+        n_channels = 1
+        key = img
+    # the channel mean of each possible sum, exactly as numpy's float64 mean computes it
+    value = np.arange(maxval * n_channels + 1, dtype=np.float64) / n_channels
     if mode == "raw":
         occ = value / 100.0
         unknown = value > 100
     else:
-        shade = value / maxval
+        shade = value / float(maxval)
         occ = shade if negate else 1.0 - shade
         unknown = np.zeros(value.shape, dtype=bool)
-        if mode == "scale" and alpha is not None:
-            unknown = alpha <= 0.0
-    cells = np.full(value.shape, UNKNOWN, dtype=np.uint8)
-    cells[occ > occupied_thresh] = OCCUPIED
-    cells[occ < free_thresh] = FREE
-    cells[unknown] = UNKNOWN
-    return np.ascontiguousarray(cells[::-1])
+    lut = np.full(value.shape, UNKNOWN, dtype=np.uint8)
+    lut[occ > occupied_thresh] = OCCUPIED
+    lut[occ < free_thresh] = FREE
+    lut[unknown] = UNKNOWN
+    cells = lut[key[::-1]]
+    if mode == "scale" and alpha_zero is not None:
+        cells[alpha_zero[::-1]] = UNKNOWN
+    return np.ascontiguousarray(cells)
 
 
 def _load_yaml(path: Path) -> MapBundle:
