@@ -3,7 +3,9 @@
 Formats, chosen by the file extension:
 
 * ``.yaml`` / ``.yml``: the ROS ``map_server`` format, so users can bring their own maps and
-  open ours in ROS tools.  The YAML has ``image`` (path, relative to the YAML's folder),
+  open ours in ROS tools.  The YAML has ``image`` (path, absolute or relative to the YAML's
+  folder; it must be a regular file whose first bytes announce PNG, PGM/PPM/PBM, BMP, JPEG,
+  GIF or TIFF),
   ``resolution`` (m/cell), ``origin`` ``[x, y, yaw]``, ``negate`` (0/1),
   ``occupied_thresh``, ``free_thresh`` and optionally ``mode`` (``trinary`` default,
   ``scale``, ``raw``).  Reading follows ``map_server``: a pixel's occupancy is
@@ -21,6 +23,14 @@ Formats, chosen by the file extension:
 * ``.npz``: ``cells`` (uint8), ``resolution_m``, ``origin_m``, optional ``labels``, and
   ``metadata`` (a JSON string).
 * ``.npy``: the ``cells`` array only (resolution 0.5 m and origin (0, 0) on load).
+
+Limits, checked before anything large is read or allocated: a map holds at most
+:data:`genexplore.grid.MAX_CELLS` cells (taken from the image, ``.npy`` or ``.npz`` header);
+``resolution`` lies in [:data:`MIN_RESOLUTION_M`, :data:`MAX_RESOLUTION_M`] and each origin
+coordinate within +-:data:`MAX_ORIGIN_M`; a YAML file has at most :data:`MAX_YAML_BYTES`
+bytes, no aliases (``*name``) and at most :data:`MAX_YAML_DEPTH` levels of nesting.  Numeric
+YAML fields accept numeric strings (PyYAML reads ``5e-2`` as text; ``map_server`` reads it as
+a number), and ``negate`` must be the integer 0 or 1 (``map_server`` refuses ``true``).
 
 Writes are atomic (:func:`genexplore.fileio.atomic_path`); for YAML maps everything is
 validated and serialised first, then the image, the labels and finally the YAML are written,
@@ -262,20 +272,29 @@ def _open_regular(path: Path, what: str) -> Iterator[BinaryIO]:
     """``path`` opened for binary reading, if it is a regular file.
 
     A map may name any path (ROS allows absolute image paths), so devices, fifos and folders
-    are refused before they are opened: ``/dev/zero`` would be read forever and opening a fifo
-    blocks.  The opened file is checked again (``fstat``) in case the path was swapped.
+    are refused before a byte is read: ``/dev/zero`` would be read forever.  The file is
+    opened non-blocking (a fifo would otherwise block the open itself; a regular file ignores
+    the flag) and its type taken from the open descriptor, so the path cannot be swapped
+    between the check and the read.
     """
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
     try:
-        st = os.stat(path)
+        fd = os.open(path, flags)
     except FileNotFoundError:
         raise FileNotFoundError(f"{what} {path} not found") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise InputError(f"{what} {path} is a folder, not a file")
-    if not stat.S_ISREG(st.st_mode):
-        raise InputError(f"{what} {path} is not a regular file (a device, fifo or socket)")
-    with open(path, "rb") as fh:
-        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
-            raise InputError(f"{what} {path} is not a regular file")
+    except IsADirectoryError:  # some systems refuse to open a folder at all
+        raise InputError(f"{what} {path} is a folder, not a file") from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise InputError(f"{what} {path} is a folder, not a file")
+        if not stat.S_ISREG(mode):
+            raise InputError(f"{what} {path} is not a regular file (a device, fifo or socket)")
+        fh = os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+    with fh:
         yield fh
 
 
