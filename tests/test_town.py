@@ -221,3 +221,14 @@ def test_largest_town_within_the_cell_limit_is_accepted():
 
     cfg = TownConfig(size_m=(2500.0, 2500.0))
     assert cfg.shape[0] * cfg.shape[1] == MAX_CELLS
+
+
+def test_config_file_town_beyond_the_cell_limit_refused():
+    # the path of `dataset generate --config` and of `experiment --size-m`: refused while the
+    # config is built, before a store or a grid is allocated
+    from genexplore.config import from_dict
+    from genexplore.datagen.generate import DatasetConfig
+    from genexplore.errors import InputError
+
+    with pytest.raises(InputError, match="2000000 x 2000000 = 4e\\+12 cells is more than the limit"):
+        from_dict(DatasetConfig, {"town": {"size_m": [1e6, 1e6]}})
