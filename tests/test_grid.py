@@ -55,6 +55,6 @@ def test_grid_larger_than_max_cells_refused():
 
     assert MAX_CELLS == 25_000_000
     OccupancyGrid(np.zeros((5000, 5000), np.uint8))  # exactly the limit is fine
-    with pytest.raises(ValueError, match=r"cells of 5001 x 5000 = 2.5e\+07 cells is more than "
+    with pytest.raises(ValueError, match=r"cells of 5001 x 5000 = 25005000 cells is more than "
                                          r"the limit of 25000000 cells \(genexplore.grid.MAX_CELLS\)"):
         OccupancyGrid(np.zeros((5001, 5000), np.uint8))

@@ -50,8 +50,9 @@ def check_cell_count(what: str, shape: tuple[int, ...]) -> None:
         n *= int(v)
     if n > MAX_CELLS:
         dims = " x ".join(str(int(v)) for v in shape)
+        count = str(n) if n < 10**9 else f"{n:.4g}"  # exact near the limit, short when absurd
         raise InputError(
-            f"{what} of {dims} = {n:.4g} cells is more than the limit of {MAX_CELLS} cells "
+            f"{what} of {dims} = {count} cells is more than the limit of {MAX_CELLS} cells "
             f"(genexplore.grid.MAX_CELLS)"
         )
 

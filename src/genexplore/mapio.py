@@ -282,6 +282,8 @@ def _open_regular(path: Path, what: str) -> Iterator[BinaryIO]:
         fd = os.open(path, flags)
     except FileNotFoundError:
         raise FileNotFoundError(f"{what} {path} not found") from None
+    except PermissionError:
+        raise PermissionError(f"{what} {path} is not readable (permission denied)") from None
     except IsADirectoryError:  # some systems refuse to open a folder at all
         raise InputError(f"{what} {path} is a folder, not a file") from None
     try:
