@@ -197,7 +197,10 @@ def test_bad_files_refused(tmp_path, grid, labels):
         load_map(path)
     assert str(path) in str(info.value) and "\n" not in str(info.value)
     image.write_bytes(b"this is not an image at all")
-    with pytest.raises(ValueError, match="m.pgm is not an image file .*first bytes b'this is '"):
+    with pytest.raises(ValueError, match=r"m.pgm is not an image file \(its header matches none of PNG") as info:
+        load_map(path)
+    assert "this is" not in str(info.value)  # no file content in messages
+    with pytest.raises(ValueError, match="not an image file"):
         load_map(path)
     image.unlink()
     with pytest.raises(FileNotFoundError, match="image .*m.pgm not found"):
@@ -353,7 +356,7 @@ def test_image_must_be_a_regular_image_file(tmp_path, grid):
     cases = {
         "/dev/zero": "image /dev/zero is not a regular file",
         ".": "image .* is a folder, not a file",
-        "/etc/passwd": r"image /etc/passwd is not an image file \(its first bytes",
+        "/etc/passwd": r"image /etc/passwd is not an image file \(its header matches none",
     }
     fifo = tmp_path / "pipe.pgm"
     os.mkfifo(fifo)  # opening it would block: it must be refused from its stat alone

@@ -471,8 +471,9 @@ def _read_image(path: Path, image_path: Path) -> np.ndarray:
         fmt = _image_format(head)
         if fmt is None:
             raise InputError(
-                f"{where} {image_path} is not an image file (its first bytes {head[:8]!r} match "
-                f"none of PNG, PGM/PPM/PBM, BMP, JPEG, GIF, TIFF)"
+                # the bytes themselves are not echoed: the path may name a secret file
+                f"{where} {image_path} is not an image file (its header matches none of PNG, "
+                f"PGM/PPM/PBM, BMP, JPEG, GIF, TIFF)"
             )
         fh.seek(0)
         with warnings.catch_warnings():
