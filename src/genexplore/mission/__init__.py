@@ -53,7 +53,7 @@ Decisions the paper leaves open (tested in ``tests/mission/``):
 from genexplore.mission.config import MAX_SPEED_MPS, REWARDS, START_MODES, TRAVEL_MODES, MissionConfig
 from genexplore.mission.log import LOG_FORMAT, METRIC_COLUMNS, SERIES_COLUMNS, TrialLog, TrialRecorder
 from genexplore.mission.loop import Simulation
-from genexplore.mission.trial import choose_starts, run_trial
+from genexplore.mission.trial import check_predictor_name, choose_starts, run_trial
 
 __all__ = [
     "LOG_FORMAT",
@@ -67,6 +67,7 @@ __all__ = [
     "Simulation",
     "TrialLog",
     "TrialRecorder",
+    "check_predictor_name",
     "choose_starts",
     "run_trial",
 ]

@@ -42,7 +42,7 @@ MAX_SPEED_MPS = 100.0
 def check_predictor_spec(name: Any) -> str:
     """A predictor is named by a non-empty string; what it names is checked when it is loaded."""
     if not isinstance(name, str) or not name.strip():
-        raise InputError(f"predictor must be a predictor name or a checkpoint folder, got {name!r}")
+        raise InputError(f"predictor must be a name or a checkpoint folder, got {name!r}")
     return name
 
 

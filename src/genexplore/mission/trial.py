@@ -54,6 +54,24 @@ def choose_starts(truth: OccupancyGrid, config: MissionConfig, rng: np.random.Ge
     return np.stack([x, y], axis=1)
 
 
+def check_predictor_name(name: str) -> None:
+    """A registered predictor name, ``default`` or an existing checkpoint folder; else InputError.
+
+    A cheap check for a command that must refuse a bad name before long work; the loader
+    (:func:`genexplore.predictors.load_predictor`) makes the same decision when it loads."""
+    from pathlib import Path
+
+    from genexplore.predictors import available_predictors
+
+    if not isinstance(name, str) or not name:
+        raise InputError(f"predictor must be a name or a checkpoint folder, got {name!r}")
+    if name in available_predictors() or Path(name).is_dir():
+        return
+    raise InputError(
+        f"unknown predictor {name!r}; allowed: {', '.join(available_predictors())} or a checkpoint folder"
+    )
+
+
 def run_trial(
     truth: Any,
     config: MissionConfig,
