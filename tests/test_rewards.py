@@ -116,3 +116,144 @@ def test_visible_reward_empty_and_frame():
         reward(cells, None, np.array([[1.0, 1.0]]))
     with pytest.raises(ValueError, match="n_rays"):
         VisibleEntropyReward(n_rays=0)
+
+
+# -- fallback (issue 12 §4) ---------------------------------------------------------------------
+
+
+def _two_rooms():
+    """A map with a known-free room that still sees an unknown region and a closed room that
+    sees nothing unknown; tasks in each, plus one inside the unknown region."""
+    cells = np.full((40, 60), CellState.FREE, dtype=np.uint8)
+    cells[:, 40:] = CellState.UNKNOWN  # unknown space on the east
+    cells[:, 20] = CellState.OCCUPIED  # a wall closing the west room off
+    xy = np.array([
+        [(30 + 0.5) * RES, (20 + 0.5) * RES],  # east room, 10 cells from the unknown space
+        [(5 + 0.5) * RES, (20 + 0.5) * RES],  # west room, behind the wall: sees no unknown cell
+        [(50 + 0.5) * RES, (20 + 0.5) * RES],  # inside the unknown space
+    ])
+    return _grid(cells), xy
+
+
+def test_fallback_gives_positive_rewards_where_unknown_cells_are_visible():
+    obs, xy = _two_rooms()
+    zero = np.zeros(obs.shape)  # a signal that is zero everywhere
+    bare = GenerativeEntropyReward()(obs, zero, xy)
+    assert np.array_equal(bare, [0.0, 0.0, 0.0])  # ACBBA would bid on nothing
+    reward = make_reward("generative", fallback_weight=1e-3, range_m=10.0, n_rays=360)
+    r = reward(obs, zero, xy)
+    visible = VisibleEntropyReward(range_m=10.0, n_rays=360)(obs, None, xy)
+    assert r[0] > 0 and r[2] > r[0] and r[1] == 0.0  # the west room has nothing left
+    assert np.allclose(r, 1e-3 * visible / (1 + 1e-3))
+    # a real signal still dominates: the fallback moves no reward by more than the weight
+    ent = np.zeros(obs.shape)
+    ent[:, 40:] = 0.5
+    with_signal = reward(obs, ent, xy)
+    signal = GenerativeEntropyReward()(obs, ent, xy)
+    assert np.all(np.abs(with_signal - signal) <= 1e-3 + 1e-12)
+    assert np.all((with_signal >= 0) & (with_signal <= 1))
+    assert np.argmax(with_signal) == np.argmax(signal) == 2
+
+
+def test_fallback_off_by_default_and_validated():
+    obs, xy = _two_rooms()
+    rng = np.random.default_rng(1)
+    ent = rng.random(obs.shape)
+    assert np.array_equal(GenerativeEntropyReward(fallback_weight=0.0)(obs, ent, xy),
+                          GenerativeEntropyReward()(obs, ent, xy))
+    for bad in (-1e-3, 2.0, float("nan"), True):
+        with pytest.raises(ValueError, match="fallback_weight"):
+            GenerativeEntropyReward(fallback_weight=bad)
+    with pytest.raises(ValueError, match="n_rays"):
+        GenerativeEntropyReward(n_rays=0)
+    assert GenerativeEntropyReward(fallback_weight=np.float32(1e-3)).fallback_weight > 0  # numpy ok
+
+
+# -- registry (issue 12 §5) ---------------------------------------------------------------------
+
+
+def test_register_reward_and_options(monkeypatch):
+    from genexplore import rewards
+
+    monkeypatch.setattr(rewards, "REWARDS", dict(rewards.REWARDS))
+
+    class Half:
+        needs_entropy = False
+
+        def __init__(self, scale=0.5):
+            self.scale = scale
+
+        def __call__(self, observed, entropy, task_positions_m):
+            return np.full(len(task_positions_m), self.scale)
+
+    rewards.register_reward("half", Half)
+    assert rewards.available_rewards()[-1] == "half"
+    assert make_reward("half", scale=0.25).scale == 0.25
+    # offered options go only to rewards that take them
+    offer = {"range_m": 4.0, "n_rays": 90}
+    assert make_reward("half", offer=offer).scale == 0.5
+    vis = make_reward("visible", offer=offer)
+    assert (vis.range_m, vis.n_rays) == (4.0, 90)
+    assert make_reward("visible", offer=offer, range_m=6.0).range_m == 6.0
+    gen = make_reward("generative", offer=offer)
+    assert (gen.range_m, gen.fallback_weight) == (4.0, 0.0)
+    assert rewards.reward_options("constant") == ()
+    with pytest.raises(ValueError, match="already registered"):
+        rewards.register_reward("half", lambda **kw: Half(**kw))
+    rewards.register_reward("half", Half)  # the same factory again is fine
+    for bad in ("", "a,b", "two words", "-x", 3):
+        with pytest.raises(ValueError, match="reward name"):
+            rewards.register_reward(bad, Half)
+    with pytest.raises(ValueError, match="callable"):
+        rewards.register_reward("nope", 3)
+    # a factory taking **kwargs receives every offered option
+    rewards.register_reward("anything", lambda **kw: kw)
+    assert rewards.reward_options("anything") is None
+    assert make_reward("anything", offer={"a": 1}, b=2) == {"a": 1, "b": 2}
+
+
+def test_registered_reward_accepted_by_cli_and_drawn_by_figures(monkeypatch, tmp_path):
+    import types
+
+    import pandas as pd
+
+    from genexplore import experiment_figures as figs
+    from genexplore import rewards, viz
+    from genexplore.cli.experiment_cmd import parse_rewards
+
+    monkeypatch.setattr(rewards, "REWARDS", dict(rewards.REWARDS))
+    with pytest.raises(ValueError, match="--rewards"):
+        parse_rewards("visible,tworeward")
+    rewards.register_reward("tworeward", ConstantReward)
+    rewards.register_reward("threereward", ConstantReward)
+    assert parse_rewards("visible, tworeward,threereward") == ("visible", "tworeward", "threereward")
+
+    def log(scale):
+        t = np.arange(0.0, 50.0, 2.5)
+        frac = np.minimum(1.0, scale * t / 50.0)
+        return types.SimpleNamespace(series=pd.DataFrame(
+            {"time_s": t, "explored": frac, "pred_acc_observable": 0.9 + 0.1 * frac, "pred_acc_all": 0.9 + 0.1 * frac}))
+
+    drawn = {}
+
+    def capture(fig, path, **kw):  # read what was drawn before the figure is closed
+        top = fig.axes[0]
+        drawn["lines"] = {line.get_label(): line.get_color() for line in top.get_lines()}
+        drawn["bands"] = [tuple(b.get_facecolor()[0]) for b in top.collections]
+        return viz_save(fig, path, **kw)
+
+    viz_save = viz.save_figure
+    monkeypatch.setattr(viz, "save_figure", capture)
+    logs = {"visible": [log(1.0)], "tworeward": [log(1.2), log(1.1)], "threereward": [log(0.8)]}
+    path = figs.results_figure(logs, tmp_path / "results.png")
+    assert path.exists()
+    lines = drawn["lines"]
+    assert "tworeward (n=2)" in lines and "threereward (n=1)" in lines
+    assert lines["Visible Entropy (n=1)"] == "tab:blue"
+    colours = [lines["tworeward (n=2)"], lines["threereward (n=1)"], "tab:blue"]
+    assert len(set(colours)) == 3  # new rewards get their own colours, not a fixed one
+    from matplotlib.colors import to_rgba
+
+    assert to_rgba(lines["tworeward (n=2)"], 0.25) in drawn["bands"]  # the band has its line's colour
+    assert figs.reward_colours(["a", "generative", "b"]) == {"generative": "tab:red", "a": "tab:green",
+                                                            "b": "tab:orange"}

@@ -35,6 +35,25 @@ PREDICTED_ALL = ("pred_acc_all", "predicted-map accuracy (all cells)", (0.95, 0.
 OBSERVED = ("explored", "explored (observed-only)", (0.90, 0.98, 0.996))
 REWARD_COLOURS = {"constant": "tab:gray", "visible": "tab:blue", "generative": "tab:red"}
 REWARD_LABELS = {"constant": "Constant", "visible": "Visible Entropy", "generative": "Generative Entropy"}
+#: Colours for rewards without a fixed one (any name registered in genexplore.rewards).
+_SPARE_COLOURS = ("tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
+                  "tab:cyan", "black")
+
+
+def reward_label(reward: str) -> str:
+    """The legend label of a reward: the paper's name, or the registered name itself."""
+    return REWARD_LABELS.get(reward, reward)
+
+
+def reward_colours(rewards: Sequence[str]) -> dict[str, str]:
+    """A colour per reward: the fixed ones of :data:`REWARD_COLOURS`, then unused spare colours
+    in the order given, so two new rewards in one figure never share a colour (line and band
+    must also share one, which matplotlib's automatic cycle would not give)."""
+    out = {r: REWARD_COLOURS[r] for r in rewards if r in REWARD_COLOURS}
+    spare = [c for c in _SPARE_COLOURS if c not in out.values()]
+    for i, r in enumerate([r for r in dict.fromkeys(rewards) if r not in out]):
+        out[r] = spare[i % len(spare)]
+    return out
 
 #: The paper's reported times (s): (reward, quantity, threshold) -> (value, IQR or None).  The
 #: paper does not say over which cells it scores the predicted map (its "roughly 90 % at the
@@ -77,13 +96,14 @@ def results_figure(logs: dict[str, list[TrialLog]], path: str | Path) -> Path:
     from genexplore.viz import new_figure, save_figure
 
     fig, (top, bottom) = new_figure(2, 1, size_in=(7.0, 7.0))
+    colours = reward_colours(list(logs))
     for ax, (column, label, thresholds) in ((top, OBSERVED), (bottom, PREDICTED)):
         for reward, runs in logs.items():
             if not runs:
                 continue
             times, med, q25, q75 = median_iqr(runs, column)
-            colour = REWARD_COLOURS.get(reward)
-            ax.plot(times, 100 * med, color=colour, label=f"{REWARD_LABELS.get(reward, reward)} (n={len(runs)})")
+            colour = colours[reward]
+            ax.plot(times, 100 * med, color=colour, label=f"{reward_label(reward)} (n={len(runs)})")
             ax.fill_between(times, 100 * q25, 100 * q75, color=colour, alpha=0.25, linewidth=0)
             if column == PREDICTED[0]:  # the all-cells accuracy beside it, dotted
                 times, med, _, _ = median_iqr(runs, PREDICTED_ALL[0])

@@ -21,18 +21,36 @@ settings and in logs:
   not inflated.  Box sums come from one integral image (a summed-area table).
 
 A reward is called as ``reward(observed, entropy, task_positions_m) -> [N] float64``.
+
+**Fallback** (issue 12).  ACBBA bids on nothing worth 0, so where the ``generative`` signal is
+zero at every task (an oracle of the prediction errors, or an entropy that has collapsed) the
+robots stop although observable cells remain unknown.  With ``fallback_weight = w > 0`` the
+generative reward becomes ``(signal + w * visible) / (1 + w)``, ``visible`` being the visible
+entropy reward above (with ``range_m``, ``n_rays``): positive at every task that still sees an
+unknown cell, 0 at a task with nothing left to see.  Visible is at most 1, so the fallback
+moves a reward by at most ``w`` and only orders tasks whose signals differ by less than that
+(``w = 1e-3`` in the issue's measurements); dividing by ``1 + w`` keeps rewards in ``[0, 1]``
+and changes no decision.  ``w = 0`` (the default) computes no visibility and gives exactly the
+paper's reward.
+
+**Registry.**  :data:`REWARDS` maps each reward name to its factory (a callable taking the
+reward's options as keywords, here the dataclasses themselves); it is the one list of names
+that the mission config, the CLI and the figures accept.  :func:`register_reward` adds one,
+:func:`available_rewards` lists them, :func:`make_reward` builds one by name.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
+import inspect
 import math
+import re
 from dataclasses import dataclass
+from typing import Any, Callable
 
 import numpy as np
 
-from genexplore.config import check_positive
+from genexplore.config import check_instance, check_int, check_number, check_positive
 from genexplore.errors import InputError
 from genexplore.grid import OccupancyGrid
 
@@ -49,8 +67,7 @@ def _positions(task_positions_m) -> np.ndarray:
 
 
 def _check_observed(observed) -> OccupancyGrid:
-    if not isinstance(observed, OccupancyGrid):
-        raise InputError(f"observed must be an OccupancyGrid, got {type(observed).__name__}")
+    check_instance("observed", observed, OccupancyGrid)
     return observed
 
 
@@ -89,35 +106,50 @@ class VisibleEntropyReward:
 
     def __post_init__(self) -> None:
         check_positive("range_m", self.range_m)
-        if isinstance(self.n_rays, bool) or not isinstance(self.n_rays, (int, np.integer)) or self.n_rays < 1:
-            raise InputError(f"n_rays must be an integer >= 1, got {self.n_rays!r}")
+        check_int("n_rays", self.n_rays, 1)
 
     def __call__(self, observed: OccupancyGrid, entropy: np.ndarray | None, task_positions_m) -> np.ndarray:
-        from genexplore.lidar import count_visible_unknown
-
         grid = _check_observed(observed)
-        pos = _positions(task_positions_m)
-        if len(pos) == 0:
-            return np.zeros(0)
-        res = grid.resolution_m
-        rows_f = (pos[:, 1] - grid.origin_m[1]) / res
-        cols_f = (pos[:, 0] - grid.origin_m[0]) / res
-        range_cells = self.range_m / res
-        counts = count_visible_unknown(grid.cells, rows_f, cols_f, range_cells, int(self.n_rays))
-        return np.asarray(counts, dtype=np.float64) / _open_footprint_cells(range_cells, int(self.n_rays))
+        return _visible_fraction(grid, _positions(task_positions_m), self.range_m, int(self.n_rays))
+
+
+def _visible_fraction(grid: OccupancyGrid, pos: np.ndarray, range_m: float, n_rays: int) -> np.ndarray:
+    from genexplore.lidar import count_visible_unknown
+
+    if len(pos) == 0:
+        return np.zeros(0)
+    res = grid.resolution_m
+    # fractional cell coordinates: the scan starts at the task's exact point (as a robot
+    # standing there would), not at its cell centre, which the grid's integer
+    # world_to_cell would give
+    rows_f = (pos[:, 1] - grid.origin_m[1]) / res
+    cols_f = (pos[:, 0] - grid.origin_m[0]) / res
+    range_cells = range_m / res
+    counts = count_visible_unknown(grid.cells, rows_f, cols_f, range_cells, n_rays)
+    return np.asarray(counts, dtype=np.float64) / _open_footprint_cells(range_cells, n_rays)
 
 
 @dataclass(frozen=True)
 class GenerativeEntropyReward:
-    """Mean generative entropy (bits per cell) in a ``box_m`` square centred on the task."""
+    """Mean generative entropy (bits per cell) in a ``box_m`` square centred on the task.
+
+    ``fallback_weight > 0`` mixes in the visible entropy reward (``range_m``, ``n_rays``) so a
+    signal that is zero everywhere still leads the robots to unknown space (module docstring).
+    """
 
     box_m: float = 10.0
+    fallback_weight: float = 0.0
+    range_m: float = 10.0
+    n_rays: int = 360
 
     name = "generative"
     needs_entropy = True
 
     def __post_init__(self) -> None:
         check_positive("box_m", self.box_m)
+        check_number("fallback_weight", self.fallback_weight, low=0.0, high=1.0)
+        check_positive("range_m", self.range_m)
+        check_int("n_rays", self.n_rays, 1)
 
     def __call__(self, observed: OccupancyGrid, entropy: np.ndarray | None, task_positions_m) -> np.ndarray:
         grid = _check_observed(observed)
@@ -129,34 +161,83 @@ class GenerativeEntropyReward:
         pos = _positions(task_positions_m)
         if len(pos) == 0:
             return np.zeros(0)
-        res = grid.resolution_m
-        half = max(0, int(round(self.box_m / 2.0 / res)))
+        half = max(0, int(round(self.box_m / 2.0 / grid.resolution_m)))
         h, w = grid.shape
         sat = np.zeros((h + 1, w + 1))
         np.cumsum(np.cumsum(ent, axis=0), axis=1, out=sat[1:, 1:])
-        row = np.floor((pos[:, 1] - grid.origin_m[1]) / res).astype(np.int64)
-        col = np.floor((pos[:, 0] - grid.origin_m[0]) / res).astype(np.int64)
+        row, col = grid.world_to_cell(pos[:, 0], pos[:, 1])
         r0 = np.clip(row - half, 0, h)
         r1 = np.clip(row + half + 1, 0, h)
         c0 = np.clip(col - half, 0, w)
         c1 = np.clip(col + half + 1, 0, w)
         total = sat[r1, c1] - sat[r0, c1] - sat[r1, c0] + sat[r0, c0]
-        return np.maximum(total, 0.0) / float((2 * half + 1) ** 2)
+        reward = np.maximum(total, 0.0) / float((2 * half + 1) ** 2)
+        weight = float(self.fallback_weight)
+        if weight > 0.0:
+            visible = _visible_fraction(grid, pos, self.range_m, int(self.n_rays))
+            reward = (reward + weight * visible) / (1.0 + weight)
+        return reward
 
 
-REWARDS = {cls.name: cls for cls in (ConstantReward, VisibleEntropyReward, GenerativeEntropyReward)}
+#: Reward name -> factory (called with the reward's options as keywords).  The one list of
+#: reward names: extend it with :func:`register_reward`, never by editing copies elsewhere.
+REWARDS: dict[str, Callable[..., Any]] = {
+    cls.name: cls for cls in (ConstantReward, VisibleEntropyReward, GenerativeEntropyReward)
+}
+
+# a name must survive "--rewards a,b" and stand as a folder name in the experiment's output
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
 
 
-def make_reward(name: str, **kw):
-    """The reward registered as ``name`` (one of :data:`REWARDS`) with options ``kw``."""
+def available_rewards() -> tuple[str, ...]:
+    """The registered reward names, in registration order."""
+    return tuple(REWARDS)
+
+
+def register_reward(name: str, factory: Callable[..., Any], *, replace: bool = False) -> None:
+    """Register ``factory`` under ``name`` so :func:`make_reward`, the mission, the CLI and the
+    figures accept it.
+
+    ``factory(**options)`` returns the reward: a callable
+    ``reward(observed, entropy, task_positions_m) -> [N] float64`` (non-negative, ideally in
+    ``[0, 1]``) with a ``needs_entropy`` attribute.  Re-registering a name needs
+    ``replace=True``, so two plug-ins cannot silently take one name.
+    """
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
+        raise InputError(
+            f"reward name must be letters, digits and _ . + - (starting with a letter or digit), got {name!r}"
+        )
+    if not callable(factory):
+        raise InputError(f"reward factory for {name!r} must be callable, got {type(factory).__name__}")
+    if name in REWARDS and REWARDS[name] is not factory and not replace:
+        raise InputError(f"reward {name!r} is already registered; pass replace=True to replace it")
+    REWARDS[name] = factory
+
+
+def reward_options(name: str) -> tuple[str, ...] | None:
+    """The option names the reward ``name`` takes; ``None`` when it takes any (``**kwargs``)."""
     if name not in REWARDS:
         raise InputError(f"unknown reward {name!r}; allowed: {', '.join(REWARDS)}")
-    cls = REWARDS[name]
-    allowed = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(kw) - set(allowed))
+    params = inspect.signature(REWARDS[name]).parameters.values()
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+        return None
+    return tuple(p.name for p in params if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD,
+                                                      inspect.Parameter.KEYWORD_ONLY))
+
+
+def make_reward(name: str, *, offer: dict[str, Any] | None = None, **kw):
+    """The reward registered as ``name`` (one of :data:`REWARDS`) with options ``kw``.
+
+    ``offer`` holds options passed only to a reward that takes them (e.g. the lidar's
+    ``range_m`` and ``n_rays``, which the visible reward and the generative fallback use), so
+    the caller need not know which reward wants which; ``kw`` wins over ``offer``.
+    """
+    allowed = reward_options(name)
+    unknown = sorted(set(kw) - set(allowed)) if allowed is not None else []
     if unknown:
         raise InputError(
             f"unknown option(s) {', '.join(unknown)} for reward {name!r}; "
             f"allowed: {', '.join(allowed) if allowed else 'none'}"
         )
-    return cls(**kw)
+    offered = {k: v for k, v in (offer or {}).items() if allowed is None or k in allowed}
+    return REWARDS[name](**{**offered, **kw})

@@ -15,13 +15,15 @@ import typer
 from genexplore.errors import InputError
 
 def parse_rewards(text: str) -> tuple[str, ...]:
-    from genexplore.mission import REWARDS
+    """``--rewards``: comma-separated names, each registered in :mod:`genexplore.rewards`."""
+    from genexplore.rewards import available_rewards
 
+    allowed = available_rewards()
     names = tuple(p.strip() for p in text.split(",") if p.strip())
-    bad = [n for n in names if n not in REWARDS]
+    bad = [n for n in names if n not in allowed]
     if not names or bad:
         raise InputError(
-            f"--rewards must be a comma-separated list of {', '.join(REWARDS)}, got {text!r}"
+            f"--rewards must be a comma-separated list of {', '.join(allowed)}, got {text!r}"
         )
     return names
 
