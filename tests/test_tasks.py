@@ -365,7 +365,7 @@ def test_pocket_behind_a_corner_gets_a_task():
     cells[30:34, 48:52] = U  # the pocket: a recess in the corridor's west wall
     unc = np.zeros(cells.shape)
     unc[30:34, 48:52] = 0.9  # the predictor is unsure what is in it
-    unc[10:20, 10:20] = 0.9  # unknown? no: occupied -> never a target
+    unc[10:20, 10:20] = 0.9  # uncertain but known occupied: never a target
     robots = np.array([[5.0, 2.5]])
     for cfg in (TaskConfig(n_initial=0), TaskConfig.preset("covering", n_initial=0)):
         pool = TaskPool(_frame(), cfg, np.random.default_rng(0))

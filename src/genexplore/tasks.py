@@ -61,7 +61,6 @@ covering tasks unchanged.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -285,7 +284,9 @@ def cover_sites(targets_m: np.ndarray, valid: np.ndarray, tasks_m: np.ndarray,
 
 
 class TaskPool:
-    """The current task set; :meth:`update` adds frontier tasks and removes finished ones."""
+    """The current task set; :meth:`update` adds frontier (and covering) tasks and removes
+    finished ones.  ``n_frontier_added`` / ``n_uncertainty_added`` count the tasks added by
+    each kind (frontier includes ``frontier_split``), ``removal_counts`` the removals."""
 
     def __init__(self, grid_frame: OccupancyGrid, config: TaskConfig | None, rng: np.random.Generator):
         check_instance("grid_frame", grid_frame, OccupancyGrid)
@@ -423,7 +424,8 @@ class TaskPool:
         *,
         extract_frontiers: bool = True,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Remove finished tasks, then add frontier tasks; returns ``(added_ids, removed_ids)``.
+        """Remove finished tasks, then add frontier (and covering) tasks; returns
+        ``(added_ids, removed_ids)``.
 
         ``extract_frontiers=False`` skips the (costlier) adding step, so the mission loop
         can check completion every step and add frontier tasks less often.
