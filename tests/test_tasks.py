@@ -308,9 +308,15 @@ def town_walk():
 def test_paper_task_set_unchanged_on_a_town(town_walk, config):
     """With the covering options off the pool gives exactly the task ids and positions the
     task set always gave (a verbatim copy of the old update is the reference)."""
+    from scipy.stats import qmc
+
     truth, stages = town_walk
     pool = TaskPool(truth, config, np.random.default_rng(7))
-    ref = {"ids": pool.ids.copy(), "pos": pool.positions_m().copy(), "next": len(pool)}
+    unit = qmc.Halton(d=2, scramble=True, rng=np.random.default_rng(7)).random(config.n_initial)
+    h, w = truth.shape
+    initial = np.column_stack([unit[:, 0] * w * truth.resolution_m, unit[:, 1] * h * truth.resolution_m])
+    ref = {"ids": np.arange(config.n_initial), "pos": initial, "next": config.n_initial}
+    assert np.array_equal(pool.ids, ref["ids"]) and np.array_equal(pool.positions_m(), ref["pos"])
     n_added = 0
     for cells, robots, unc in stages:
         added, _ = pool.update(cells, robots, unc)  # the uncertainty is ignored

@@ -70,7 +70,7 @@ from scipy.spatial import cKDTree
 
 from genexplore.config import check_bool, check_choice, check_instance, check_int, check_number, check_positive
 from genexplore.errors import InputError
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells
+from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells, cell_to_world, world_to_cell
 
 SAMPLERS = ("halton", "sobol")
 REMOVAL_REASONS = ("reached", "occupied", "enclosed", "observed")
@@ -297,8 +297,7 @@ class TaskPool:
         self.shape = grid_frame.shape
         self.resolution_m = grid_frame.resolution_m
         self.origin_m = grid_frame.origin_m
-        # an own frame (not the caller's live cells) for the world <-> cell conversions
-        self.frame = OccupancyGrid.unknown_like(grid_frame)
+        self.size_m = grid_frame.size_m
         self._next_id = 0
         self._ids = np.zeros(0, dtype=np.int64)
         self._pos = np.zeros((0, 2), dtype=np.float64)
@@ -323,7 +322,7 @@ class TaskPool:
             unit = engine.random_base2(int(np.ceil(np.log2(n))))[:n]
         else:
             unit = engine.random(n)
-        w_m, h_m = self.frame.size_m
+        w_m, h_m = self.size_m
         return np.column_stack([self.origin_m[0] + unit[:, 0] * w_m, self.origin_m[1] + unit[:, 1] * h_m])
 
     def add(self, points_m: np.ndarray) -> np.ndarray:
@@ -362,11 +361,11 @@ class TaskPool:
     # -- update -----------------------------------------------------------------------------
     def _cells_of(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The cell of each world point, clipped to the map (a task on the far edge stays in)."""
-        row, col = self.frame.world_to_cell(xy[:, 0], xy[:, 1])
+        row, col = world_to_cell(xy[:, 0], xy[:, 1], self.origin_m, self.resolution_m)
         return np.clip(row, 0, self.shape[0] - 1), np.clip(col, 0, self.shape[1] - 1)
 
     def _centres_m(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        x, y = self.frame.cell_to_world(rows, cols)
+        x, y = cell_to_world(rows, cols, self.origin_m, self.resolution_m)
         return np.column_stack([np.atleast_1d(x), np.atleast_1d(y)])
 
     def _check_uncertainty(self, uncertainty: Any) -> np.ndarray | None:
