@@ -200,3 +200,144 @@ def test_config_json_round_trip():
 
     cfg = EntropyConfig(p_hit=0.8, samples="each")
     assert from_dict(EntropyConfig, to_dict(cfg)) == cfg
+
+
+# -- the signals registry (issue 12) -------------------------------------------------------
+from genexplore.entropy import (  # noqa: E402
+    SIGNALS,
+    UncertaintySignal,
+    available_signals,
+    make_signal,
+)
+from genexplore.errors import InputError  # noqa: E402
+
+
+def test_registry_lists_every_signal_and_paper_is_the_default():
+    assert available_signals() == ("paper", "predictive", "stream", "samples", "oracle")
+    assert EntropyConfig().signal == "paper"
+    assert SIGNALS["paper"] is GenerativeEntropy
+    for name in available_signals():
+        s = make_signal(name, (3, 4))
+        assert isinstance(s, UncertaintySignal)
+        assert s.config.signal == name
+        assert s.entropy.shape == (3, 4)
+    assert type(make_signal(None, (2, 2), EntropyConfig(signal="stream"))).__name__ == "StreamEntropy"
+    with pytest.raises(InputError, match="signal"):
+        make_signal("nope", (2, 2))
+    with pytest.raises(InputError, match="signal"):
+        EntropyConfig(signal="nope")
+    with pytest.raises(InputError, match="stream_tau_steps"):
+        EntropyConfig(stream_tau_steps=0)
+    with pytest.raises(InputError, match="stream_tau_steps"):
+        EntropyConfig(stream_tau_steps=True)
+    with pytest.raises(InputError, match="samples_part"):
+        EntropyConfig(samples_part="both")
+
+
+def test_paper_signal_is_generative_entropy_exactly():
+    rng = np.random.default_rng(3)
+    a = GenerativeEntropy((6, 6))
+    b = make_signal("paper", (6, 6), EntropyConfig())
+    obs = _unknown((6, 6))
+    for _ in range(6):
+        pred = rng.random((2, 6, 6))
+        a.update(pred, obs)
+        b.update(pred, obs, truth_cells=obs)
+        assert np.array_equal(a.entropy, b.entropy)
+
+
+def test_predictive_is_entropy_of_the_latest_mean():
+    s = make_signal("predictive", (1, 3))
+    obs = _unknown((1, 3))
+    s.update(np.array([[0.9, 0.9, 0.9]]), obs)
+    s.update(np.array([[[0.5, 0.2, 1.0]], [[0.5, 0.4, 0.0]]]), obs)
+    assert np.allclose(s.entropy, binary_entropy_bits(np.array([[0.5, 0.3, 0.5]])))
+    obs[0, 0] = CellState.FREE
+    s.update(np.full((1, 3), 0.5), obs)
+    assert s.entropy[0, 0] == 0.0 and np.isclose(s.entropy[0, 1], 1.0)
+
+
+def test_stream_constant_probability_stays_at_its_entropy():
+    s = make_signal("stream", (2, 2), EntropyConfig(stream_tau_steps=4.0))
+    obs = _unknown((2, 2))
+    for _ in range(50):
+        s.update(np.full((2, 2), 0.3), obs)
+    assert np.allclose(s.entropy, binary_entropy_bits(np.array(0.3)))
+    # the paper belief sinks the same stream to (near) its floor instead
+    g = GenerativeEntropy((2, 2))
+    for _ in range(50):
+        g.update(np.full((2, 2), 0.3), obs)
+    assert g.entropy.max() < 0.5 * binary_entropy_bits(np.array(0.3))
+
+
+def test_stream_flipping_prediction_stays_uncertain_and_tau_sets_the_memory():
+    obs = _unknown((1, 2))
+    s = make_signal("stream", (1, 2), EntropyConfig(stream_tau_steps=4.0))
+    for t in range(40):
+        s.update(np.array([[float(t % 2), 0.0]]), obs)  # cell 0 flips, cell 1 is surely free
+    assert s.entropy[0, 0] > 0.95 and s.entropy[0, 1] == 0.0
+    # weighted mean with weights exp(-age / tau): after ones then one zero, m = 1 - a
+    for tau in (1.0, 4.0, 16.0):
+        s = make_signal("stream", (1, 1), EntropyConfig(stream_tau_steps=tau))
+        for _ in range(200):
+            s.update(np.ones((1, 1)), _unknown((1, 1)))
+        s.update(np.zeros((1, 1)), _unknown((1, 1)))
+        a = 1 - math.exp(-1 / tau)
+        assert np.isclose(s.probability[0, 0], 1 - a)
+        assert np.isclose(s.entropy[0, 0], binary_entropy_bits(np.array(1 - a)))
+
+
+def test_samples_splits_total_into_aleatoric_and_epistemic():
+    s = make_signal("samples", (1, 3))
+    obs = _unknown((1, 3))
+    # cell 0: samples disagree completely (0 and 1): all epistemic
+    # cell 1: both samples say 0.5: all aleatoric; cell 2: 0.2 and 0.6
+    pred = np.array([[[0.0, 0.5, 0.2]], [[1.0, 0.5, 0.6]]])
+    s.update(pred, obs)
+    h = binary_entropy_bits
+    assert np.allclose(s.total, [[1.0, 1.0, h(np.array(0.4))]])
+    assert np.allclose(s.aleatoric, [[0.0, 1.0, (h(np.array(0.2)) + h(np.array(0.6))) / 2]])
+    assert np.allclose(s.epistemic, s.total - s.aleatoric)
+    assert np.array_equal(s.entropy, s.total)
+    e = make_signal("samples", (1, 3), EntropyConfig(samples_part="epistemic"))
+    e.update(pred, obs)
+    assert np.array_equal(e.entropy, s.epistemic)
+    one = make_signal("samples", (1, 3))
+    one.update(pred[:1], obs)
+    assert np.all(one.epistemic == 0.0)
+    obs[0, 2] = CellState.OCCUPIED
+    s.update(pred, obs)
+    assert s.total[0, 2] == s.aleatoric[0, 2] == s.epistemic[0, 2] == 0.0
+
+
+def test_oracle_is_the_error_of_the_latest_prediction():
+    truth = np.array([[CellState.OCCUPIED, CellState.FREE, CellState.FREE, CellState.UNKNOWN]],
+                     np.uint8)
+    obs = _unknown((1, 4))
+    pred = np.array([[0.4, 0.7, 0.1, 0.5]])
+    s = make_signal("oracle", (1, 4))
+    with pytest.raises(InputError, match="truth_cells"):
+        s.update(pred, obs)
+    s.update(pred, obs, truth_cells=truth)
+    assert np.array_equal(s.entropy, [[1.0, 1.0, 0.0, 1.0]])  # p >= 0.5 counts as occupied
+    a = make_signal("oracle", (1, 4), EntropyConfig(oracle_error="abs"))
+    a.update(pred, obs, truth_cells=truth)
+    assert np.allclose(a.entropy, [[0.6, 0.7, 0.1, 0.5]])
+
+
+def test_signals_are_zero_on_observed_cells_read_only_and_reset():
+    rng = np.random.default_rng(0)
+    obs = _unknown((5, 5))
+    obs[:2] = CellState.FREE
+    truth = np.full((5, 5), CellState.FREE, np.uint8)
+    for name in available_signals():
+        s = make_signal(name, (5, 5))
+        s.update(rng.random((3, 5, 5)), obs, truth_cells=truth)
+        assert np.all(s.entropy[:2] == 0.0)
+        assert s.n_updates == 1
+        with pytest.raises(ValueError):
+            s.entropy[3, 3] = 1.0
+        s.reset()
+        assert s.n_updates == 0
+        with pytest.raises(InputError):
+            s.update(np.full((5, 5), 1.5), obs, truth_cells=truth)

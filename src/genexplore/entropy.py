@@ -36,20 +36,54 @@ the choices made here are:
   ``q_bar`` near 0.5 (little evidence).  ``samples="each"`` treats every sample as an
   independent observation (the K increments are summed before clamping): K agreeing samples
   move the belief K times as far in one step.
+
+Uncertainty signals, chosen by name
+-----------------------------------
+Measured on the shipped deterministic ``lama`` (issue 12), the saturating belief above
+collapses: most cells, wrong or right, sit at the saturation floor, and as a detector of
+"this unknown cell is wrong in the latest prediction" it is barely better than the distance
+to the nearest observed cell, while the predictor's own per-step entropy is far better.  So
+the belief is one of several **signals** with one interface (:class:`UncertaintySignal`:
+``update(predictions, observed_cells, *, truth_cells=None)``, ``entropy`` in bits, 0 on
+observed cells, ``reset()``), chosen by name (``EntropyConfig.signal``,
+:func:`make_signal`, :func:`available_signals`):
+
+* ``paper``: :class:`GenerativeEntropy`, the belief above, unchanged (the default, so the
+  literal reproduction stays as it was).
+* ``predictive``: the binary entropy of the latest (sample-mean) predicted probability.
+* ``stream``: the paper's idea without the collapse: an exponentially decaying mean of the
+  stream of predicted probabilities, with time constant ``stream_tau_steps`` **in prediction
+  steps** (4 steps = 10 s at the paper's 2.5 s period), and its binary entropy.  A cell whose
+  prediction keeps flipping stays near 0.5 (uncertain); a constant ``p = 0.3`` stays at
+  ``H(0.3)`` instead of sinking to a floor.
+* ``samples``: from K predictions of one step, the entropy of their mean (total) split into
+  the expected entropy of the samples (aleatoric) and the mutual information (epistemic:
+  total - aleatoric, the disagreement); ``samples_part`` picks which drives the signal.
+* ``oracle``: the error of the latest prediction against the ground truth
+  (``truth_cells``): a **ground-truth upper bound** for measuring how far a signal is from
+  perfect, never a default and never available to a real robot.
 """
 
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
-from genexplore.config import check_choice, check_positive
+from genexplore.config import check_choice, check_instance, check_number, check_positive
 from genexplore.errors import InputError
 from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells
 
 SAMPLE_RULES = ("mean", "each")
+#: The signal names, in the order the registry lists them (``paper`` is the default).
+SIGNAL_NAMES = ("paper", "predictive", "stream", "samples", "oracle")
+#: Which part of the ``samples`` decomposition drives the signal.
+SAMPLES_PARTS = ("total", "epistemic", "aleatoric")
+#: How the ``oracle`` scores the latest prediction against the truth.
+ORACLE_ERRORS = ("binary", "abs")
 
 
 def _logit(p: float) -> float:
@@ -58,13 +92,26 @@ def _logit(p: float) -> float:
 
 @dataclass(frozen=True)
 class EntropyConfig:
-    """Parameters of the generative-entropy belief update (see the module docstring)."""
+    """Which uncertainty signal, and its parameters (see the module docstring).
+
+    ``signal``: one of :data:`SIGNAL_NAMES` (default ``"paper"``, today's belief).
+    ``p_hit``, ``p_miss``, ``prior``, ``saturation_logodds``, ``samples``: the ``paper``
+    belief.  ``stream_tau_steps``: time constant of the ``stream`` mean in prediction steps
+    (the weight of a prediction decays by ``e`` every ``stream_tau_steps`` steps).
+    ``samples_part``: ``"total"``, ``"epistemic"`` or ``"aleatoric"`` for ``samples``.
+    ``oracle_error``: ``"binary"`` (1 where the thresholded prediction ``p >= 0.5`` differs
+    from the truth, else 0) or ``"abs"`` (``|truth_occupied - p|``) for ``oracle``.
+    """
 
     p_hit: float = 0.7
     p_miss: float = 0.3
     prior: float = 0.5
     saturation_logodds: float = 3.5
     samples: str = "mean"
+    signal: str = "paper"
+    stream_tau_steps: float = 4.0
+    samples_part: str = "total"
+    oracle_error: str = "binary"
 
     def __post_init__(self) -> None:
         for name in ("p_hit", "p_miss", "prior"):
@@ -85,6 +132,11 @@ class EntropyConfig:
                 f"(|logit(prior)| must be < saturation_logodds={self.saturation_logodds!r})"
             )
         check_choice("samples", self.samples, SAMPLE_RULES)
+        check_choice("signal", self.signal, SIGNAL_NAMES)
+        if check_number("stream_tau_steps", self.stream_tau_steps) <= 0:
+            raise InputError(f"stream_tau_steps must be > 0, got {self.stream_tau_steps!r}")
+        check_choice("samples_part", self.samples_part, SAMPLES_PARTS)
+        check_choice("oracle_error", self.oracle_error, ORACLE_ERRORS)
 
 
 def binary_entropy_bits(p: np.ndarray) -> np.ndarray:
@@ -110,21 +162,129 @@ def logodds_entropy_bits(logodds: np.ndarray) -> np.ndarray:
     return h
 
 
+def _check_shape(shape) -> tuple[int, int]:
+    try:
+        h, w = (int(v) for v in shape)
+    except (TypeError, ValueError):
+        raise InputError(f"shape must be (rows, cols), got {shape!r}") from None
+    if h < 1 or w < 1:
+        raise InputError(f"shape must be positive (rows, cols), got {shape!r}")
+    return h, w
+
+
+def _check_update(predictions, observed_cells, shape: tuple[int, int]):
+    """Validated ``(pred [K, H, W] numeric, obs uint8 [H, W])`` of one update (bool -> float32)."""
+    obs = observed_cells.cells if isinstance(observed_cells, OccupancyGrid) else observed_cells
+    _check_cells(obs, "observed_cells")
+    if obs.shape != shape:
+        raise InputError(f"observed_cells shape {obs.shape} differs from belief shape {shape}")
+    pred = np.asarray(predictions)
+    if pred.ndim == 2:
+        pred = pred[None]
+    if pred.ndim != 3 or pred.shape[1:] != shape or pred.shape[0] < 1:
+        raise InputError(
+            f"predictions must be [H, W] or [K, H, W] with (H, W) = {shape}, "
+            f"got shape {np.asarray(predictions).shape}"
+        )
+    if pred.dtype == np.bool_:
+        pred = pred.astype(np.float32)
+    elif not np.issubdtype(pred.dtype, np.number):
+        raise InputError(f"predictions must be numeric or bool, got dtype {pred.dtype}")
+    lo, hi = float(pred.min()), float(pred.max())
+    if not (0.0 <= lo and hi <= 1.0):  # also refuses NaN
+        raise InputError(
+            f"predictions must be occupancy probabilities in [0, 1], got values in [{lo}, {hi}]"
+        )
+    return pred, obs
+
+
+def _sample_mean(pred: np.ndarray) -> np.ndarray:
+    """The K-sample mean probability as float64 ``[H, W]`` (for binary samples: the vote)."""
+    if pred.shape[0] == 1:
+        return np.asarray(pred[0], dtype=np.float64)
+    return pred.mean(axis=0, dtype=np.float64)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+class UncertaintySignal(ABC):
+    """One per-cell uncertainty signal over the map (the interface every signal implements).
+
+    ``update`` is called once per prediction step with that step's predictions (occupancy
+    probabilities or binary samples, ``[H, W]`` or ``[K, H, W]``) and the current observed map;
+    ``truth_cells`` (the true map) is read only by the ``oracle``.  ``entropy`` is float64
+    ``[H, W]`` (read-only), in bits for every signal but the oracle (whose value is an error in
+    ``[0, 1]``), and exactly 0 on observed cells.  Before the first update it is the
+    signal's prior (1 bit for the entropy signals: nothing is known yet).
+    """
+
+    name: ClassVar[str] = ""
+
+    def __init__(self, shape: tuple[int, int], config: EntropyConfig | None = None):
+        self.shape = _check_shape(shape)
+        self.config = config if config is not None else EntropyConfig(signal=self.name)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything: back to the prior, nothing observed, no steps taken."""
+        self._observed = np.zeros(self.shape, dtype=np.uint8)
+        self.n_updates = 0
+        self._entropy: np.ndarray | None = None
+        self._reset_state()
+
+    @abstractmethod
+    def _reset_state(self) -> None:
+        """Reset the signal's own state."""
+
+    @abstractmethod
+    def _fold(self, pred: np.ndarray, obs: np.ndarray, truth: np.ndarray | None) -> None:
+        """Fold one validated step (``pred [K, H, W]`` in [0, 1], ``obs`` uint8) into the state."""
+
+    @abstractmethod
+    def _raw(self) -> np.ndarray:
+        """The signal per cell (float64 ``[H, W]``) before observed cells are zeroed."""
+
+    def update(self, predictions: np.ndarray, observed_cells: np.ndarray | OccupancyGrid, *,
+               truth_cells: np.ndarray | OccupancyGrid | None = None) -> None:
+        """Fold one prediction step into the signal (see the class docstring)."""
+        pred, obs = _check_update(predictions, observed_cells, self.shape)
+        truth = None
+        if truth_cells is not None:
+            truth = truth_cells.cells if isinstance(truth_cells, OccupancyGrid) else truth_cells
+            _check_cells(truth, "truth_cells")
+            if truth.shape != self.shape:
+                raise InputError(f"truth_cells shape {truth.shape} differs from {self.shape}")
+        self._fold(pred, obs, truth)
+        self._observed = obs.copy()
+        self.n_updates += 1
+        self._entropy = None
+
+    @property
+    def entropy(self) -> np.ndarray:
+        """The signal per cell, exactly 0 on observed cells (read-only float64 ``[H, W]``)."""
+        if self._entropy is None:
+            h = np.array(self._raw(), dtype=np.float64)
+            np.copyto(h, 0.0, where=self._observed != UNKNOWN)
+            self._entropy = _frozen(h)
+        return self._entropy
+
+
 class GenerativeEntropy:
     """The per-cell occupancy belief over the whole map and its binary entropy (bits).
 
     ``update`` is called once per prediction step with that step's predictions and the current
-    observed map; ``belief`` and ``entropy`` are float64 ``[H, W]`` arrays (read-only).
+    observed map; ``belief`` and ``entropy`` are float64 ``[H, W]`` arrays (read-only).  This
+    is the ``paper`` signal; it has the :class:`UncertaintySignal` interface (and is
+    registered as one) but keeps its own arithmetic, unchanged.
     """
 
+    name: ClassVar[str] = "paper"
+
     def __init__(self, shape: tuple[int, int], config: EntropyConfig | None = None):
-        try:
-            h, w = (int(v) for v in shape)
-        except (TypeError, ValueError):
-            raise InputError(f"shape must be (rows, cols), got {shape!r}") from None
-        if h < 1 or w < 1:
-            raise InputError(f"shape must be positive (rows, cols), got {shape!r}")
-        self.shape = (h, w)
+        self.shape = _check_shape(shape)
         self.config = config if config is not None else EntropyConfig()
         self._prior_logodds = _logit(self.config.prior)
         self._bound = float(self.config.saturation_logodds)
@@ -145,35 +305,17 @@ class GenerativeEntropy:
         s = q * q.dtype.type(c.p_hit - c.p_miss) + q.dtype.type(c.p_miss)
         return np.log(s / (1 - s)) - q.dtype.type(self._prior_logodds)
 
-    def update(self, predictions: np.ndarray, observed_cells: np.ndarray | OccupancyGrid) -> None:
+    def update(self, predictions: np.ndarray, observed_cells: np.ndarray | OccupancyGrid, *,
+               truth_cells: np.ndarray | OccupancyGrid | None = None) -> None:
         """Fold one prediction step into the belief.
 
         ``predictions``: ``[H, W]`` or ``[K, H, W]`` occupancy probabilities in ``[0, 1]``
         (binary predictions as 0/1, bool or float).  ``observed_cells``: the current observed
         map (``uint8`` :class:`~genexplore.grid.CellState` array or an ``OccupancyGrid``); its
-        known cells are pinned to the observation.
+        known cells are pinned to the observation.  ``truth_cells`` is accepted for the common
+        signal interface and ignored.
         """
-        obs = observed_cells.cells if isinstance(observed_cells, OccupancyGrid) else observed_cells
-        _check_cells(obs, "observed_cells")
-        if obs.shape != self.shape:
-            raise InputError(f"observed_cells shape {obs.shape} differs from belief shape {self.shape}")
-        pred = np.asarray(predictions)
-        if pred.ndim == 2:
-            pred = pred[None]
-        if pred.ndim != 3 or pred.shape[1:] != self.shape or pred.shape[0] < 1:
-            raise InputError(
-                f"predictions must be [H, W] or [K, H, W] with (H, W) = {self.shape}, "
-                f"got shape {np.asarray(predictions).shape}"
-            )
-        if pred.dtype == np.bool_:
-            pred = pred.astype(np.float32)
-        elif not np.issubdtype(pred.dtype, np.number):
-            raise InputError(f"predictions must be numeric or bool, got dtype {pred.dtype}")
-        lo, hi = float(pred.min()), float(pred.max())
-        if not (0.0 <= lo and hi <= 1.0):  # also refuses NaN
-            raise InputError(
-                f"predictions must be occupancy probabilities in [0, 1], got values in [{lo}, {hi}]"
-            )
+        pred, obs = _check_update(predictions, observed_cells, self.shape)
         k = pred.shape[0]
         if self.config.samples == "mean" or k == 1:
             q = pred[0] if k == 1 else pred.mean(axis=0, dtype=np.float64)
@@ -219,3 +361,172 @@ class GenerativeEntropy:
     def saturated_entropy_bits(self) -> float:
         """The lowest entropy an unobserved cell can reach (the belief at the bound)."""
         return float(logodds_entropy_bits(np.array(self._bound)))
+
+
+class PredictiveEntropy(UncertaintySignal):
+    """``predictive``: binary entropy (bits) of the latest sample-mean predicted probability.
+
+    No memory: it is exactly what the predictor says about this step, so a calibrated
+    predictor's ``p`` ranks its own likely errors (the issue-12 measurement).
+    """
+
+    name = "predictive"
+
+    def _reset_state(self) -> None:
+        self.probability = np.full(self.shape, 0.5)
+
+    def _fold(self, pred, obs, truth) -> None:
+        self.probability = _sample_mean(pred)
+
+    def _raw(self) -> np.ndarray:
+        return binary_entropy_bits(self.probability)
+
+
+class StreamEntropy(UncertaintySignal):
+    """``stream``: binary entropy of an exponentially decaying mean of the predicted stream.
+
+    ``m_n = (1 - a) m_{n-1} + a p_n`` with ``a = 1 - exp(-1 / stream_tau_steps)`` (the time
+    constant in **prediction steps**), started from 0 and divided by ``1 - (1 - a)^n`` (the
+    bias correction of Adam's moment estimates), so that ``m`` is the weighted mean of the
+    predictions seen so far, not pulled towards an arbitrary prior: a constant ``p = 0.3``
+    gives ``m = 0.3`` from the first step on, and a prediction flipping between 0 and 1
+    keeps ``m`` near 0.5 (about 1 bit).  ``probability`` is ``m``; K samples enter as their
+    mean.
+    """
+
+    name = "stream"
+
+    def _reset_state(self) -> None:
+        self._alpha = -math.expm1(-1.0 / float(self.config.stream_tau_steps))
+        self._sum = np.zeros(self.shape)
+        self._weight = 0.0
+
+    def _fold(self, pred, obs, truth) -> None:
+        keep = 1.0 - self._alpha
+        self._sum *= keep
+        self._sum += self._alpha * _sample_mean(pred)
+        self._weight = keep * self._weight + self._alpha
+
+    @property
+    def probability(self) -> np.ndarray:
+        """The decaying mean of the predicted probabilities (0.5 before the first step)."""
+        if self._weight == 0.0:
+            return np.full(self.shape, 0.5)
+        return np.clip(self._sum / self._weight, 0.0, 1.0)
+
+    def _raw(self) -> np.ndarray:
+        return binary_entropy_bits(self.probability)
+
+
+class SampleEntropy(UncertaintySignal):
+    """``samples``: the entropy of the K-sample mean, split into aleatoric and epistemic parts.
+
+    ``total = H(mean_k p_k)``, ``aleatoric = mean_k H(p_k)`` (what every sample is unsure
+    of), ``epistemic = total - aleatoric`` (the mutual information between the map and the
+    sample: the disagreement among the samples; >= 0 by concavity of H, and 0 for K = 1).
+    The K samples may be draws of a sampler or the test-time augmentations of a
+    deterministic model (:mod:`genexplore.predictors.augment`).  ``samples_part`` selects
+    the part that is the signal; all three are exposed (0 on observed cells).
+    """
+
+    name = "samples"
+
+    def _reset_state(self) -> None:
+        self._parts = {"total": np.ones(self.shape), "aleatoric": np.ones(self.shape),
+                       "epistemic": np.zeros(self.shape)}
+
+    def _fold(self, pred, obs, truth) -> None:
+        total = binary_entropy_bits(_sample_mean(pred))
+        if pred.shape[0] == 1:
+            aleatoric = total.copy()
+        else:
+            aleatoric = np.zeros(self.shape)
+            for p in pred:  # one sample at a time keeps memory at one [H, W] float64
+                aleatoric += binary_entropy_bits(p)
+            aleatoric /= pred.shape[0]
+        self._parts = {"total": total, "aleatoric": aleatoric,
+                       "epistemic": np.maximum(total - aleatoric, 0.0)}
+
+    def _part(self, name: str) -> np.ndarray:
+        h = self._parts[name].copy()
+        np.copyto(h, 0.0, where=self._observed != UNKNOWN)
+        return _frozen(h)
+
+    @property
+    def total(self) -> np.ndarray:
+        return self._part("total")
+
+    @property
+    def aleatoric(self) -> np.ndarray:
+        return self._part("aleatoric")
+
+    @property
+    def epistemic(self) -> np.ndarray:
+        return self._part("epistemic")
+
+    def _raw(self) -> np.ndarray:
+        return self._parts[self.config.samples_part]
+
+
+class OracleError(UncertaintySignal):
+    """``oracle``: the error of the latest prediction against the truth -- a ground-truth
+    **upper bound**, for measuring how far a real signal is from perfect; never a default.
+
+    ``oracle_error="binary"``: 1 where ``(p >= 0.5) != truth_occupied`` (p the sample mean),
+    else 0; ``"abs"``: ``|truth_occupied - p|``.  Its value is an error in [0, 1], not bits.
+    Every update needs ``truth_cells``.
+    """
+
+    name = "oracle"
+
+    def _reset_state(self) -> None:
+        self._error = np.ones(self.shape)
+
+    def _fold(self, pred, obs, truth) -> None:
+        if truth is None:
+            raise InputError("the oracle signal needs truth_cells (it reads the ground truth)")
+        p = _sample_mean(pred)
+        occupied = truth == OCCUPIED
+        if self.config.oracle_error == "binary":
+            self._error = ((p >= 0.5) != occupied).astype(np.float64)
+        else:
+            self._error = np.abs(occupied - p)
+
+    def _raw(self) -> np.ndarray:
+        return self._error
+
+
+#: name -> signal class (:func:`make_signal` builds one).
+SIGNALS: dict[str, type] = {
+    "paper": GenerativeEntropy,
+    "predictive": PredictiveEntropy,
+    "stream": StreamEntropy,
+    "samples": SampleEntropy,
+    "oracle": OracleError,
+}
+assert tuple(SIGNALS) == SIGNAL_NAMES
+
+
+def available_signals() -> tuple[str, ...]:
+    """The signal names :func:`make_signal` accepts."""
+    return SIGNAL_NAMES
+
+
+def make_signal(name: str | None, shape: tuple[int, int], config: EntropyConfig | None = None):
+    """The signal ``name`` (``None``: ``config.signal``) over a map of ``shape``.
+
+    ``config`` supplies the parameters (default ``EntropyConfig()``); its ``signal`` field is
+    set to ``name`` so that the signal's config says what it is.
+    """
+    import dataclasses
+
+    config = config if config is not None else EntropyConfig()
+    check_instance("config", config, EntropyConfig)
+    name = config.signal if name is None else name
+    check_choice("signal", name, SIGNAL_NAMES)
+    if config.signal != name:
+        config = dataclasses.replace(config, signal=name)
+    return SIGNALS[name](shape, config)
+
+
+UncertaintySignal.register(GenerativeEntropy)
