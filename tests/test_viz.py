@@ -96,3 +96,16 @@ def test_save_gif(tmp_path):
     with pytest.raises(ValueError, match=".gif"):
         viz.save_gif(frames, tmp_path / "b.png")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gif"]
+
+
+def test_reliability_figure(tmp_path):
+    import numpy as np
+
+    from genexplore.metrics import calibration
+    from genexplore.viz import reliability_figure
+
+    rng = np.random.default_rng(0)
+    p = rng.random(500)
+    c = calibration(p, rng.random(500) < p, np.ones(500, bool))
+    out = reliability_figure({"lama": c}, tmp_path / "rel.png", title="unknown cells")
+    assert out.is_file() and out.stat().st_size > 1000

@@ -181,3 +181,42 @@ def save_gif(frames: Iterable[np.ndarray], path: str | Path, fps: float = 5.0) -
         iio.imwrite(tmp, np.stack(stack), extension=".gif", duration=1000.0 / fps, loop=0)
     return path
 
+
+
+def draw_reliability(ax, calib: dict[str, Any], *, label: str | None = None,
+                     title: str | None = None) -> None:
+    """A reliability diagram on ``ax`` from :func:`genexplore.metrics.calibration`'s result.
+
+    Observed occupied frequency against mean predicted probability per (non-empty) bin, the
+    diagonal of perfect calibration, and the ECE in the legend; marker area grows with the
+    bin's share of the cells, so the well-populated bins (most unknown cells sit near 0) stand
+    out from the sparse ones.
+    """
+    counts = np.asarray(calib["counts"])
+    keep = counts > 0
+    x = np.asarray(calib["mean_predicted"])[keep]
+    y = np.asarray(calib["observed_frequency"])[keep]
+    share = counts[keep] / max(int(counts.sum()), 1)
+    ax.plot([0, 1], [0, 1], color="0.6", lw=0.8, ls="--")
+    text = f"ECE {calib['ece']:.3f}"
+    lines = ax.plot(x, y, lw=1.0, label=f"{label}: {text}" if label else text)
+    ax.scatter(x, y, s=10 + 200 * np.sqrt(share), color=lines[0].get_color(), zorder=3)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("mean predicted occupancy")
+    ax.set_ylabel("observed occupied frequency")
+    ax.set_aspect("equal")
+    if title:
+        ax.set_title(title)
+    ax.legend(fontsize=7, loc="upper left")
+
+
+def reliability_figure(calibs: dict[str, dict[str, Any]], path: str | Path, *,
+                       title: str | None = None) -> Path:
+    """One reliability diagram with a curve per named calibration result, saved to ``path``."""
+    if not calibs:
+        raise InputError("reliability_figure needs at least one calibration result")
+    fig, ax = new_figure(1, 1, size_in=(4.0, 4.0))
+    for label, calib in calibs.items():
+        draw_reliability(ax, calib, label=label, title=title)
+    return save_figure(fig, path)

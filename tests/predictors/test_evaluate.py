@@ -44,6 +44,9 @@ def test_tables_csv_and_figure(tiny_store, lama_ckpt, tmp_path):
     assert "| prior | 0.000 |" in md
     assert res.figure_path.is_file() and res.figure_path.stat().st_size > 1000
     assert (tmp_path / "eval" / "eval_config.json").is_file()
+    assert all(0.0 <= float(r["ece_unknown"]) <= 1.0 for r in rows)
+    assert "Expected calibration error" in md
+    assert (tmp_path / "eval" / "reliability.png").stat().st_size > 1000
 
 
 def test_prior_accuracy_matches_free_fraction(tiny_store, tmp_path):
@@ -58,7 +61,11 @@ def test_prior_accuracy_matches_free_fraction(tiny_store, tmp_path):
     unknown = snaps == UNKNOWN
     expected = (truths[unknown] == FREE).mean()
     assert res.rows[0]["accuracy_unknown"] == pytest.approx(expected)
+    # the prior says p = 0 on every unknown cell: one bin, observed frequency = the occupied
+    # share of the unknown cells, so its calibration error is exactly that share
+    assert res.rows[0]["ece_unknown"] == pytest.approx(1.0 - expected)
     assert res.figure_path is None
+    assert not (tmp_path / "e" / "reliability.png").exists()
 
 
 def test_bad_input(tiny_store, tmp_path):

@@ -10,6 +10,8 @@
 * ``comparison.png``: the paper's Figure 3 for one test rollout: one row per coverage level,
   columns ground truth, observed map and each model's prediction coloured correct free white,
   correct occupied black, wrongly predicted free green, wrongly predicted occupied blue;
+* ``reliability.png``: the reliability diagram of every model on the unknown cells (all
+  levels pooled; with ``figure``);
 * ``eval_config.json``: what was evaluated, on what, with which settings.
 
 Metrics (cells of the 200 x 200 grid; the predicted map is the observation with its unknown
@@ -17,7 +19,11 @@ cells set to "occupied" where the predicted probability is > 0.5; K samples are 
 accuracy over all cells and over the unknown cells; IoU and F1 of the occupied class among
 the unknown cells (and IoU over all cells); the recall of buildings with no observed cell
 (found when more than half of their cells are predicted occupied); the completion recall and
-completion ceiling of the partly seen buildings (:mod:`genexplore.metrics`); and the mean wall
+completion ceiling of the partly seen buildings (:mod:`genexplore.metrics`); the expected
+calibration error of the predicted occupancy probability on the unknown cells (10 equal-width
+bins, pooled over the snapshots of a level; :func:`genexplore.metrics.calibration`: the
+uncertainty signals read the probability, so how far it is from the observed frequency
+matters); and the mean wall
 time of one ``predict`` call per map on this machine, encoding and decoding included, with
 ``torch.set_num_threads(n_threads)``, and its process CPU time (summed over threads; on a
 shared machine wall time also counts waiting for a core, CPU time does not).  LPIPS and FID (the paper's tables) need pretrained
@@ -44,7 +50,7 @@ DEFAULT_LEVELS = (0.2, 0.35, 0.5, 0.65, 0.8)
 METRIC_COLUMNS = (
     "accuracy_all", "accuracy_unknown", "iou_occupied_unknown", "f1_occupied_unknown",
     "iou_occupied_all", "unseen_building_recall", "n_unseen_buildings", "n_found",
-    "completion_recall", "completion_ceiling", "ms_per_map", "cpu_ms_per_map",
+    "completion_recall", "completion_ceiling", "ece_unknown", "ms_per_map", "cpu_ms_per_map",
 )
 #: (column, heading) of the Markdown tables.
 TABLES = (
@@ -56,6 +62,8 @@ TABLES = (
     ("completion_recall", "Completion recall: unknown cells of partly seen buildings predicted occupied"),
     ("completion_ceiling", "Completion ceiling: share of occupied unknown cells in partly seen buildings "
                            "(the IoU of exact completion alone; same for every model)"),
+    ("ece_unknown", "Expected calibration error of the occupancy probability, unknown cells "
+                    "(10 bins; 0 = calibrated)"),
     ("ms_per_map", "Inference wall time per map [ms] (encode + predict + decode)"),
     ("cpu_ms_per_map", "Inference CPU time per map [ms] (all threads of this process)"),
 )
@@ -124,7 +132,13 @@ def evaluate(
     from tqdm.auto import tqdm
 
     from genexplore.datagen.dataset import SnapshotStore
-    from genexplore.metrics import pool_prediction_metrics, prediction_metrics
+    from genexplore.grid import OCCUPIED, UNKNOWN
+    from genexplore.metrics import (
+        calibration,
+        pool_calibration,
+        pool_prediction_metrics,
+        prediction_metrics,
+    )
     from genexplore.predictors.data import iter_rows
     from genexplore.predictors.registry import load_predictor
 
@@ -159,6 +173,7 @@ def evaluate(
     per: dict[tuple[str, float], list[dict[str, float]]] = {}
     times: dict[tuple[str, float], list[float]] = {}
     cpu_times: dict[tuple[str, float], list[float]] = {}
+    calib: dict[tuple[str, float], list[dict[str, Any]]] = {}
     label_cache: dict[int, np.ndarray] = {}
     total = sum(len(r) for r in level_rows.values())
     with tqdm(total=total, unit="snapshot", desc="evaluate", disable=not progress,
@@ -179,6 +194,8 @@ def evaluate(
                         cpu_times.setdefault((label, lv), []).append(time.process_time() - c0)
                         per.setdefault((label, lv), []).append(
                             prediction_metrics(prob, snap, truth, label_cache[m]))
+                        calib.setdefault((label, lv), []).append(
+                            calibration(prob, truth == OCCUPIED, snap == UNKNOWN))
                     bar.update(1)
 
     result_rows: list[dict[str, Any]] = []
@@ -191,7 +208,10 @@ def evaluate(
             pooled = pool_prediction_metrics(metrics)
             t = [x for k in keys for x in times.get(k, [])]
             row = {"model": label, "level": lv, "n_snapshots": pooled["n_snapshots"]}
-            row.update({c: pooled[c] for c in METRIC_COLUMNS if not c.endswith("ms_per_map")})
+            row.update({c: pooled[c] for c in METRIC_COLUMNS
+                        if not c.endswith("ms_per_map") and c != "ece_unknown"})
+            row["ece_unknown"] = pool_calibration(
+                [c for k in keys for c in calib.get(k, [])])["ece"]
             row["ms_per_map"] = 1000.0 * float(np.mean(t))
             row["cpu_ms_per_map"] = 1000.0 * float(np.mean(
                 [x for k in keys for x in cpu_times.get(k, [])]))
@@ -210,6 +230,12 @@ def evaluate(
     if figure:
         fig_path = comparison_figure(store, split, predictors, labels, levels,
                                      out_dir / "comparison.png", n_samples=n_samples, seed=seed)
+        from genexplore.viz import reliability_figure
+
+        reliability_figure(
+            {lab: pool_calibration([c for lv in levels for c in calib.get((lab, lv), [])])
+             for lab in labels if any(calib.get((lab, lv)) for lv in levels)},
+            out_dir / "reliability.png", title="unknown cells, all levels")
     atomic_write_text(out_dir / "eval_config.json", json.dumps({
         "data": str(store.path), "split": split, "levels": list(levels),
         "max_per_level": max_per_level, "n_threads": n_threads, "n_samples": n_samples,
