@@ -63,7 +63,10 @@ class LamaConfig:
     ``known_weight``: BCE weight of known pixels relative to unknown ones;
     ``gradient_weight``: weight of the multi-scale Sobel-gradient loss;
     ``focal_gamma``: focal-loss exponent (0 = plain BCE);
-    ``inference_dtype``: ``"float32"`` or ``"bfloat16"`` (autocast) for :meth:`predict`.
+    ``inference_dtype``: ``"float32"`` or ``"bfloat16"`` (autocast) for :meth:`predict`;
+    ``temperature``: prediction logits are divided by it before the sigmoid (temperature
+    scaling, fitted on held-out snapshots by :mod:`genexplore.predictors.calibration`; 1.0 =
+    the raw network; training never uses it).
     """
 
     resolution: int = 128
@@ -76,6 +79,7 @@ class LamaConfig:
     gradient_weight: float = 1.0
     focal_gamma: float = 0.0
     inference_dtype: str = "float32"
+    temperature: float = 1.0
 
     def __post_init__(self) -> None:
         check_resolution(self.resolution, self.max_scale)
@@ -102,6 +106,7 @@ class LamaConfig:
         check_positive("known_weight", self.known_weight, allow_zero=True)
         check_positive("gradient_weight", self.gradient_weight, allow_zero=True)
         check_positive("focal_gamma", self.focal_gamma, allow_zero=True)
+        check_range("temperature", self.temperature, 0.01, 100.0)
         if self.inference_dtype not in ("float32", "bfloat16"):
             raise InputError(
                 f"inference_dtype must be 'float32' or 'bfloat16', got {self.inference_dtype!r}"
@@ -302,6 +307,9 @@ class LamaPredictor(TorchPredictor):
         with torch.inference_mode(), torch.autocast(
             device_type=image.device.type, dtype=torch.bfloat16, enabled=bf16
         ):
-            prob = torch.sigmoid(self.forward_logits(image, mask))[:, 0]
+            logits = self.forward_logits(image, mask)
+            if self.config.temperature != 1.0:
+                logits = logits / self.config.temperature
+            prob = torch.sigmoid(logits)[:, 0]
         out = prob.float().cpu().numpy()
         return np.repeat(out[:, None], n_samples, axis=1)
