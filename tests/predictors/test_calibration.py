@@ -88,3 +88,20 @@ def test_logits_calibration_and_main_on_a_tiny_store(tiny_store, tmp_path, capsy
     assert report["nll_fit_after"] <= report["nll_fit_before"] + 1e-12
     assert 0.05 <= report["temperature"] <= 20.0
     assert json.loads(capsys.readouterr().out)["temperature"] == report["temperature"]
+    for cells in ("unknown", "unknown_observable"):
+        e = report["ece_eval"][cells]
+        lo, hi = e["after_minus_before_95ci"]
+        assert lo <= hi and set(e["per_level"]) == {"0.20", "0.35", "0.50", "0.65", "0.80"}
+    assert report["ece_eval"]["unknown_observable"]["n_cells"] < report["ece_eval"]["unknown"]["n_cells"]
+
+
+def test_bootstrap_of_identical_results_is_zero():
+    from genexplore.metrics import calibration
+    from genexplore.predictors.calibration import bootstrap_ece_difference
+
+    rng = np.random.default_rng(1)
+    res = [calibration(rng.random(20), rng.random(20) < 0.5, np.ones(20, bool)) for _ in range(6)]
+    assert bootstrap_ece_difference(res, res, np.array([0, 0, 1, 1, 2, 2]), n_boot=50) == (0.0, 0.0)
+    worse = [calibration(np.full(20, 0.99), np.zeros(20, bool), np.ones(20, bool))] * 6
+    lo, hi = bootstrap_ece_difference(res, worse, np.array([0, 0, 1, 1, 2, 2]), n_boot=50)
+    assert lo > 0

@@ -108,18 +108,52 @@ def with_temperature(predictor: Any, temperature: float) -> Any:
     return other
 
 
-def unknown_cell_calibration(predictor: Any, snaps: np.ndarray, truths: np.ndarray,
-                             n_bins: int = 10) -> dict[str, Any]:
-    """Pooled :func:`genexplore.metrics.calibration` of ``predictor.predict`` on unknown cells."""
-    from genexplore.grid import OCCUPIED, UNKNOWN
-    from genexplore.metrics import calibration, pool_calibration
+def snapshot_calibrations(predictor: Any, snaps: np.ndarray, truths: np.ndarray, *,
+                          observable_only: bool = False, n_bins: int = 10) -> list[dict[str, Any]]:
+    """:func:`genexplore.metrics.calibration` of ``predictor.predict`` per snapshot, on its
+    unknown cells (with ``observable_only``: its unknown cells a lidar can ever see,
+    :func:`genexplore.grid.observable_mask`, the cells the mission's accuracy counts)."""
+    from genexplore.grid import OCCUPIED, UNKNOWN, observable_mask
+    from genexplore.metrics import calibration
 
     results = []
     for i in range(0, len(snaps), 16):
         probs = predictor.predict_many(list(snaps[i: i + 16]))[:, 0]
         for p, c, t in zip(probs, snaps[i: i + 16], truths[i: i + 16]):
-            results.append(calibration(p, t == OCCUPIED, c == UNKNOWN, n_bins=n_bins))
-    return pool_calibration(results)
+            mask = c == UNKNOWN
+            if observable_only:
+                mask &= observable_mask(t)
+            results.append(calibration(p, t == OCCUPIED, mask, n_bins=n_bins))
+    return results
+
+
+def unknown_cell_calibration(predictor: Any, snaps: np.ndarray, truths: np.ndarray,
+                             n_bins: int = 10, *, observable_only: bool = False) -> dict[str, Any]:
+    """Pooled :func:`snapshot_calibrations`: the ECE and reliability bins over all snapshots."""
+    from genexplore.metrics import pool_calibration
+
+    return pool_calibration(snapshot_calibrations(predictor, snaps, truths, n_bins=n_bins,
+                                                  observable_only=observable_only))
+
+
+def bootstrap_ece_difference(before: list[dict[str, Any]], after: list[dict[str, Any]],
+                             groups: np.ndarray, *, n_boot: int = 1000,
+                             seed: int = 0) -> tuple[float, float]:
+    """95 % interval of pooled ECE(after) - ECE(before), resampling ``groups`` (the maps:
+    snapshots of one map are not independent) with replacement, paired."""
+    from genexplore.metrics import pool_calibration
+
+    groups = np.asarray(groups)
+    ids = np.unique(groups)
+    members = [np.flatnonzero(groups == g) for g in ids]
+    rng = np.random.default_rng(seed)
+    diffs = []
+    for _ in range(n_boot):
+        pick = np.concatenate([members[j] for j in rng.integers(0, len(ids), len(ids))])
+        diffs.append(pool_calibration([after[k] for k in pick])["ece"]
+                     - pool_calibration([before[k] for k in pick])["ece"])
+    lo, hi = np.percentile(diffs, [2.5, 97.5])
+    return float(lo), float(hi)
 
 
 def split_rows(store: Any, split: str, levels: Sequence[float] | None = None):
@@ -155,9 +189,24 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     logits, targets = snapshot_logits(predictor, snaps, truths)
     t = fit_temperature(logits, targets)
     esnaps, etruths = store.read(args.split, eval_rows)
-    before = unknown_cell_calibration(predictor, esnaps, etruths)
-    after = unknown_cell_calibration(with_temperature(predictor, t), esnaps, etruths)
     elog, etgt = snapshot_logits(predictor, esnaps, etruths)
+    from genexplore.metrics import pool_calibration
+
+    ece = {}
+    for cells, observable_only in (("unknown", False), ("unknown_observable", True)):
+        before = snapshot_calibrations(predictor, esnaps, etruths, observable_only=observable_only)
+        after = snapshot_calibrations(with_temperature(predictor, t), esnaps, etruths,
+                                      observable_only=observable_only)
+        ece[cells] = {
+            "before": pool_calibration(before)["ece"], "after": pool_calibration(after)["ece"],
+            "n_cells": pool_calibration(before)["n"],
+            "after_minus_before_95ci": bootstrap_ece_difference(before, after, eval_rows[:, 0]),
+            "per_level": {
+                f"{store.levels(args.split)[li]:.2f}": [
+                    pool_calibration([b for b, r in zip(before, eval_rows) if r[2] == li])["ece"],
+                    pool_calibration([a for a, r in zip(after, eval_rows) if r[2] == li])["ece"]]
+                for li in np.unique(eval_rows[:, 2])},
+        }
     report = {
         "data": str(store.path), "split": args.split, "model": args.model,
         "fit_maps": int(len(np.unique(fit_rows[:, 0]))), "fit_snapshots": int(len(fit_rows)),
@@ -165,8 +214,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "temperature": t,
         "nll_fit_before": nll(logits, targets), "nll_fit_after": nll(logits, targets, t),
         "nll_eval_before": nll(elog, etgt), "nll_eval_after": nll(elog, etgt, t),
-        "ece_eval_before": before["ece"], "ece_eval_after": after["ece"],
-        "ece_eval_cells": before["n"],
+        "ece_eval": ece,
     }
     print(json.dumps(report, indent=2))
     return report
