@@ -308,8 +308,9 @@ class LamaPredictor(TorchPredictor):
             device_type=image.device.type, dtype=torch.bfloat16, enabled=bf16
         ):
             logits = self.forward_logits(image, mask)
-            if self.config.temperature != 1.0:
-                logits = logits / self.config.temperature
+            temperature = getattr(self.config, "temperature", 1.0)  # subclasses' configs
+            if temperature != 1.0:
+                logits = logits / temperature
             prob = torch.sigmoid(logits)[:, 0]
         out = prob.float().cpu().numpy()
         return np.repeat(out[:, None], n_samples, axis=1)
