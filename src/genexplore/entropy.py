@@ -73,7 +73,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from genexplore.config import check_choice, check_instance, check_number, check_positive
+from genexplore.config import check_choice, check_instance, check_positive
 from genexplore.errors import InputError
 from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells
 
@@ -133,8 +133,7 @@ class EntropyConfig:
             )
         check_choice("samples", self.samples, SAMPLE_RULES)
         check_choice("signal", self.signal, SIGNAL_NAMES)
-        if check_number("stream_tau_steps", self.stream_tau_steps) <= 0:
-            raise InputError(f"stream_tau_steps must be > 0, got {self.stream_tau_steps!r}")
+        check_positive("stream_tau_steps", self.stream_tau_steps)
         check_choice("samples_part", self.samples_part, SAMPLES_PARTS)
         check_choice("oracle_error", self.oracle_error, ORACLE_ERRORS)
 
