@@ -34,7 +34,7 @@ import numpy as np
 from genexplore.config import check_choice, check_int, check_positive, from_dict, to_dict
 from genexplore.errors import InputError
 from genexplore.fileio import atomic_write_text
-from genexplore.mission import REWARDS, MissionConfig, TrialLog, run_trial
+from genexplore.mission import MissionConfig, TrialLog, available_settings, run_trial
 from genexplore.parallel import check_backend, run_jobs
 from genexplore.town import TownConfig
 
@@ -47,12 +47,15 @@ Job = tuple[str, int]
 class ExperimentConfig:
     """The reward settings, the number of trials, the base seed and the per-trial configs.
 
-    ``mission.reward`` is ignored (each reward of ``rewards`` is run).  ``animate_reward`` and
+    ``rewards`` names reward settings (:func:`genexplore.mission.available_settings`: the
+    registered rewards and ``generative-paper``, the paper's literal belief and task set); each
+    runs on ``mission`` with the fields its setting pins (:func:`genexplore.mission.apply_setting`),
+    so ``mission.reward`` is ignored.  ``animate_reward`` and
     ``animate_trial`` name the trial whose animation frames are recorded (every
     ``frame_period_s``); the default reward is ``generative`` when it is run, else the first.
     """
 
-    rewards: tuple[str, ...] = REWARDS
+    rewards: tuple[str, ...] = ("constant", "visible", "generative")
     trials: int = 10
     seed: int = 0
     mission: MissionConfig = field(default_factory=MissionConfig)
@@ -64,9 +67,9 @@ class ExperimentConfig:
     def __post_init__(self) -> None:
         rewards = tuple(self.rewards)
         if not rewards:
-            raise InputError(f"rewards must name at least one of: {', '.join(REWARDS)}")
+            raise InputError(f"rewards must name at least one of: {', '.join(available_settings())}")
         for r in rewards:
-            check_choice("reward", r, REWARDS)
+            check_choice("reward", r, available_settings())
         if len(set(rewards)) != len(rewards):
             raise InputError(f"rewards must not repeat, got {', '.join(rewards)}")
         object.__setattr__(self, "rewards", rewards)
@@ -88,7 +91,7 @@ class ExperimentConfig:
 
     def mission_for(self, reward: str, trial: int) -> MissionConfig:
         animate = reward == self.animate_reward and trial == self.animate_trial
-        return dataclasses.replace(self.mission, reward=reward,
+        return dataclasses.replace(self.mission.with_setting(reward),
                                    frame_period_s=self.frame_period_s if animate else 0.0)
 
     def to_dict(self) -> dict[str, Any]:

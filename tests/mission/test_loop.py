@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from genexplore.grid import FREE, OccupancyGrid
-from genexplore.mission import REWARDS, SERIES_COLUMNS, TrialLog, choose_starts, run_trial
+from genexplore.mission import SERIES_COLUMNS, TrialLog, available_rewards, choose_starts, run_trial
 
 from .conftest import mission_config as _config
 
@@ -77,7 +77,7 @@ def test_same_seed_same_log_other_seed_differs(town, log):
     assert not other.equals(log)
 
 
-@pytest.mark.parametrize("reward", REWARDS)
+@pytest.mark.parametrize("reward", available_rewards())
 def test_each_reward_runs_from_the_same_starts(town, reward):
     cfg = _config(reward=reward, time_cap_s=10.0, snapshot_coverages=(0.9,))
     out = run_trial(town, cfg, np.random.default_rng(3))

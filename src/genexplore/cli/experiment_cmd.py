@@ -15,10 +15,11 @@ import typer
 from genexplore.errors import InputError
 
 def parse_rewards(text: str) -> tuple[str, ...]:
-    """``--rewards``: comma-separated names, each registered in :mod:`genexplore.rewards`."""
-    from genexplore.rewards import available_rewards
+    """``--rewards``: comma-separated reward settings (every reward registered in
+    :mod:`genexplore.rewards`, and ``generative-paper``)."""
+    from genexplore.mission import available_settings
 
-    allowed = available_rewards()
+    allowed = available_settings()
     names = tuple(p.strip() for p in text.split(",") if p.strip())
     bad = [n for n in names if n not in allowed]
     if not names or bad:
@@ -31,7 +32,12 @@ def parse_rewards(text: str) -> tuple[str, ...]:
 def experiment(
     out: Path = typer.Option(..., "--out", help="Output folder (trials, figures, tables)."),
     rewards: str = typer.Option("constant,visible,generative", "--rewards",
-                                help="Comma-separated reward settings: constant, visible, generative."),
+                                help="Comma-separated reward settings: constant, visible, generative "
+                                     "(this project's method), generative-paper (the paper's literal "
+                                     "belief and task set), or any registered reward."),
+    entropy: Optional[str] = typer.Option(None, "--entropy",
+                                          help="Uncertainty signal of the generative setting: paper, predictive, "
+                                               "stream (default), samples, oracle (a ground-truth upper bound)."),
     trials: int = typer.Option(10, "--trials", help="Trials per reward (the same towns for every reward)."),
     predictor: str = typer.Option("default", "--predictor",
                                   help="Predictor name (prior, lama, repaint, ldm, sd, default) or checkpoint folder."),
@@ -61,6 +67,12 @@ def experiment(
     names = parse_rewards(rewards)
     overrides = {k: v for k, v in (("speed_mps", speed_mps), ("time_cap_s", time_cap_s), ("dt_s", dt_s),
                                    ("n_samples", n_samples)) if v is not None}
+    if entropy is not None:
+        from genexplore.entropy import available_signals
+        from genexplore.config import check_choice
+
+        check_choice("--entropy", entropy, available_signals())
+        overrides["entropy"] = dataclasses.replace(MissionConfig().entropy, signal=entropy)
     mission = dataclasses.replace(MissionConfig(predictor=predictor), **overrides)
     town = TownConfig() if size_m is None else TownConfig(size_m=(size_m, size_m))
     config = ExperimentConfig(

@@ -50,16 +50,36 @@ Decisions the paper leaves open (tested in ``tests/mission/``):
   no task remains and every robot is idle.
 """
 
-from genexplore.mission.config import MAX_SPEED_MPS, REWARDS, START_MODES, TRAVEL_MODES, MissionConfig
+from genexplore.mission.config import (
+    DEFAULT_FALLBACK_WEIGHT,
+    DEFAULT_SIGNAL,
+    DEFAULT_TASK_PRESET,
+    MAX_SPEED_MPS,
+    SCORED_SIGNALS,
+    SETTINGS,
+    START_MODES,
+    TRAVEL_MODES,
+    MissionConfig,
+    apply_setting,
+    available_rewards,
+    available_settings,
+)
 from genexplore.mission.log import LOG_FORMAT, METRIC_COLUMNS, SERIES_COLUMNS, TrialLog, TrialRecorder
 from genexplore.mission.loop import Simulation
 from genexplore.mission.trial import check_predictor_name, choose_starts, run_trial
 
 __all__ = [
+    "DEFAULT_FALLBACK_WEIGHT",
+    "DEFAULT_SIGNAL",
+    "DEFAULT_TASK_PRESET",
+    "SCORED_SIGNALS",
+    "SETTINGS",
+    "apply_setting",
+    "available_rewards",
+    "available_settings",
     "LOG_FORMAT",
     "MAX_SPEED_MPS",
     "METRIC_COLUMNS",
-    "REWARDS",
     "SERIES_COLUMNS",
     "START_MODES",
     "TRAVEL_MODES",

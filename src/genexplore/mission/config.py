@@ -16,6 +16,7 @@ from typing import Any
 
 from genexplore.acbba import ACBBAConfig, NetworkConfig
 from genexplore.config import (
+    check_bool,
     check_choice,
     check_instance,
     check_int,
@@ -30,9 +31,79 @@ from genexplore.errors import InputError
 from genexplore.lidar import LidarConfig
 from genexplore.tasks import TaskConfig
 
-REWARDS = ("constant", "visible", "generative")
 START_MODES = ("together", "scattered")
 TRAVEL_MODES = ("geodesic", "straight")
+
+#: The signal and task set of the default ``generative`` setting: the best measured (see
+#: REPRODUCTION.md, "Uncertainty signals"): the binary entropy of a running mean of the predicted
+#: probabilities (``stream``), tasks at every frontier and high-uncertainty cluster
+#: (``covering``), and a small visible-entropy floor so the robots never idle.
+DEFAULT_SIGNAL = "stream"
+DEFAULT_TASK_PRESET = "covering"
+DEFAULT_FALLBACK_WEIGHT = 1e-3
+
+#: Every signal scored at the snapshots (``uncertainty.csv``), the oracle included.
+SCORED_SIGNALS = ("paper", "predictive", "stream", "samples", "oracle")
+
+#: The experiment's reward settings: a name and the mission fields it pins on top of the base
+#: config.  The paper's baselines (``constant``, ``visible``) and its literal generative entropy
+#: (``generative-paper``: the saturating belief over the paper's task set) keep main's task set
+#: and reward exactly, so their trial logs are those of the literal reproduction; ``generative``
+#: is this project's method (the defaults of :class:`MissionConfig`).  Any other registered reward
+#: is a setting of its own name that pins only the reward.
+SETTINGS: dict[str, dict[str, Any]] = {
+    "constant": {"reward": "constant", "signal": "paper", "tasks": "paper"},
+    "visible": {"reward": "visible", "signal": "paper", "tasks": "paper"},
+    "generative": {"reward": "generative"},
+    "generative-paper": {"reward": "generative", "signal": "paper", "tasks": "paper",
+                         "reward_fallback_weight": 0.0},
+}
+
+
+def available_rewards() -> tuple[str, ...]:
+    """The reward functions of :mod:`genexplore.rewards`' registry (read now, so rewards
+    registered later count)."""
+    from genexplore.rewards import available_rewards as registered
+
+    return registered()
+
+
+def available_settings() -> tuple[str, ...]:
+    """The experiment's reward settings: :data:`SETTINGS`, then every other registered reward."""
+    return tuple(SETTINGS) + tuple(r for r in available_rewards() if r not in SETTINGS)
+
+
+def apply_setting(config: "MissionConfig", name: str) -> "MissionConfig":
+    """``config`` with the fields the setting ``name`` pins (see :data:`SETTINGS`)."""
+    check_choice("reward setting", name, available_settings())
+    pins = SETTINGS.get(name, {"reward": name})
+    changes: dict[str, Any] = {"reward": pins["reward"]}
+    if "signal" in pins:
+        changes["entropy"] = dataclasses.replace(config.entropy, signal=pins["signal"])
+    if "tasks" in pins:
+        changes["tasks"] = _task_preset(pins["tasks"], config.tasks)
+    if "reward_fallback_weight" in pins:
+        changes["reward_fallback_weight"] = pins["reward_fallback_weight"]
+    return dataclasses.replace(config, **changes)
+
+
+def _task_preset(name: str, base: TaskConfig | None = None) -> TaskConfig:
+    """The task preset ``name``, keeping ``base``'s fields that no preset sets (counts, radii)."""
+    from genexplore.tasks import TASK_PRESETS
+
+    check_choice("task preset", name, TASK_PRESETS)
+    covering = set().union(*(set(v) for v in TASK_PRESETS.values()))
+    keep = {} if base is None else {k: v for k, v in to_dict(base).items() if k not in covering}
+    return TaskConfig.preset(name, **keep)
+
+
+def _default_tasks() -> TaskConfig:
+    return _task_preset(DEFAULT_TASK_PRESET)
+
+
+def _default_entropy() -> EntropyConfig:
+    return EntropyConfig(signal=DEFAULT_SIGNAL)
+
 
 #: Upper bound on the robots' speed: far above any ground robot, low enough that one time step
 #: cannot jump across the map (and past every wall check) on a city-sized map.
@@ -56,7 +127,17 @@ class MissionConfig:
     (0, 0)..(0, 4) (mean 241 s; paper: 241 s).  It also sets the speed ACBBA assumes for travel
     times (``acbba.speed_mps`` is overridden with it).
     ``snapshot_coverages`` are the explored fractions at which the team map, the entropy and
-    the tasks are kept for the paper's Figures 1-2.  ``frame_period_s`` > 0 records a small
+    the tasks are kept for the paper's Figures 1-2, with every signal of ``scored_signals``
+    evaluated on the same predictions (``signal/<name>``) so that the uncertainty can be scored
+    afterwards (:mod:`genexplore.uncertainty`).
+
+    The uncertainty signal that drives the ``generative`` reward is ``entropy.signal``
+    (``entropy`` may be given as a signal name); the default is the best measured
+    (:data:`DEFAULT_SIGNAL`, :data:`DEFAULT_TASK_PRESET` tasks, a visible-entropy floor of
+    weight ``reward_fallback_weight``).  ``augment`` runs a deterministic predictor on the 8
+    flips and rotations of the map (one batch) and passes the 8 predictions on, for the
+    ``samples`` signal.  :func:`apply_setting` gives the experiment's settings, among them the
+    paper's literal ``generative-paper``.  ``frame_period_s`` > 0 records a small
     animation frame (team map + entropy) every that many seconds; 0 records none.
     """
 
@@ -76,14 +157,17 @@ class MissionConfig:
     acbba_max_messages: int = 3000
     snapshot_coverages: tuple[float, ...] = (0.2, 0.35, 0.5)
     frame_period_s: float = 0.0
+    reward_fallback_weight: float = DEFAULT_FALLBACK_WEIGHT
+    augment: bool = False
+    scored_signals: tuple[str, ...] = SCORED_SIGNALS
     lidar: LidarConfig = field(default_factory=LidarConfig)
-    tasks: TaskConfig = field(default_factory=TaskConfig)
-    entropy: EntropyConfig = field(default_factory=EntropyConfig)
+    tasks: TaskConfig = field(default_factory=_default_tasks)
+    entropy: EntropyConfig = field(default_factory=_default_entropy)
     acbba: ACBBAConfig = field(default_factory=ACBBAConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
 
     def __post_init__(self) -> None:
-        check_choice("reward", self.reward, REWARDS)
+        check_choice("reward", self.reward, available_rewards())
         check_predictor_spec(self.predictor)
         check_int("n_robots", self.n_robots, 1, 64)
         check_int("n_samples", self.n_samples, 1, 256)
@@ -114,6 +198,17 @@ class MissionConfig:
             )
         object.__setattr__(self, "snapshot_coverages", snaps)
         check_range("frame_period_s", self.frame_period_s, 0.0, 1e6)
+        check_range("reward_fallback_weight", self.reward_fallback_weight, 0.0, 1.0)
+        check_bool("augment", self.augment)
+        if isinstance(self.entropy, str):
+            object.__setattr__(self, "entropy", EntropyConfig(signal=self.entropy))
+        from genexplore.entropy import available_signals
+
+        if not isinstance(self.scored_signals, (tuple, list)):
+            raise InputError(f"scored_signals must be a list of signal names, got {self.scored_signals!r}")
+        for name in self.scored_signals:
+            check_choice("scored_signals", name, available_signals())
+        object.__setattr__(self, "scored_signals", tuple(self.scored_signals))
         for name, cls in (("lidar", LidarConfig), ("tasks", TaskConfig), ("entropy", EntropyConfig),
                           ("acbba", ACBBAConfig), ("network", NetworkConfig)):
             value = getattr(self, name)
@@ -138,3 +233,7 @@ class MissionConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "MissionConfig":
         return from_dict(cls, data)
+
+    def with_setting(self, name: str) -> "MissionConfig":
+        """This config under the experiment's reward setting ``name`` (:func:`apply_setting`)."""
+        return apply_setting(self, name)

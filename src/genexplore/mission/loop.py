@@ -16,14 +16,18 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from genexplore.entropy import GenerativeEntropy
+from genexplore.entropy import make_signal
 from genexplore.grid import OCCUPIED, OccupancyGrid, observable_mask
 from genexplore.lidar import Lidar
 from genexplore.mission.config import MissionConfig
 from genexplore.mission.log import TrialLog, TrialRecorder
 from genexplore.planner import polyline_hits, segment_hits, stamp_offsets
 
-TIMED_PARTS = ("predict", "entropy", "tasks", "reward", "allocate", "motion", "scan", "metrics")
+TIMED_PARTS = ("predict", "entropy", "tasks", "reward", "allocate", "motion", "scan", "metrics", "scoring")
+
+#: Signals whose value depends on the whole stream of predictions (the others are functions of
+#: the latest step, computed when they are scored).
+STATEFUL_SIGNALS = ("paper", "stream")
 
 
 class Robot:
@@ -109,10 +113,16 @@ class Simulation:
         self.reach_m = float(config.tasks.reach_radius_m)
         self.planner = GridPlanner(self.res, robot_radius_m=config.robot_radius_m, origin_m=self.origin,
                                    goal_tolerance_m=self.reach_m)
-        self.entropy = GenerativeEntropy(self.shape, config.entropy)
+        # the signal that drives the reward and the uncertainty tasks, and shadows of the other
+        # stateful signals, fed the same predictions, so all can be scored at the snapshots
+        self.entropy = make_signal(None, self.shape, config.entropy)
+        self.shadows = {name: make_signal(name, self.shape, config.entropy)
+                        for name in config.scored_signals
+                        if name != config.entropy.signal and name in STATEFUL_SIGNALS}
         self.pool = TaskPool(self.map.grid, config.tasks, self.rng_tasks)
-        reward_kw = {"range_m": config.lidar.range_m, "n_rays": config.lidar.n_rays} if config.reward == "visible" else {}
-        self.reward_fn = make_reward(config.reward, **reward_kw)
+        self.reward_fn = make_reward(config.reward, offer={
+            "range_m": config.lidar.range_m, "n_rays": config.lidar.n_rays,
+            "fallback_weight": config.reward_fallback_weight})
         self.robots = [Robot(i, xy, self.shape) for i, xy in enumerate(starts_m)]
         self.starts_m = np.asarray(starts_m, dtype=np.float64)
         self.predictions: np.ndarray | None = None  # latest predicted maps [K, H, W]
@@ -174,15 +184,23 @@ class Simulation:
     def predict(self) -> None:
         """The predictor completes the team map (``n_samples`` maps)."""
         with self._timed("predict"):
-            preds = self.predictor.predict(self.map.grid, n_samples=self.cfg.n_samples,
-                                           generator=self.rng_pred)
+            if self.cfg.augment:
+                from genexplore.predictors.augment import predict_augmented
+
+                preds = predict_augmented(self.predictor, self.map.grid, generator=self.rng_pred)
+            else:
+                preds = self.predictor.predict(self.map.grid, n_samples=self.cfg.n_samples,
+                                               generator=self.rng_pred)
         self.predictions = preds
         self.prediction = preds[0] if len(preds) == 1 else preds.mean(axis=0)
 
     def update_uncertainty(self) -> None:
         """The uncertainty signal takes the latest predictions."""
         with self._timed("entropy"):
-            self.entropy.update(self.predictions, self.map.cells)
+            truth = self.world.cells if self.cfg.entropy.signal == "oracle" else None
+            self.entropy.update(self.predictions, self.map.cells, truth_cells=truth)
+            for signal in self.shadows.values():
+                signal.update(self.predictions, self.map.cells)
 
     def allocate(self) -> None:
         """Update the task pool, price the tasks under the reward, and run ACBBA."""
@@ -191,7 +209,8 @@ class Simulation:
         with self._timed("tasks"):
             passed = np.concatenate([self.positions(), *self.visited]) if self.visited else self.positions()
             self.visited = []
-            self.pool.update(self.map.cells, passed)
+            uncertainty = self.entropy.entropy if self.cfg.tasks.uncertainty_tasks else None
+            self.pool.update(self.map.cells, passed, uncertainty)
         with self._timed("reward"):
             ids = np.asarray(self.pool.ids, dtype=np.int64)
             pos = np.asarray(self.pool.positions_m(), dtype=np.float64).reshape(-1, 2)
@@ -300,12 +319,48 @@ class Simulation:
         self.update_uncertainty()
         self.allocate()
 
+    def scored_signals(self) -> dict[str, np.ndarray]:
+        """Every signal of ``scored_signals`` on the latest predictions, as ``signal/<name>``
+        float32 arrays (the oracle reads the truth: it is the upper bound, never a driver).
+
+        ``samples`` uses the K predictions of this step when there are several, else the 8
+        flips and rotations of the map (test-time augmentation) when the predictor can batch
+        them; it is left out for a predictor that can do neither."""
+        out: dict[str, np.ndarray] = {}
+        with self._timed("scoring"):
+            for name in self.cfg.scored_signals:
+                if name == self.cfg.entropy.signal:
+                    field = self.entropy.entropy
+                elif name in self.shadows:
+                    field = self.shadows[name].entropy
+                else:
+                    preds = self.predictions
+                    if name == "samples" and len(preds) == 1:
+                        preds = self._augmented_predictions()
+                        if preds is None:
+                            continue
+                    signal = make_signal(name, self.shape, self.cfg.entropy)
+                    signal.update(preds, self.map.cells,
+                                  truth_cells=self.world.cells if name == "oracle" else None)
+                    field = signal.entropy
+                out[f"signal/{name}"] = np.asarray(field, dtype=np.float32)
+        return out
+
+    def _augmented_predictions(self) -> np.ndarray | None:
+        if self.shape[0] != self.shape[1] or not hasattr(self.predictor, "predict_many"):
+            return None
+        from genexplore.predictors.augment import predict_augmented
+
+        # a generator of its own: scoring must not move the trial's predictor stream
+        return predict_augmented(self.predictor, self.map.grid, generator=np.random.default_rng(0))
+
     def _log(self, recorder: TrialRecorder, t_s: float, step: int) -> float:
         m = self.metrics()
+        extra = self.scored_signals() if recorder.snapshot_due(m["explored"]) else None
         recorder.record(t_s, step, m, positions_m=self.positions(), team_map=self.map.cells,
                         entropy=self.entropy.entropy, prediction=self.prediction,
                         tasks_m=np.asarray(self.pool.positions_m(), dtype=np.float64).reshape(-1, 2),
-                        n_messages=self.n_messages, converged=self.converged)
+                        n_messages=self.n_messages, converged=self.converged, extra_snapshot=extra)
         return m["explored"]
 
     def run(self, progress: bool = False) -> TrialLog:
