@@ -23,12 +23,33 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from genexplore.errors import InputError
+from genexplore.config import check_int
+from genexplore.errors import DataError, InputError
 from genexplore.grid import OccupancyGrid, _check_cells
+from genexplore.predictors.registry import CHECKPOINT_FORMAT, CONFIG_NAME, checkpoint_class
 
-CHECKPOINT_FORMAT = "genexplore-predictor-v1"
-CONFIG_NAME = "config.json"
+__all__ = ["MapPredictor", "CHECKPOINT_FORMAT", "CONFIG_NAME", "WEIGHTS_NAME", "check_generator",
+           "check_finite_weights"]
+
 WEIGHTS_NAME = "model.safetensors"
+
+
+def check_finite_weights(state: dict[str, Any], source: Any) -> None:
+    """Refuse a weight dict with a NaN or infinite entry, naming ``source`` and the tensor.
+
+    Such weights (a damaged file, or a run whose training diverged) would make every
+    prediction non-finite; refusing them when they are loaded says where the fault is.
+    """
+    for key, tensor in state.items():
+        if getattr(tensor, "is_floating_point", lambda: False)():
+            import torch
+
+            if not bool(torch.isfinite(tensor).all()):
+                bad = int((~torch.isfinite(tensor)).sum())
+                raise DataError(
+                    f"{source}: weight {key!r} holds {bad} non-finite value(s) (NaN or inf); "
+                    "the file is damaged or its training diverged"
+                )
 
 
 def _as_cells(observed: OccupancyGrid | np.ndarray) -> np.ndarray:
@@ -105,9 +126,7 @@ class MapPredictor(ABC):
         """
         from genexplore.encoding import decode, encode
 
-        if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) \
-                or n_samples < 1:
-            raise InputError(f"n_samples must be a positive integer, got {n_samples!r}")
+        check_int("n_samples", n_samples, 1)
         check_generator(generator)
         if len(observed) == 0:
             raise InputError("predict_many needs at least one observed map")
@@ -184,31 +203,16 @@ class MapPredictor(ABC):
         family (or with ``expect=``) it refuses a checkpoint of another family.
         """
         from genexplore.config import from_dict
-        from genexplore.predictors.registry import _REGISTRY, predictor_class
 
         folder = Path(folder)
-        cfg_path = folder / CONFIG_NAME
-        if not folder.exists():
-            raise FileNotFoundError(f"checkpoint folder not found: {folder}")
-        if not cfg_path.is_file():
-            raise FileNotFoundError(f"checkpoint {folder} has no {CONFIG_NAME}")
-        try:
-            payload = json.loads(cfg_path.read_text())
-        except json.JSONDecodeError as exc:
-            raise InputError(f"checkpoint config {cfg_path} is not valid JSON: {exc}") from None
-        if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        # the registry decides which class the folder holds (installed plug-ins included)
+        target, payload = checkpoint_class(folder, expect=expect or (cls.name or None))
+        if not (isinstance(target, type) and issubclass(target, cls)):
             raise InputError(
-                f"{cfg_path} is not a genexplore predictor checkpoint (format "
-                f"{payload.get('format') if isinstance(payload, dict) else None!r}, "
-                f"expected {CHECKPOINT_FORMAT!r})"
+                f"checkpoint {folder} holds a {payload.get('predictor')!r} predictor "
+                f"({getattr(target, '__name__', target)}), which is no {cls.__name__}"
             )
-        family = payload.get("predictor")
-        if family not in _REGISTRY:
-            raise InputError(f"checkpoint {folder} names unknown predictor {family!r}")
-        wanted = expect or (cls.name or None)
-        if wanted and family != wanted:
-            raise InputError(f"checkpoint {folder} holds a {family!r} predictor, not {wanted!r}")
-        target = predictor_class(family)
+        family = payload["predictor"]
         try:
             config = from_dict(target.config_class, payload.get("config", {}))
         except (TypeError, ValueError) as exc:
@@ -224,7 +228,8 @@ class MapPredictor(ABC):
             try:
                 state = load_file(str(weights))
             except (SafetensorError, OSError, ValueError) as exc:
-                raise InputError(f"cannot read weights {weights}: {exc}") from None
+                raise DataError(f"cannot read weights {weights}: {exc}") from None
+            check_finite_weights(state, weights)
             predictor.load_state_dict(state)
         predictor.card = {k: v for k, v in payload.items() if k not in ("config",)}
         predictor.checkpoint_path = folder

@@ -45,9 +45,9 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_positive, check_range
+from genexplore.config import check_choice, check_int, check_positive, check_range
 from genexplore.errors import InputError
-from genexplore.predictors.prior import check_resolution
+from genexplore.predictors.common import check_resolution
 from genexplore.predictors.torch_base import TorchPredictor
 
 
@@ -79,12 +79,9 @@ class LamaConfig:
 
     def __post_init__(self) -> None:
         check_resolution(self.resolution, self.max_scale)
-        for name in ("base_channels", "n_downsample", "n_blocks"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise InputError(f"{name} must be a positive integer, got {value!r}")
-        if self.n_downsample > 4:
-            raise InputError(f"n_downsample must be in [1, 4], got {self.n_downsample!r}")
+        check_int("base_channels", self.base_channels, 1, 1024)
+        check_int("n_downsample", self.n_downsample, 1, 4)
+        check_int("n_blocks", self.n_blocks, 1, 64)
         if self.resolution % (2 ** self.n_downsample):
             raise InputError(
                 f"resolution {self.resolution} must be divisible by 2 ** n_downsample "
@@ -102,10 +99,7 @@ class LamaConfig:
         check_positive("known_weight", self.known_weight, allow_zero=True)
         check_positive("gradient_weight", self.gradient_weight, allow_zero=True)
         check_positive("focal_gamma", self.focal_gamma, allow_zero=True)
-        if self.inference_dtype not in ("float32", "bfloat16"):
-            raise InputError(
-                f"inference_dtype must be 'float32' or 'bfloat16', got {self.inference_dtype!r}"
-            )
+        check_choice("inference_dtype", self.inference_dtype, ("float32", "bfloat16"))
 
 
 def _groups(channels: int) -> int:

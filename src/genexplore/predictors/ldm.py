@@ -9,12 +9,12 @@ is the same architecture at a size a 2-core CPU can train and sample: K = 4 samp
 Parts (one ``torch.nn.ModuleDict``, saved as one ``model.safetensors``):
 
 * ``vae``: a diffusers ``AutoencoderKL`` for one-channel occupancy images ``x = 2 b - 1``
-  (free +1, occupied -1, unknown 0; :mod:`genexplore.predictors.repaint`), downsampling by
+  (free +1, occupied -1, unknown 0; :mod:`genexplore.predictors.common`), downsampling by
   ``2 ** (len(vae_block_out_channels) - 1)``: 64 x 64 -> 4 x 16 x 16 by default;
 * ``unet``: a diffusers ``UNet2DModel`` whose input is SD-inpainting's concatenation
   ``[noisy latent (4), mask at latent size (1), latent of the masked image (4)]`` = 9 channels.
   The mask is area-averaged to latent size (the fraction of unknown pixels), not sampled by
-  nearest neighbour, so thin known regions are not lost (design.md);
+  nearest neighbour, so thin known regions are not lost;
 * ``latent_scale_micro``: a buffer, the factor that brings truth latents to unit variance
   (SD's 0.18215), measured on the first batch of the ``unet`` stage and stored with the
   weights, in integer millionths so that the trainer's weight averaging (EMA) copies it
@@ -50,12 +50,12 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_choice, check_positive, check_range
-from genexplore.predictors.prior import check_resolution
-from genexplore.predictors.repaint import (
+from genexplore.config import check_choice, check_int, check_positive, check_range
+from genexplore.predictors.common import (
     BETA_SCHEDULES,
     batch_tensors,
     build_unet,
+    check_resolution,
     check_unet_shape,
     image_to_signed,
     signed_to_probability,
@@ -103,7 +103,7 @@ class LatentDiffusionConfig:
 
     def __post_init__(self) -> None:
         check_resolution(self.resolution, self.max_scale)
-        check_range("latent_channels", self.latent_channels, 1, 16)
+        check_int("latent_channels", self.latent_channels, 1, 16)
         check_unet_shape(
             "vae_", self.resolution, self.vae_block_out_channels, self.vae_layers_per_block,
             self.vae_norm_num_groups,
@@ -112,13 +112,13 @@ class LatentDiffusionConfig:
             "unet_", self.latent_size, self.unet_block_out_channels, self.unet_layers_per_block,
             self.unet_norm_num_groups,
         )
-        check_range("num_train_timesteps", self.num_train_timesteps, 2, 10000)
+        check_int("num_train_timesteps", self.num_train_timesteps, 2, 10000)
         check_choice("beta_schedule", self.beta_schedule, BETA_SCHEDULES)
         check_positive("beta_start", self.beta_start)
         check_range("beta_end", self.beta_end, self.beta_start, 0.999)
         check_choice("prediction_type", self.prediction_type, PREDICTION_TYPES)
         check_choice("sampler", self.sampler, SAMPLERS)
-        check_range("num_inference_steps", self.num_inference_steps, 1, self.num_train_timesteps)
+        check_int("num_inference_steps", self.num_inference_steps, 1, self.num_train_timesteps)
         check_positive("vae_kl_weight", self.vae_kl_weight, allow_zero=True)
 
     @property

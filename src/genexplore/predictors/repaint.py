@@ -9,12 +9,13 @@ is pushed back up ``jump_length`` steps (``jump_n_sample`` times) so the generat
 harmonise with the known part.  The paper runs 100 steps with jump length 10 and jump n sample
 10 (910 UNet evaluations per map).
 
-Image convention (shared with :mod:`genexplore.predictors.ldm`): the diffusion works on
+Image convention (shared with :mod:`genexplore.predictors.ldm`, helpers in
+:mod:`genexplore.predictors.common`): the diffusion works on
 ``x = 2 * brightness - 1`` in ``[-1, 1]``: free +1, occupied -1, unknown 0.  The truth target
 (occupancy probability ``p``) becomes ``x = 1 - 2 p``; the final sample maps back to
 ``p = clip((1 - x) / 2, 0, 1)``.
 
-Mask convention trap (design.md): ``RePaintScheduler`` takes **1 = keep, 0 = inpaint**, the
+Mask convention trap: ``RePaintScheduler`` takes **1 = keep, 0 = inpaint**, the
 opposite of genexplore's masks (1 = unknown); :func:`repaint_keep_mask` is the one place the
 conversion happens.
 """
@@ -26,88 +27,18 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_bool, check_choice, check_positive, check_range
-from genexplore.errors import InputError
-from genexplore.predictors.prior import check_resolution
+from genexplore.config import check_bool, check_choice, check_int, check_range
+from genexplore.predictors.common import (  # noqa: F401  (also importable from here, as before)
+    BETA_SCHEDULES,
+    batch_tensors,
+    build_unet,
+    check_resolution,
+    check_unet_shape,
+    image_to_signed,
+    signed_to_probability,
+    target_to_signed,
+)
 from genexplore.predictors.torch_base import TorchPredictor, torch_generator
-
-BETA_SCHEDULES = ("linear", "scaled_linear", "squaredcos_cap_v2")
-
-
-def check_unet_shape(
-    prefix: str,
-    resolution: int,
-    block_out_channels: tuple[int, ...],
-    layers_per_block: int,
-    norm_num_groups: int,
-) -> None:
-    """Validate a diffusers UNet/VAE block layout against the image side it runs at."""
-    channels = tuple(block_out_channels)
-    if len(channels) < 2 or any(
-        isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c < 1 for c in channels
-    ):
-        raise InputError(
-            f"{prefix}block_out_channels must be at least two positive integers, got "
-            f"{block_out_channels!r}"
-        )
-    if isinstance(layers_per_block, bool) or not isinstance(layers_per_block, (int, np.integer)):
-        raise InputError(f"{prefix}layers_per_block must be an integer, got {layers_per_block!r}")
-    check_range(f"{prefix}layers_per_block", layers_per_block, 1, 4)
-    if any(c % norm_num_groups for c in channels):
-        raise InputError(
-            f"{prefix}norm_num_groups={norm_num_groups} must divide every entry of "
-            f"{prefix}block_out_channels {channels}"
-        )
-    factor = 2 ** (len(channels) - 1)
-    if resolution % factor:
-        raise InputError(
-            f"{prefix}block_out_channels {channels} downsample by {factor}, which must divide "
-            f"the side {resolution}"
-        )
-
-
-def build_unet(
-    *,
-    sample_size: int,
-    in_channels: int,
-    out_channels: int,
-    block_out_channels: tuple[int, ...],
-    layers_per_block: int,
-    norm_num_groups: int,
-    attention: bool,
-):
-    """A diffusers ``UNet2DModel``; self-attention (if ``attention``) at the coarsest level."""
-    from diffusers import UNet2DModel
-
-    n = len(block_out_channels)
-    down = ["DownBlock2D"] * (n - 1) + ["AttnDownBlock2D" if attention else "DownBlock2D"]
-    up = ["AttnUpBlock2D" if attention else "UpBlock2D"] + ["UpBlock2D"] * (n - 1)
-    return UNet2DModel(
-        sample_size=sample_size,
-        in_channels=in_channels,
-        out_channels=out_channels,
-        block_out_channels=tuple(block_out_channels),
-        layers_per_block=layers_per_block,
-        down_block_types=tuple(down),
-        up_block_types=tuple(up),
-        norm_num_groups=norm_num_groups,
-        attention_head_dim=max(8, block_out_channels[-1] // 4),
-    )
-
-
-def target_to_signed(target):
-    """Occupancy probability ``p`` -> diffusion image ``1 - 2 p`` (free +1, occupied -1)."""
-    return 1.0 - 2.0 * target
-
-
-def image_to_signed(image):
-    """Encoded brightness (occupied 0, unknown 0.5, free 1) -> ``2 b - 1`` (unknown 0)."""
-    return 2.0 * image - 1.0
-
-
-def signed_to_probability(x):
-    """Diffusion image in ``[-1, 1]`` -> occupancy probability ``clip((1 - x) / 2, 0, 1)``."""
-    return ((1.0 - x) / 2.0).clamp(0.0, 1.0)
 
 
 def repaint_keep_mask(unknown_mask, image=None):
@@ -123,24 +54,6 @@ def repaint_keep_mask(unknown_mask, image=None):
     return keep
 
 
-def batch_tensors(predictor: TorchPredictor, batch: dict[str, Any], keys: tuple[str, ...]):
-    """The named ``[B, 1, S, S]`` tensors of a training batch, on the predictor's device,
-    checked against its resolution (a clear error instead of a shape mismatch deep inside)."""
-    out = []
-    s = predictor.resolution
-    for key in keys:
-        if key not in batch:
-            raise InputError(f"{predictor.name} training batch has no {key!r} (has {sorted(batch)})")
-        t = batch[key]
-        if t.ndim != 4 or t.shape[1] != 1 or tuple(t.shape[-2:]) != (s, s):
-            raise InputError(
-                f"{predictor.name} training batch {key!r} has shape {tuple(t.shape)}, expected "
-                f"[B, 1, {s}, {s}] (the model resolution)"
-            )
-        out.append(t.to(predictor.device, dtype=next(predictor.model.parameters()).dtype))
-    return out
-
-
 @dataclass(frozen=True)
 class RePaintConfig:
     """The DDPM's size and noise schedule, and the RePaint sampling settings.
@@ -150,7 +63,7 @@ class RePaintConfig:
     (4 x 64 = 256 cells, so 200 x 200 maps fit); ``block_out_channels`` /
     ``layers_per_block`` / ``norm_num_groups`` / ``attention``: the UNet.  The default (16, 32,
     64, 128) is 2.7 M parameters and the size of the shipped checkpoint: a training step at
-    batch 16 costs half of what design.md's (32, 64, 128, 128) (4.3 M) costs, which doubles
+    batch 16 costs half of what a (32, 64, 128, 128) UNet (4.3 M) costs, which doubles
     the steps a CPU training budget buys;
     ``num_train_timesteps`` / ``beta_schedule``: the DDPM noise schedule;
     ``num_inference_steps`` / ``jump_length`` / ``jump_n_sample`` / ``eta``: RePaint sampling
@@ -184,11 +97,11 @@ class RePaintConfig:
             "", self.resolution, self.block_out_channels, self.layers_per_block,
             self.norm_num_groups,
         )
-        check_range("num_train_timesteps", self.num_train_timesteps, 2, 10000)
+        check_int("num_train_timesteps", self.num_train_timesteps, 2, 10000)
         check_choice("beta_schedule", self.beta_schedule, BETA_SCHEDULES)
-        check_range("num_inference_steps", self.num_inference_steps, 1, self.num_train_timesteps)
-        check_range("jump_length", self.jump_length, 1, self.num_inference_steps)
-        check_positive("jump_n_sample", self.jump_n_sample)
+        check_int("num_inference_steps", self.num_inference_steps, 1, self.num_train_timesteps)
+        check_int("jump_length", self.jump_length, 1, self.num_inference_steps)
+        check_int("jump_n_sample", self.jump_n_sample, 1, 1000)
         check_range("eta", self.eta, 0.0, 1.0)
 
 

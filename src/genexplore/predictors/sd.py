@@ -36,10 +36,17 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_choice, check_positive, check_range
+from genexplore.config import (
+    check_bool,
+    check_choice,
+    check_instance,
+    check_int,
+    check_positive,
+    check_range,
+)
 from genexplore.errors import InputError
 from genexplore.predictors.data import DataConfig
-from genexplore.predictors.prior import check_resolution
+from genexplore.predictors.common import check_resolution
 from genexplore.predictors.torch_base import TorchPredictor, torch_generator
 
 PROMPT = "an occupancy grid"
@@ -97,7 +104,7 @@ class StableDiffusionConfig:
         check_resolution(self.resolution, self.max_scale)
         if not isinstance(self.prompt, str):
             raise InputError(f"prompt must be a string, got {self.prompt!r}")
-        check_range("num_inference_steps", self.num_inference_steps, 1, 1000)
+        check_int("num_inference_steps", self.num_inference_steps, 1, 1000)
         check_range("guidance_scale", self.guidance_scale, 0.0, 50.0)
         check_choice("dtype", self.dtype, DTYPES)
 
@@ -128,15 +135,14 @@ class SDFinetuneConfig:
     def __post_init__(self) -> None:
         check_resolution(self.resolution, 8.0)
         for name in ("steps", "batch_size", "gradient_accumulation_steps", "checkpoint_every"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise InputError(f"{name} must be a positive integer, got {value!r}")
+            object.__setattr__(self, name, check_int(name, getattr(self, name), 1))
         check_positive("lr", self.lr)
-        check_positive("warmup_steps", self.warmup_steps, allow_zero=True)
+        object.__setattr__(self, "warmup_steps", check_int("warmup_steps", self.warmup_steps, 0))
         check_positive("grad_clip", self.grad_clip, allow_zero=True)
         check_choice("mixed_precision", self.mixed_precision, MIXED_PRECISION)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise InputError(f"seed must be an integer >= 0, got {self.seed!r}")
+        object.__setattr__(self, "seed", check_int("seed", self.seed, 0, 2**63 - 1))
+        check_bool("cpu", self.cpu)
+        check_instance("data", self.data, DataConfig)
 
 
 class StableDiffusionPredictor(TorchPredictor):
