@@ -32,7 +32,7 @@ def test_train_three_steps_writes_everything(tiny_store, tmp_path):
     assert card["training"]["data"]["snapshots"] == 36
     assert "hardware" in card["training"] and "wall_time_s" in card["training"]
     assert "steps: 3" in (out / "final" / "MODEL_CARD.md").read_text()
-    assert (out / "checkpoint.pt").is_file()
+    assert (out / "checkpoint.safetensors").is_file() and not (out / "checkpoint.pt").exists()
     loaded = MapPredictor.from_pretrained(out / "final")
     assert loaded.predict(np.zeros((40, 40), np.uint8)).shape == (1, 40, 40)
 

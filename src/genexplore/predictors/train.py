@@ -4,20 +4,24 @@
 one :class:`~genexplore.predictors.torch_base.TorchPredictor` on batches from
 :class:`~genexplore.predictors.data.SnapshotBatches` with AdamW and writes into ``out_dir``:
 
-* ``checkpoint.pt``: everything needed to continue exactly where it stopped (model,
+* ``checkpoint.safetensors``: everything needed to continue exactly where it stopped (model,
   optimizer, EMA weights, step, torch global and loss-generator RNG states, the data
   iterator's position, accumulated wall time); written every ``checkpoint_every`` steps and at
   the end, atomically (temp file + rename), so a kill at any moment leaves the previous one.
+  Tensors and JSON only (:mod:`genexplore.predictors.train_state`), so reading it cannot run
+  code; the pickle ``checkpoint.pt`` of earlier versions is refused, never loaded.
 * ``log.csv``: ``step, loss, lr, elapsed_s, samples_per_s`` and whatever extra scalars the
   family's ``training_loss`` returns, averaged over each ``log_every`` steps.  On resume rows
   after the checkpoint's step are dropped (they are recomputed identically).
 * ``final/``: ``save_pretrained`` of the trained predictor (the EMA weights when
   ``ema_decay > 0``) with a model card (data, steps, wall time, hardware) in ``config.json``
   and ``MODEL_CARD.md``.
-* ``train_config.json``: the resolved configs.
+* ``train_config.json``: the resolved configs (written with the first checkpoint).
 
-Running it again with the same ``out_dir`` resumes from ``checkpoint.pt`` (``steps`` may be
-raised to train longer; the other options must match).  Determinism: with the same seed, data
+Running it again with the same ``out_dir`` resumes from ``checkpoint.safetensors`` (``steps``
+may be raised to train longer; the other options must match), first deleting the temporary
+files a killed run left.  While it trains, the folder is locked (``.train.lock``): a second
+``train`` on it is refused.  Determinism: with the same seed, data
 and thread count, training 4 steps straight and 2 + resume + 2 give the same weights.
 
 Stages: a family that trains in stages (see ``TorchPredictor.training_stages``) is trained
@@ -27,9 +31,11 @@ one stage per run, ``TrainConfig(stage="autoencoder")`` and then
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
+import re
 import os
 import platform
 import sys
@@ -40,14 +46,30 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_choice, check_positive, from_dict, to_dict
-from genexplore.errors import InputError
+from genexplore.config import (
+    check_bool,
+    check_choice,
+    check_instance,
+    check_int,
+    check_number,
+    check_positive,
+    from_dict,
+    to_dict,
+)
+from genexplore.errors import DataError, InputError
 from genexplore.fileio import atomic_path, atomic_write_text
 from genexplore.predictors.data import DataConfig
 
-CHECKPOINT_NAME = "checkpoint.pt"
+CHECKPOINT_NAME = "checkpoint.safetensors"
+#: The pickle checkpoint of earlier versions: refused, never loaded (see train_state.py).
+LEGACY_CHECKPOINT_NAME = "checkpoint.pt"
 LOG_NAME = "log.csv"
 FINAL_DIR = "final"
+TRAIN_CONFIG_NAME = "train_config.json"
+LOCK_NAME = ".train.lock"
+#: The JSON keys every training checkpoint holds.
+STATE_KEYS = ("model_name", "model_config", "train_config", "data", "data_position", "optimizer",
+              "step", "elapsed_s")
 #: TrainConfig fields that may differ between a run and its resumption.
 RESUMABLE_CHANGES = ("steps", "checkpoint_every", "log_every", "threads", "progress", "device")
 
@@ -83,26 +105,24 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         for name in ("steps", "batch_size", "checkpoint_every", "log_every"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise InputError(f"{name} must be a positive integer, got {value!r}")
-        if isinstance(self.warmup_steps, bool) or not isinstance(self.warmup_steps, int) \
-                or self.warmup_steps < 0:
-            raise InputError(f"warmup_steps must be an integer >= 0, got {self.warmup_steps!r}")
+            object.__setattr__(self, name, check_int(name, getattr(self, name), 1))
+        object.__setattr__(self, "warmup_steps", check_int("warmup_steps", self.warmup_steps, 0))
         check_positive("lr", self.lr)
         check_positive("weight_decay", self.weight_decay, allow_zero=True)
         check_positive("grad_clip", self.grad_clip, allow_zero=True)
         check_choice("lr_schedule", self.lr_schedule, ("constant", "cosine"))
-        if not 0.0 <= self.ema_decay < 1.0:
+        if check_number("ema_decay", self.ema_decay, low=0.0) >= 1.0:
             raise InputError(f"ema_decay must be in [0, 1), got {self.ema_decay!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise InputError(f"seed must be an integer >= 0, got {self.seed!r}")
-        if self.threads is not None and (not isinstance(self.threads, int) or self.threads < 1):
-            raise InputError(f"threads must be a positive integer or None, got {self.threads!r}")
-        if not (self.device in ("auto", "cpu") or str(self.device).startswith("cuda")):
+        check_bool("bf16", self.bf16)
+        check_bool("progress", self.progress)
+        object.__setattr__(self, "seed", check_int("seed", self.seed, 0, 2**63 - 1))
+        if self.threads is not None:
+            object.__setattr__(self, "threads", check_int("threads", self.threads, 1, 4096))
+        if not (isinstance(self.device, str) and re.fullmatch(r"auto|cpu|cuda(:\d+)?", self.device)):
             raise InputError(f"device must be 'auto', 'cpu' or 'cuda[:n]', got {self.device!r}")
-        if not isinstance(self.data, DataConfig):
-            raise InputError(f"data must be a DataConfig, got {type(self.data).__name__}")
+        if self.stage is not None and not isinstance(self.stage, str):
+            raise InputError(f"stage must be a stage name or None, got {self.stage!r}")
+        check_instance("data", self.data, DataConfig)
 
     def lr_at(self, step: int) -> float:
         """Learning rate for optimizer step ``step`` (0-based)."""
@@ -219,6 +239,90 @@ def _truncate_log(path: Path, step: int) -> None:
         csv.writer(fh).writerows(kept)
 
 
+def _remove_stale_temporaries(out_dir: Path) -> list[Path]:
+    """Delete the temporary files a killed run left (``atomic_path`` names them
+    ``.<name>.<random><suffix>`` beside their target; a ``kill -9`` between writing one and
+    renaming it leaves it behind).  Called with the run's lock held, so no live writer owns
+    them."""
+    patterns = {out_dir: (CHECKPOINT_NAME, LEGACY_CHECKPOINT_NAME, LOG_NAME, TRAIN_CONFIG_NAME),
+                out_dir / FINAL_DIR: ("model.safetensors", "config.json", "MODEL_CARD.md")}
+    removed = []
+    for folder, names in patterns.items():
+        if not folder.is_dir():
+            continue
+        for name in names:
+            for tmp in folder.glob(f".{name}.*"):
+                if tmp.is_file() and not tmp.is_symlink():
+                    tmp.unlink(missing_ok=True)
+                    removed.append(tmp)
+    return removed
+
+
+@contextlib.contextmanager
+def _run_lock(out_dir: Path):
+    """Hold the run folder's lock (``filelock``, the operating system's ``flock``) while
+    training writes it: a second ``train`` on the same folder is refused at once instead of
+    interleaving checkpoints.  The OS drops the lock when its process dies, so a run killed
+    with ``kill -9`` never blocks its resume."""
+    import filelock
+
+    lock = filelock.FileLock(str(out_dir / LOCK_NAME), timeout=0)
+    try:
+        lock.acquire()
+    except filelock.Timeout:
+        raise InputError(
+            f"training run {out_dir} is being written by another process (lock "
+            f"{out_dir / LOCK_NAME}); wait for it to finish or choose another --out"
+        ) from None
+    try:
+        yield
+    finally:
+        lock.release()
+
+
+def _first_non_finite(state: dict[str, Any]) -> str | None:
+    import torch
+
+    for key, tensor in state.items():
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            return key
+    return None
+
+
+def _read_checkpoint(ckpt_path: Path) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
+    """The tensors and JSON state of a run's checkpoint, its structure checked."""
+    from genexplore.predictors.train_state import load_state
+
+    tensors, meta = load_state(ckpt_path, required=STATE_KEYS)
+    for key, kind in (("model_name", str), ("model_config", dict), ("train_config", dict),
+                      ("data", dict), ("step", int), ("elapsed_s", (int, float))):
+        if not isinstance(meta[key], kind) or isinstance(meta[key], bool):
+            raise DataError(f"training checkpoint {ckpt_path}: {key!r} is malformed "
+                            f"({type(meta[key]).__name__})")
+    if not tensors["model"]:
+        raise DataError(f"training checkpoint {ckpt_path} holds no model weights")
+    for group in ("model", "ema"):
+        bad = _first_non_finite(tensors[group])
+        if bad is not None:
+            raise DataError(f"training checkpoint {ckpt_path}: {group} weight {bad!r} holds "
+                            "non-finite values (NaN or inf); the file is damaged")
+    return tensors, meta
+
+
+def _refuse_legacy(out_dir: Path, action: str) -> None:
+    legacy = out_dir / LEGACY_CHECKPOINT_NAME
+    if legacy.is_file() and not (out_dir / CHECKPOINT_NAME).is_file():
+        raise DataError(
+            f"cannot {action} {legacy}: a training checkpoint in the old pickle format, which "
+            "genexplore no longer reads (loading a pickle can run code from the file); restart "
+            "the run with another --out (or delete the file to start over in this folder)"
+        )
+
+
+class TrainingDivergedError(InputError):
+    """The loss or the weights became NaN or infinite (most often: the learning rate is too high)."""
+
+
 def train(
     model_name: str,
     data_path: str | Path,
@@ -233,39 +337,80 @@ def train(
 
     ``model_config``: the family's config (or a dict of its fields; default: its defaults).
     ``init_from``: a ``save_pretrained`` folder of the same family to start from (ignored when
-    resuming).  ``resume``: continue from ``out_dir/checkpoint.pt`` if it exists; with
+    resuming).  ``resume``: continue from ``out_dir/checkpoint.safetensors`` if it exists; with
     ``resume=False`` an existing checkpoint is refused rather than overwritten.
-    """
-    import torch
-    from tqdm.auto import tqdm
 
+    A run that fails (a diverged loss raises :class:`TrainingDivergedError`, one line) leaves
+    the folder as its last checkpoint had it: ``log.csv`` rows past that checkpoint are
+    dropped, and a run that never reached its first checkpoint leaves no ``train_config.json``
+    or ``log.csv`` (and no folder, when it created the folder).
+    """
     from genexplore.datagen.dataset import SnapshotStore
-    from genexplore.predictors.base import MapPredictor
-    from genexplore.predictors.data import SnapshotBatches, dataset_summary
     from genexplore.predictors.registry import _resolve_name
 
     config = config or TrainConfig()
+    check_instance("config", config, TrainConfig)
     model_name = _resolve_name(model_name)
     store = SnapshotStore.open(data_path)
     out_dir = Path(out_dir)
-    ckpt_path = out_dir / CHECKPOINT_NAME
-    payload = None
-    if ckpt_path.is_file():
-        if not resume:
+    if out_dir.exists() and not out_dir.is_dir():
+        raise NotADirectoryError(f"--out {out_dir} exists and is not a folder")
+    created = not out_dir.exists()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    run = _Run(model_name, store, out_dir, config, model_config, init_from, resume)
+    locked = False
+    try:
+        with _run_lock(out_dir):
+            locked = True
+            try:
+                return run.run()
+            except BaseException:
+                run.tidy_after_failure()
+                raise
+    except BaseException:
+        if created and locked and run.saved_step is None:
+            # nothing of this run is worth keeping: remove the folder it created (empty now
+            # but for the lock file, released above)
+            with contextlib.suppress(OSError):
+                (out_dir / LOCK_NAME).unlink(missing_ok=True)
+                out_dir.rmdir()
+        raise
+
+
+class _Run:
+    """One call of :func:`train`: reads the checkpoint, builds everything, runs the loop."""
+
+    def __init__(self, model_name, store, out_dir, config, model_config, init_from, resume):
+        self.model_name, self.store, self.out_dir = model_name, store, out_dir
+        self.config, self.model_config, self.init_from = config, model_config, init_from
+        self.resume = resume
+        self.ckpt_path = out_dir / CHECKPOINT_NAME
+        self.log_path = out_dir / LOG_NAME
+        #: the step of the newest checkpoint on disk (None: none); set once training started
+        self.saved_step: int | None = None
+        self.started = False
+
+    # -- reading and checking the checkpoint ---------------------------------------------------
+    def _resume_state(self):
+        out_dir, config, model_name = self.out_dir, self.config, self.model_name
+        has_legacy = (out_dir / LEGACY_CHECKPOINT_NAME).is_file()
+        if not self.ckpt_path.is_file() and not has_legacy:
+            return None, None
+        if not self.resume:
             raise FileExistsError(
-                f"{out_dir} already holds a training checkpoint ({CHECKPOINT_NAME}); resume it "
-                "(--resume) or choose another --out"
+                f"{out_dir} already holds a training checkpoint "
+                f"({CHECKPOINT_NAME if self.ckpt_path.is_file() else LEGACY_CHECKPOINT_NAME}); "
+                "resume it (--resume) or choose another --out"
             )
-        try:
-            payload = torch.load(ckpt_path, map_location="cpu", weights_only=False)
-        except Exception as exc:  # a truncated or foreign file
-            raise InputError(f"cannot read training checkpoint {ckpt_path}: {exc}") from None
-        if payload.get("model_name") != model_name:
+        _refuse_legacy(out_dir, "resume")
+        tensors, meta = _read_checkpoint(self.ckpt_path)
+        ckpt_path = self.ckpt_path
+        if meta["model_name"] != model_name:
             raise InputError(
-                f"{ckpt_path} is a checkpoint of {payload.get('model_name')!r}, not "
+                f"{ckpt_path} is a checkpoint of {meta['model_name']!r}, not "
                 f"{model_name!r}; choose another --out"
             )
-        stored_train = dict(payload["train_config"])
+        stored_train = dict(meta["train_config"])
         wanted_train = to_dict(config)
         diff = [k for k in _config_diff(stored_train, wanted_train) if k not in RESUMABLE_CHANGES]
         if diff:
@@ -274,200 +419,278 @@ def train(
                 "checkpoint's; use the same options (only steps, checkpoint_every, log_every, "
                 "threads, device may change) or choose another --out"
             )
-        if model_config is not None:
-            wanted_model = to_dict(_model_config(model_name, model_config)[1])
-            # the checkpoint's config through the config class, so a field added to the class
-            # since (at its default) does not block the resume
-            stored_model = to_dict(_model_config(model_name, payload["model_config"])[1])
+        # the checkpoint's config through the config class, so a field added to the class
+        # since (at its default) does not block the resume
+        stored_model = to_dict(_model_config(model_name, meta["model_config"])[1])
+        if self.model_config is not None:
+            wanted_model = to_dict(_model_config(model_name, self.model_config)[1])
             if wanted_model != stored_model:
                 raise InputError(
                     f"cannot resume {ckpt_path}: the model config differs from the checkpoint's "
                     f"(fields {', '.join(_config_diff(stored_model, wanted_model))})"
                 )
-        model_config = payload["model_config"]
+        self.model_config = meta["model_config"]
+        return tensors, meta
 
-    if config.threads is not None:
-        torch.set_num_threads(config.threads)
-    device = resolve_device(config.device)
-    predictor = _build(model_name, model_config, device, config.seed)
-    if config.stage is not None:
-        predictor.set_training_stage(config.stage)
-    if init_from is not None and payload is None:
-        source = MapPredictor.from_pretrained(init_from, expect=model_name)
-        predictor.load_state_dict(source.state_dict())
-    params = predictor.trainable_parameters()
-    if not params:
-        raise InputError(f"{model_name!r} stage {predictor.training_stage!r} has no trainable parameters")
-    optimizer = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
-    data = SnapshotBatches(store, resolution=predictor.resolution, batch_size=config.batch_size,
-                           seed=config.seed, config=config.data)
-    loss_gen = torch.Generator(device=device)
-    loss_gen.manual_seed(int(np.random.SeedSequence([config.seed, 7]).generate_state(1)[0]))
-    ema = _Ema(predictor.model, config.ema_decay) if config.ema_decay > 0 else None
-    step, elapsed_before = 0, 0.0
-    if payload is not None:
-        predictor.model.load_state_dict(payload["model"])
-        optimizer.load_state_dict(payload["optimizer"])
-        data.load_state_dict(payload["data"])
-        torch.set_rng_state(payload["torch_rng"])
-        loss_gen.set_state(payload["loss_rng"])
-        if device.startswith("cuda") and payload.get("cuda_rng") is not None:
-            torch.cuda.set_rng_state(payload["cuda_rng"], torch.device(device))
+    def _restore(self, tensors, meta, predictor, optimizer, data, loss_gen, ema, device):
+        import torch
+
+        from genexplore.predictors.train_state import join_optimizer_state
+
+        src = self.ckpt_path
+        predictor.load_state_dict(tensors["model"])
+        try:
+            optimizer.load_state_dict(join_optimizer_state(
+                tensors["optimizer"], meta.get("optimizer"), optimizer.state_dict(), src))
+        except (ValueError, KeyError, RuntimeError) as exc:
+            raise DataError(f"training checkpoint {src}: the optimizer state does not fit "
+                            f"the model ({exc})") from None
+        if not isinstance(meta["data_position"], dict):
+            raise DataError(f"training checkpoint {src}: 'data_position' is malformed")
+        data.load_state_dict(meta["data_position"])
+        rng = tensors["rng"]
+        for key in ("torch", "loss"):
+            if key not in rng or rng[key].dtype != torch.uint8:
+                raise DataError(f"training checkpoint {src} lacks the {key} random state")
+        try:
+            torch.set_rng_state(rng["torch"])
+            loss_gen.set_state(rng["loss"])
+            if device.startswith("cuda") and "cuda" in rng:
+                torch.cuda.set_rng_state(rng["cuda"], torch.device(device))
+        except RuntimeError as exc:
+            raise DataError(f"training checkpoint {src}: a random state is malformed ({exc})") from None
         if ema is not None:
-            ema.state = payload["ema"]
-        step, elapsed_before = int(payload["step"]), float(payload["elapsed_s"])
-        _truncate_log(out_dir / LOG_NAME, step)
+            if set(tensors["ema"]) != set(ema.state):
+                raise DataError(f"training checkpoint {src} holds no EMA weights for this model")
+            ema.state = {k: v.to(device) for k, v in tensors["ema"].items()}
+        return int(meta["step"]), float(meta["elapsed_s"])
 
-    out_dir.mkdir(parents=True, exist_ok=True)
-    data_info = dataset_summary(store, config.data.split, config.data.levels)
-    atomic_write_text(out_dir / "train_config.json", json.dumps({
-        "model_name": model_name, "model_config": to_dict(predictor.config),
-        "train_config": to_dict(config), "data": data_info,
-        "init_from": str(init_from) if init_from else None}, indent=2) + "\n")
+    # -- the run -------------------------------------------------------------------------------
+    def run(self) -> TrainResult:
+        import torch
+        from tqdm.auto import tqdm
 
-    def save_checkpoint() -> None:
-        state = {
-            "model_name": model_name,
-            "model_config": to_dict(predictor.config),
-            "train_config": to_dict(config),
-            "model": predictor.model.state_dict(),
-            "optimizer": optimizer.state_dict(),
-            "ema": ema.state if ema is not None else None,
-            "data": data.state_dict(),
-            "torch_rng": torch.get_rng_state(),
-            "loss_rng": loss_gen.get_state(),
-            "cuda_rng": torch.cuda.get_rng_state(torch.device(device))
-            if device.startswith("cuda") else None,
-            "step": step,
-            "elapsed_s": elapsed_before + (time.perf_counter() - t_start),
+        from genexplore.predictors.base import MapPredictor
+        from genexplore.predictors.data import SnapshotBatches, dataset_summary
+        from genexplore.predictors.train_state import save_state, split_optimizer_state
+
+        config, out_dir, model_name = self.config, self.out_dir, self.model_name
+        init_from = self.init_from
+        _remove_stale_temporaries(out_dir)
+        tensors, meta = self._resume_state()
+
+        if config.threads is not None:
+            torch.set_num_threads(config.threads)
+        device = resolve_device(config.device)
+        predictor = _build(model_name, self.model_config, device, config.seed)
+        if config.stage is not None:
+            predictor.set_training_stage(config.stage)
+        if init_from is not None and meta is None:
+            source = MapPredictor.from_pretrained(init_from, expect=model_name)
+            predictor.load_state_dict(source.state_dict())
+        params = predictor.trainable_parameters()
+        if not params:
+            raise InputError(f"{model_name!r} stage {predictor.training_stage!r} has no trainable parameters")
+        optimizer = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
+        data = SnapshotBatches(self.store, resolution=predictor.resolution,
+                               batch_size=config.batch_size, seed=config.seed, config=config.data)
+        loss_gen = torch.Generator(device=device)
+        loss_gen.manual_seed(int(np.random.SeedSequence([config.seed, 7]).generate_state(1)[0]))
+        ema = _Ema(predictor.model, config.ema_decay) if config.ema_decay > 0 else None
+        step, elapsed_before = 0, 0.0
+        if meta is not None:
+            step, elapsed_before = self._restore(tensors, meta, predictor, optimizer, data,
+                                                 loss_gen, ema, device)
+            _truncate_log(self.log_path, step)
+            self.saved_step = step
+        else:
+            # rows of an earlier attempt that never reached a checkpoint describe nothing kept
+            self.log_path.unlink(missing_ok=True)
+        del tensors
+        data_info = dataset_summary(self.store, config.data.split, config.data.levels)
+        run_info = {"model_name": model_name, "model_config": to_dict(predictor.config),
+                    "train_config": to_dict(config), "data": data_info,
+                    "init_from": str(init_from) if init_from else (meta or {}).get("init_from")}
+        self.started = True
+
+        def save_checkpoint() -> None:
+            for group, state in (("model", predictor.model.state_dict()),
+                                 ("EMA", ema.state if ema is not None else {})):
+                bad = _first_non_finite(state)
+                if bad is not None:
+                    raise TrainingDivergedError(
+                        f"training diverged: {group} weight {bad!r} became NaN or infinite by "
+                        f"step {step} (learning rate {config.lr_at(step - 1):g}); lower --lr "
+                        f"(peak {config.lr:g}) or check the data; {self._kept()}"
+                    )
+            opt_tensors, opt_part = split_optimizer_state(optimizer.state_dict())
+            rng = {"torch": torch.get_rng_state(), "loss": loss_gen.get_state()}
+            if device.startswith("cuda"):
+                rng["cuda"] = torch.cuda.get_rng_state(torch.device(device))
+            state_meta = {
+                **run_info,
+                "optimizer": opt_part,
+                "data_position": data.state_dict(),
+                "step": step,
+                "elapsed_s": elapsed_before + (time.perf_counter() - t_start),
+            }
+            # train_config.json first: a checkpoint never exists without it
+            atomic_write_text(out_dir / TRAIN_CONFIG_NAME, json.dumps(
+                {k: run_info[k] for k in ("model_name", "model_config", "train_config", "data",
+                                          "init_from")}, indent=2) + "\n")
+            save_state(self.ckpt_path, {
+                "model": predictor.model.state_dict(), "optimizer": opt_tensors,
+                "ema": ema.state if ema is not None else {}, "rng": rng}, state_meta)
+            (out_dir / LEGACY_CHECKPOINT_NAME).unlink(missing_ok=True)
+            self.saved_step = step
+
+        log_path = self.log_path
+        log_fields: list[str] | None = None
+        if log_path.is_file() and log_path.stat().st_size:
+            with log_path.open(newline="") as fh:
+                log_fields = next(csv.reader(fh), None)
+        window: list[dict[str, float]] = []
+        recent: list[float] = []
+        t_start = time.perf_counter()
+        t_window = t_start
+        predictor.model.train()
+        autocast = torch.autocast(device_type=device.split(":")[0], dtype=torch.bfloat16,
+                                  enabled=config.bf16)
+        with tqdm(total=config.steps, initial=step, unit="step", desc=f"train {model_name}",
+                  disable=not config.progress, dynamic_ncols=True) as bar:
+            while step < config.steps:
+                batch = _to_device(data.next_batch(), device)
+                lr = config.lr_at(step)
+                for group in optimizer.param_groups:
+                    group["lr"] = lr
+                with autocast:
+                    out = predictor.training_loss(batch, generator=loss_gen)
+                loss, logs = out if isinstance(out, tuple) else (out, {})
+                loss = loss.float()
+                if not torch.isfinite(loss):
+                    raise TrainingDivergedError(
+                        f"training diverged: the loss became {float(loss)} at step {step + 1} "
+                        f"(learning rate {lr:g}); lower --lr (peak {config.lr:g}) or check the "
+                        f"data; {self._kept()}"
+                    )
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                if config.grad_clip > 0:
+                    torch.nn.utils.clip_grad_norm_(params, config.grad_clip)
+                optimizer.step()
+                if ema is not None:
+                    ema.update(predictor.model)
+                step += 1
+                value = float(loss.detach())
+                recent = (recent + [value])[-100:]
+                window.append({"loss": value, **{k: float(v) for k, v in logs.items()}})
+                bar.update(1)
+                if step % config.log_every == 0 or step == config.steps:
+                    now = time.perf_counter()
+                    row = {"step": step, "lr": lr,
+                           "elapsed_s": round(elapsed_before + now - t_start, 3),
+                           "samples_per_s": round(len(window) * config.batch_size
+                                                  / max(now - t_window, 1e-9), 3)}
+                    for key in window[0]:
+                        row[key] = float(np.mean([w.get(key, np.nan) for w in window]))
+                    if log_fields is None:
+                        log_fields = ["step", "loss", "lr", "elapsed_s", "samples_per_s"] + [
+                            k for k in window[0] if k != "loss"]
+                        with log_path.open("w", newline="") as fh:
+                            csv.writer(fh).writerow(log_fields)
+                    with log_path.open("a", newline="") as fh:
+                        csv.writer(fh).writerow([row.get(k, "") for k in log_fields])
+                    bar.set_postfix(loss=f"{row['loss']:.4f}")
+                    window, t_window = [], now
+                if step % config.checkpoint_every == 0 or step == config.steps:
+                    save_checkpoint()
+
+        elapsed = elapsed_before + (time.perf_counter() - t_start)
+        predictor.model.eval()
+        if ema is not None:
+            predictor.model.load_state_dict(ema.state)
+        final_loss = float(np.mean(recent)) if recent else float("nan")
+        card = {
+            "training": {
+                "data": data_info,
+                "steps": step,
+                "batch_size": config.batch_size,
+                "wall_time_s": round(elapsed, 1),
+                "final_loss_mean_last_100": final_loss,
+                "hardware": hardware_summary(device),
+                "train_config": to_dict(config),
+                "stage": predictor.training_stage,
+                "init_from": run_info["init_from"],
+                "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                **predictor.training_card(),
+            }
         }
-        with atomic_path(ckpt_path) as tmp:
-            torch.save(state, tmp)
+        final = predictor.save_pretrained(out_dir / FINAL_DIR, **card)
+        write_model_card(final / "MODEL_CARD.md", model_name, predictor, card["training"])
+        return TrainResult(out_dir, final, step, elapsed, final_loss)
 
-    log_path = out_dir / LOG_NAME
-    log_fields: list[str] | None = None
-    if log_path.is_file() and log_path.stat().st_size:
-        with log_path.open(newline="") as fh:
-            log_fields = next(csv.reader(fh), None)
-    window: list[dict[str, float]] = []
-    recent: list[float] = []
-    t_start = time.perf_counter()
-    t_window = t_start
-    predictor.model.train()
-    autocast = torch.autocast(device_type=device.split(":")[0], dtype=torch.bfloat16,
-                              enabled=config.bf16)
-    with tqdm(total=config.steps, initial=step, unit="step", desc=f"train {model_name}",
-              disable=not config.progress, dynamic_ncols=True) as bar:
-        while step < config.steps:
-            batch = _to_device(data.next_batch(), device)
-            lr = config.lr_at(step)
-            for group in optimizer.param_groups:
-                group["lr"] = lr
-            with autocast:
-                out = predictor.training_loss(batch, generator=loss_gen)
-            loss, logs = out if isinstance(out, tuple) else (out, {})
-            loss = loss.float()
-            if not torch.isfinite(loss):
-                raise RuntimeError(f"training loss became {float(loss)} at step {step + 1}; "
-                                   "lower --lr or check the data")
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if config.grad_clip > 0:
-                torch.nn.utils.clip_grad_norm_(params, config.grad_clip)
-            optimizer.step()
-            if ema is not None:
-                ema.update(predictor.model)
-            step += 1
-            value = float(loss.detach())
-            recent = (recent + [value])[-100:]
-            window.append({"loss": value, **{k: float(v) for k, v in logs.items()}})
-            bar.update(1)
-            if step % config.log_every == 0 or step == config.steps:
-                now = time.perf_counter()
-                row = {"step": step, "lr": lr, "elapsed_s": round(elapsed_before + now - t_start, 3),
-                       "samples_per_s": round(len(window) * config.batch_size / max(now - t_window, 1e-9), 3)}
-                for key in window[0]:
-                    row[key] = float(np.mean([w.get(key, np.nan) for w in window]))
-                if log_fields is None:
-                    log_fields = ["step", "loss", "lr", "elapsed_s", "samples_per_s"] + [
-                        k for k in window[0] if k != "loss"]
-                    with log_path.open("w", newline="") as fh:
-                        csv.writer(fh).writerow(log_fields)
-                with log_path.open("a", newline="") as fh:
-                    csv.writer(fh).writerow([row.get(k, "") for k in log_fields])
-                bar.set_postfix(loss=f"{row['loss']:.4f}")
-                window, t_window = [], now
-            if step % config.checkpoint_every == 0 or step == config.steps:
-                save_checkpoint()
+    def _kept(self) -> str:
+        if self.saved_step is None:
+            return "nothing was saved"
+        return f"the checkpoint of step {self.saved_step} is kept (resume continues from it)"
 
-    elapsed = elapsed_before + (time.perf_counter() - t_start)
-    predictor.model.eval()
-    if ema is not None:
-        predictor.model.load_state_dict(ema.state)
-    final_loss = float(np.mean(recent)) if recent else float("nan")
-    card = {
-        "training": {
-            "data": data_info,
-            "steps": step,
-            "batch_size": config.batch_size,
-            "wall_time_s": round(elapsed, 1),
-            "final_loss_mean_last_100": final_loss,
-            "hardware": hardware_summary(device),
-            "train_config": to_dict(config),
-            "stage": predictor.training_stage,
-            "init_from": str(init_from) if init_from else None,
-            "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-            **predictor.training_card(),
-        }
-    }
-    final = predictor.save_pretrained(out_dir / FINAL_DIR, **card)
-    write_model_card(final / "MODEL_CARD.md", model_name, predictor, card["training"])
-    return TrainResult(out_dir, final, step, elapsed, final_loss)
+    def tidy_after_failure(self) -> None:
+        """Leave the folder as its newest checkpoint had it (see :func:`train`)."""
+        if not self.started:
+            return
+        if self.saved_step is None:
+            for name in (TRAIN_CONFIG_NAME, LOG_NAME):
+                (self.out_dir / name).unlink(missing_ok=True)
+        else:
+            _truncate_log(self.log_path, self.saved_step)
 
 
 def export_checkpoint(run_dir: str | Path, dest: str | Path) -> Path:
-    """Write ``save_pretrained`` of a run's latest ``checkpoint.pt`` into ``dest``.
+    """Write ``save_pretrained`` of a run's latest ``checkpoint.safetensors`` into ``dest``.
 
     For a run that is still training (or was stopped): the weights at its last checkpoint,
     the EMA weights when the run keeps them, with a model card saying how far it got.
     """
-    import torch
-
     from genexplore.datagen.dataset import SnapshotStore
     from genexplore.predictors.data import dataset_summary
 
     run_dir = Path(run_dir)
     ckpt = run_dir / CHECKPOINT_NAME
+    _refuse_legacy(run_dir, "export")
     if not ckpt.is_file():
         raise FileNotFoundError(f"{run_dir} has no training checkpoint {CHECKPOINT_NAME}")
-    payload = torch.load(ckpt, map_location="cpu", weights_only=False)
-    info = json.loads((run_dir / "train_config.json").read_text())
-    config = from_dict(TrainConfig, payload["train_config"])
-    predictor = _build(payload["model_name"], payload["model_config"], "cpu", 0)
-    predictor.model.load_state_dict(payload["ema"] if payload.get("ema") else payload["model"])
-    predictor.model.eval()
+    tensors, meta = _read_checkpoint(ckpt)
     try:
-        data = dataset_summary(SnapshotStore.open(info["data"]["path"]), config.data.split,
-                               config.data.levels)
-    except (FileNotFoundError, ValueError):
-        data = info["data"]
+        config = from_dict(TrainConfig, meta["train_config"])
+    except (TypeError, ValueError) as exc:
+        raise DataError(f"training checkpoint {ckpt}: its train_config is malformed: {exc}") from None
+    predictor = _build(meta["model_name"], meta["model_config"], "cpu", 0)
+    predictor.load_state_dict(tensors["ema"] if tensors["ema"] else tensors["model"])
+    predictor.model.eval()
+    data = meta["data"]
+    if isinstance(data.get("path"), str):
+        try:
+            data = dataset_summary(SnapshotStore.open(data["path"]), config.data.split,
+                                   config.data.levels)
+        except (FileNotFoundError, InputError):  # the store moved or changed since
+            pass
     recent = _recent_losses(run_dir / LOG_NAME)
     training = {
         "data": data,
-        "steps": int(payload["step"]),
+        "steps": int(meta["step"]),
         "batch_size": config.batch_size,
-        "wall_time_s": round(float(payload["elapsed_s"]), 1),
+        "wall_time_s": round(float(meta["elapsed_s"]), 1),
         "final_loss_mean_last_100": recent,
         "hardware": hardware_summary(resolve_device(config.device)),
         "train_config": to_dict(config),
         "stage": config.stage or predictor.training_stages()[0],
-        "init_from": info.get("init_from"),
+        "init_from": meta.get("init_from"),
         "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "exported_from": str(ckpt),
         **predictor.training_card(),
     }
     dest = predictor.save_pretrained(dest, training=training)
-    write_model_card(dest / "MODEL_CARD.md", payload["model_name"], predictor, training)
+    write_model_card(dest / "MODEL_CARD.md", meta["model_name"], predictor, training)
     return dest
 
 
@@ -517,5 +740,6 @@ def write_model_card(path: Path, model_name: str, predictor: Any, training: dict
     return atomic_write_text(path, "\n".join(lines))
 
 
-__all__ = ["TrainConfig", "TrainResult", "train", "export_checkpoint", "write_model_card", "hardware_summary",
-           "resolve_device", "CHECKPOINT_NAME", "LOG_NAME", "FINAL_DIR"]
+__all__ = ["TrainConfig", "TrainResult", "TrainingDivergedError", "train", "export_checkpoint",
+           "write_model_card", "hardware_summary", "resolve_device", "CHECKPOINT_NAME", "LOG_NAME",
+           "FINAL_DIR"]
