@@ -107,7 +107,8 @@ class TrainConfig:
         for name in ("steps", "batch_size", "checkpoint_every", "log_every"):
             object.__setattr__(self, name, check_int(name, getattr(self, name), 1))
         object.__setattr__(self, "warmup_steps", check_int("warmup_steps", self.warmup_steps, 0))
-        check_positive("lr", self.lr)
+        if check_positive("lr", self.lr) > 10.0:  # far beyond any AdamW rate that trains
+            raise InputError(f"lr must be in (0, 10] (AdamW's peak learning rate), got {self.lr!r}")
         check_positive("weight_decay", self.weight_decay, allow_zero=True)
         check_positive("grad_clip", self.grad_clip, allow_zero=True)
         check_choice("lr_schedule", self.lr_schedule, ("constant", "cosine"))
@@ -569,7 +570,7 @@ class _Run:
                 loss = loss.float()
                 if not torch.isfinite(loss):
                     raise TrainingDivergedError(
-                        f"training diverged: the loss became {float(loss)} at step {step + 1} "
+                        f"training diverged: the loss became {float(loss.detach())} at step {step + 1} "
                         f"(learning rate {lr:g}); lower --lr (peak {config.lr:g}) or check the "
                         f"data; {self._kept()}"
                     )
