@@ -90,3 +90,100 @@ def tiny_lama():
 
     torch.manual_seed(0)
     return LamaPredictor(LamaConfig(**TINY_LAMA))
+
+
+# -- tiny members of every family (the interface tests and the conformance check use them) ---
+SD_RES = 16
+"""Side of the tiny SD-inpainting pipeline's images."""
+
+TINY_FAMILIES = {
+    "prior": dict(resolution=32),
+    "lama": TINY_LAMA,
+    "repaint": dict(resolution=16, max_scale=4.0, block_out_channels=(8, 16), norm_num_groups=4,
+                    num_inference_steps=4, jump_length=2, jump_n_sample=2),
+    "ldm": dict(resolution=16, max_scale=4.0, vae_block_out_channels=(8, 16),
+                vae_norm_num_groups=4, unet_block_out_channels=(16, 32), unet_norm_num_groups=8,
+                num_inference_steps=2),
+    "sd": dict(resolution=SD_RES, max_scale=4.0, num_inference_steps=2, guidance_scale=1.0),
+}
+"""Per family: config fields for a model that predicts in milliseconds.  Every one accepts
+maps up to 64 cells a side (``resolution x max_scale``)."""
+
+
+def write_tiny_tokenizer(folder: Path) -> None:
+    """A CLIP BPE vocabulary of single letters (plain and word-final) and one merge."""
+    import json
+
+    letters = [chr(c) for c in range(ord("a"), ord("z") + 1)]
+    tokens = ["<|startoftext|>", "<|endoftext|>"] + letters + [f"{c}</w>" for c in letters]
+    tokens.append("oc")
+    folder.mkdir(parents=True)
+    (folder / "vocab.json").write_text(json.dumps({t: i for i, t in enumerate(tokens)}))
+    (folder / "merges.txt").write_text("#version: 0.2\no c\n")
+
+
+def build_tiny_pipeline(folder: Path) -> Path:
+    """A tiny random diffusers SD-inpainting pipeline folder, built from configs offline."""
+    import torch
+    from diffusers import (
+        AutoencoderKL,
+        PNDMScheduler,
+        StableDiffusionInpaintPipeline,
+        UNet2DConditionModel,
+    )
+    from transformers import CLIPTextConfig, CLIPTextModel, CLIPTokenizer
+
+    torch.manual_seed(0)
+    unet = UNet2DConditionModel(
+        block_out_channels=(8, 16), layers_per_block=1, sample_size=SD_RES // 2, in_channels=9,
+        out_channels=4, down_block_types=("DownBlock2D", "CrossAttnDownBlock2D"),
+        up_block_types=("CrossAttnUpBlock2D", "UpBlock2D"), cross_attention_dim=16,
+        norm_num_groups=4, attention_head_dim=2,
+    )
+    vae = AutoencoderKL(
+        block_out_channels=(8, 16), in_channels=3, out_channels=3,
+        down_block_types=("DownEncoderBlock2D",) * 2, up_block_types=("UpDecoderBlock2D",) * 2,
+        latent_channels=4, norm_num_groups=4, sample_size=SD_RES,
+    )
+    text_encoder = CLIPTextModel(CLIPTextConfig(
+        bos_token_id=0, eos_token_id=1, pad_token_id=1, hidden_size=16, intermediate_size=32,
+        num_attention_heads=2, num_hidden_layers=1, vocab_size=64, max_position_embeddings=16,
+        projection_dim=16,
+    ))
+    tok_dir = folder.parent / "tok"
+    write_tiny_tokenizer(tok_dir)
+    tokenizer = CLIPTokenizer(
+        vocab_file=str(tok_dir / "vocab.json"), merges_file=str(tok_dir / "merges.txt"),
+        model_max_length=16,
+    )
+    pipe = StableDiffusionInpaintPipeline(
+        vae=vae, text_encoder=text_encoder, tokenizer=tokenizer, unet=unet,
+        scheduler=PNDMScheduler(skip_prk_steps=True, steps_offset=1), safety_checker=None,
+        feature_extractor=None, requires_safety_checker=False,
+    )
+    pipe.save_pretrained(folder)
+    return folder
+
+
+@pytest.fixture(scope="session")
+def tiny_sd_pipeline(tmp_path_factory) -> Path:
+    pytest.importorskip("transformers")
+    pytest.importorskip("accelerate")
+    return build_tiny_pipeline(tmp_path_factory.mktemp("sd") / "pipeline")
+
+
+@pytest.fixture()
+def make_tiny(request):
+    """``make_tiny(name)``: a fresh tiny predictor of family ``name`` (seeded weights)."""
+    from genexplore.predictors import make_predictor
+
+    def make(name: str):
+        import torch
+
+        cfg = dict(TINY_FAMILIES[name])
+        if name == "sd":
+            cfg["pipeline_dir"] = str(request.getfixturevalue("tiny_sd_pipeline"))
+        torch.manual_seed(0)
+        return make_predictor(name, **cfg)
+
+    return make

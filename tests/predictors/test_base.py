@@ -1,24 +1,29 @@
-"""The predictor interface, checked on every family that can be built here (prior, tiny lama)."""
+"""The predictor interface, checked on a tiny member of each of the five families."""
 
 import json
 
 import numpy as np
 import pytest
 
+from genexplore.errors import DataError
 from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.predictors import available_predictors, load_predictor, make_predictor
 from genexplore.predictors.base import MapPredictor
 from genexplore.predictors.lama import LamaPredictor
 from genexplore.predictors.prior import PriorPredictor
 
-from conftest import TINY_LAMA
+from conftest import TINY_FAMILIES, TINY_LAMA
+
+FAMILIES = ("prior", "lama", "repaint", "ldm", "sd")
 
 
-@pytest.fixture(params=["prior", "lama"])
-def predictor(request):
-    if request.param == "prior":
-        return make_predictor("prior", resolution=32)
-    return make_predictor("lama", **TINY_LAMA)
+def test_every_built_in_family_is_covered():
+    assert set(FAMILIES) == set(TINY_FAMILIES) == set(available_predictors()) - {"default"}
+
+
+@pytest.fixture(params=FAMILIES)
+def predictor(request, make_tiny):
+    return make_tiny(request.param)
 
 
 @pytest.mark.parametrize("shape", [(40, 40), (30, 50), (50, 23), (8, 8), (64, 64)])
@@ -35,11 +40,20 @@ def test_shapes_and_observed_cells_restored(predictor, shape):
 def test_predict_many_matches_predict(predictor):
     rng = np.random.default_rng(5)
     maps = [rng.integers(0, 3, size=(40, 40)).astype(np.uint8) for _ in range(3)]
-    many = predictor.predict_many(maps)
+    many = predictor.predict_many(maps, generator=4)
     assert many.shape == (3, 1, 40, 40)
-    for m, got in zip(maps, many):
-        np.testing.assert_allclose(predictor.predict(m), got, atol=1e-6)
-    np.testing.assert_allclose(predictor.predict_many(np.stack(maps)), many, atol=1e-6)
+    if not predictor.stochastic:  # a stochastic family draws one batch of noise for all maps
+        for m, got in zip(maps, many):
+            np.testing.assert_allclose(predictor.predict(m), got, atol=1e-6)
+    np.testing.assert_allclose(predictor.predict_many(np.stack(maps), generator=4), many,
+                               atol=1e-6)
+
+
+def test_same_generator_same_maps(predictor):
+    cells = np.random.default_rng(3).integers(0, 3, size=(30, 20)).astype(np.uint8)
+    a = predictor.predict(cells, n_samples=2, generator=np.random.default_rng(9))
+    b = predictor.predict(cells, n_samples=2, generator=np.random.default_rng(9))
+    np.testing.assert_array_equal(a, b)
 
 
 def test_all_unknown_map_still_gets_a_prediction(predictor):
@@ -118,7 +132,23 @@ def test_round_trip_identical_outputs(tmp_path, predictor):
     loaded = MapPredictor.from_pretrained(tmp_path / "ckpt")
     assert type(loaded) is type(predictor) and loaded.config == predictor.config
     assert loaded.card["note"] == "test"
-    np.testing.assert_array_equal(loaded.predict(cells), predictor.predict(cells))
+    np.testing.assert_array_equal(loaded.predict(cells, generator=1),
+                                  predictor.predict(cells, generator=1))
+
+
+def test_non_finite_weights_are_refused_at_load(tmp_path, predictor):
+    import torch
+    from safetensors.torch import load_file, save_file
+
+    folder = predictor.save_pretrained(tmp_path / "ckpt")
+    if not predictor.requires_checkpoint:
+        return
+    state = load_file(str(folder / "model.safetensors"))
+    key = next(k for k, v in state.items() if v.is_floating_point())
+    state[key] = torch.full_like(state[key], float("nan"))
+    save_file(state, str(folder / "model.safetensors"))
+    with pytest.raises(DataError, match=f"weight '{key}' holds .* non-finite"):
+        MapPredictor.from_pretrained(folder)
 
 
 def test_checkpoint_of_another_model_is_refused(tmp_path):

@@ -9,6 +9,9 @@ Every family implements :class:`~genexplore.predictors.base.MapPredictor`; pick 
 Names: ``prior`` (no learning), ``lama``, ``repaint``, ``ldm``, ``sd``; ``default`` is an
 alias for the shipped checkpoint with the best quality for its speed.  Torch and diffusers
 are imported only when a learned predictor is built.
+
+Plug-in families (an installed package's ``genexplore.predictors`` entry point, or
+:func:`register_predictor`) can check themselves with :func:`check_predictor`.
 """
 
 from genexplore.predictors.registry import (
@@ -19,9 +22,12 @@ from genexplore.predictors.registry import (
     register_predictor,
     shipped_checkpoint,
 )
+from genexplore.predictors.checker import PredictorCheckError, check_predictor
 
 __all__ = [
     "DEFAULT_PREDICTOR",
+    "PredictorCheckError",
+    "check_predictor",
     "available_predictors",
     "load_predictor",
     "make_predictor",
