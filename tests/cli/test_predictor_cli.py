@@ -73,3 +73,20 @@ def test_checkpoint_of_another_model(store, tmp_path, capsys):
                  str(tmp_path / "r"), "--steps", "1", "--no-progress", "--init-from",
                  str(tmp_path / "prior_ckpt"), *_opts()]) == 2
     assert "holds a 'prior' predictor, not 'lama'" in capsys.readouterr().err
+
+
+def test_list_shows_installed_plugins(monkeypatch, capsys):
+    import importlib.metadata
+
+    from genexplore.predictors import registry
+
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
+    monkeypatch.setattr(registry, "_entry_points_loaded", False)
+    ep = importlib.metadata.EntryPoint("myprior", "genexplore.predictors.prior:PriorPredictor",
+                                       registry.ENTRY_POINT_GROUP)
+    monkeypatch.setattr(importlib.metadata, "entry_points",
+                        lambda *, group: [ep] if group == ep.group else [])
+    assert main(["predictor", "list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert any(line.startswith("myprior") and "no weights needed" in line for line in lines)
+    assert not any(line.startswith("default") for line in lines)

@@ -9,8 +9,9 @@ Examples::
     genexplore predictor list
 
 Bad input (an unknown model name, a missing store or checkpoint, a checkpoint of another
-model, a bad option value) raises ``ValueError`` / ``FileNotFoundError``; ``genexplore``'s
-``main`` prints it as one line and exits with status 2.
+model or a damaged one, a bad option value, a run whose loss diverged) raises
+:class:`~genexplore.errors.InputError` / ``FileNotFoundError``; ``genexplore``'s ``main``
+prints it as one line and exits with status 2.
 """
 
 from __future__ import annotations
@@ -45,7 +46,8 @@ def _parse_options(items: list[str]) -> dict:
 def train_cmd(
     model: str = typer.Option(..., "--model", help="Family to train (lama, repaint, ldm, sd)."),
     data: Path = typer.Option(..., "--data", help="Snapshot store (genexplore dataset generate)."),
-    out: Path = typer.Option(..., "--out", help="Run folder (checkpoint.pt, log.csv, final/)."),
+    out: Path = typer.Option(..., "--out",
+                             help="Run folder (checkpoint.safetensors, log.csv, final/)."),
     steps: int = typer.Option(5000, "--steps", help="Total optimizer steps (raise to extend)."),
     batch_size: int = typer.Option(8, "--batch-size", help="Snapshots per step."),
     lr: float = typer.Option(1e-3, "--lr", help="Peak AdamW learning rate."),
@@ -55,7 +57,7 @@ def train_cmd(
     resolution: Optional[int] = typer.Option(None, "--resolution", help="Model input size [px]."),
     seed: int = typer.Option(0, "--seed", help="Seed of initialisation, data order, noise."),
     resume: bool = typer.Option(True, "--resume/--no-resume",
-                                help="Continue from OUT/checkpoint.pt if it exists."),
+                                help="Continue from OUT/checkpoint.safetensors if it exists."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda[:n]."),
     threads: Optional[int] = typer.Option(None, "--threads", help="torch CPU threads."),
     checkpoint_every: int = typer.Option(200, "--checkpoint-every", help="Steps per checkpoint."),
@@ -131,10 +133,11 @@ def evaluate_cmd(
 
 @app.command("export")
 def export_cmd(
-    run: Path = typer.Option(..., "--run", help="Training run folder (holds checkpoint.pt)."),
+    run: Path = typer.Option(..., "--run",
+                             help="Training run folder (holds checkpoint.safetensors)."),
     out: Path = typer.Option(..., "--out", help="Checkpoint folder to write."),
 ) -> None:
-    """Write a loadable checkpoint from a run's latest checkpoint.pt (e.g. while it trains)."""
+    """Write a loadable checkpoint from a run's latest checkpoint (e.g. while it trains)."""
     from genexplore.predictors.train import export_checkpoint
 
     typer.echo(f"wrote {export_checkpoint(run, out)}")
@@ -144,9 +147,11 @@ def export_cmd(
 def list_cmd() -> None:
     """The predictor families, and which have a shipped checkpoint."""
     from genexplore.predictors.registry import (
-        DEFAULT_PREDICTOR, _REGISTRY, predictor_class, shipped_checkpoint)
+        DEFAULT_PREDICTOR, available_predictors, predictor_class, shipped_checkpoint)
 
-    for name in sorted(_REGISTRY):
+    for name in available_predictors():  # installed plug-ins included
+        if name == "default":
+            continue
         try:
             cls = predictor_class(name)
         except ImportError as exc:  # a family whose module is missing or needs an extra

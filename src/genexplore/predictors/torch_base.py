@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from genexplore.config import check_int
 from genexplore.errors import InputError
 from genexplore.predictors.base import MapPredictor
 
@@ -67,7 +68,7 @@ class TorchPredictor(MapPredictor):
             model = self.build_model()
         else:
             with torch.random.fork_rng(devices=[]):
-                torch.manual_seed(int(seed))
+                torch.manual_seed(check_int("seed", seed, 0, 2**63 - 1))
                 model = self.build_model()
         self.model = model.to(self.device)
         self.model.eval()
