@@ -33,7 +33,7 @@ def tiny_config(probe):
 
 def test_default_size_is_the_probes(probe):
     p = probe.ProbePredictor(probe.ProbeConfig(), seed=0)
-    assert 2.5e6 < p.n_parameters() < 2.6e6  # design.md: 2.56 M parameters
+    assert 2.5e6 < p.n_parameters() < 2.6e6  # the probe as first measured: 2.56 M parameters
 
 
 def test_loss_counts_unknown_pixels_only(probe):

@@ -144,7 +144,7 @@ def test_default_config_is_the_papers_sampling():
     assert cfg.resolution * cfg.max_scale >= 200  # a 200 x 200 paper map fits
     small = RePaintPredictor(RePaintConfig(**{**TINY, "num_inference_steps": 100,
                                               "jump_length": 10, "jump_n_sample": 10}))
-    assert small.n_unet_evaluations() == 910  # design.md
+    assert small.n_unet_evaluations() == 910  # 100 steps, jumps of 10 resampled 10 times
 
 
 @pytest.mark.parametrize("field,value,match", [

@@ -229,8 +229,13 @@ def test_resume_removes_the_temporaries_a_killed_run_left(tiny_store, tmp_path):
         path.write_bytes(b"half-written")
     keep = out / "notes.txt"
     keep.write_text("mine")
+    with (out / "log.csv").open("a") as fh:  # a row the kill cut short
+        fh.write("2,0.5")
     train("lama", tiny_store, out, TrainConfig(steps=2, **FAST), model_config=TINY_LAMA)
     assert [p for p in stale if p.exists()] == [] and keep.read_text() == "mine"
+    rows = (out / "log.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ["1", "2"]
+    assert len({len(r.split(",")) for r in rows}) == 1
 
 
 @pytest.mark.slow

@@ -20,7 +20,7 @@ The default size (16 base channels, 3 downsamplings to a 16 x 16 x 128 bottlenec
 blocks, about 0.9 M parameters) is what trains to useful quality in tens of minutes on a
 shared 2-core CPU; Big-LaMa is ~50 M parameters at 256 x 256.
 
-Normalisation is GroupNorm (design.md: BatchNorm at batch 8 made validation noisy); the FFT
+Normalisation is GroupNorm (BatchNorm at batch 8 made the validation loss noisy); the FFT
 always runs in float32 (``torch.fft`` has no bfloat16 kernels), the rest may run under bf16
 autocast (``LamaConfig.inference_dtype``, and the trainer's ``bf16`` option).
 

@@ -228,14 +228,28 @@ def _config_diff(stored: dict, wanted: dict) -> list[str]:
     return [k for k in keys if stored.get(k) != wanted.get(k)]
 
 
+def _log_step(row: list[str], width: int) -> float | None:
+    """The step of a ``log.csv`` row, or None for a row cut short by a kill."""
+    if len(row) != width:
+        return None
+    try:
+        return float(row[0])
+    except ValueError:
+        return None
+
+
 def _truncate_log(path: Path, step: int) -> None:
+    """Keep the header and the rows up to ``step`` (rows past the checkpoint are recomputed
+    on resume; a row a kill cut short is dropped)."""
     if not path.is_file():
         return
     with path.open(newline="") as fh:
         rows = list(csv.reader(fh))
     if not rows:
         return
-    kept = [rows[0]] + [r for r in rows[1:] if r and int(float(r[0])) <= step]
+    width = len(rows[0])
+    kept = [rows[0]] + [r for r in rows[1:]
+                        if (s := _log_step(r, width)) is not None and s <= step]
     with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
         csv.writer(fh).writerows(kept)
 
