@@ -290,3 +290,15 @@ def test_train_config_takes_numpy_scalars_and_refuses_bools():
                 dict(device="gpu"), dict(ema_decay=1.0), dict(lr=float("nan"))):
         with pytest.raises(InputError, match=next(iter(bad))):
             TrainConfig(**bad)
+
+
+def test_a_gpu_run_exports_on_a_cpu_machine(tiny_store, tmp_path):
+    run = tmp_path / "run"
+    train("lama", tiny_store, run, TrainConfig(steps=1, **FAST), model_config=TINY_LAMA)
+    tensors, meta = load_state(run / CHECKPOINT_NAME)
+    meta["train_config"]["device"] = "cuda"
+    meta["hardware"] = {"device": "cuda", "gpu": "NVIDIA H100"}
+    save_state(run / CHECKPOINT_NAME, tensors, meta)
+    dest = export_checkpoint(run, tmp_path / "exp")
+    card = json.loads((dest / "config.json").read_text())["training"]
+    assert card["hardware"]["gpu"] == "NVIDIA H100" and card["steps"] == 1

@@ -525,7 +525,8 @@ class _Run:
         data_info = dataset_summary(self.store, config.data.split, config.data.levels)
         run_info = {"model_name": model_name, "model_config": to_dict(predictor.config),
                     "train_config": to_dict(config), "data": data_info,
-                    "init_from": str(init_from) if init_from else (meta or {}).get("init_from")}
+                    "init_from": str(init_from) if init_from else (meta or {}).get("init_from"),
+                    "hardware": hardware_summary(device)}
         self.started = True
 
         def save_checkpoint() -> None:
@@ -696,7 +697,9 @@ def export_checkpoint(run_dir: str | Path, dest: str | Path) -> Path:
         "batch_size": config.batch_size,
         "wall_time_s": round(float(meta["elapsed_s"]), 1),
         "final_loss_mean_last_100": recent,
-        "hardware": hardware_summary(resolve_device(config.device)),
+        # where it trained (a GPU run exports on a CPU machine too)
+        "hardware": meta["hardware"] if isinstance(meta.get("hardware"), dict)
+        else {"device": config.device},
         "train_config": to_dict(config),
         "stage": config.stage or predictor.training_stages()[0],
         "init_from": meta.get("init_from"),
