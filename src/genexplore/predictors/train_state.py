@@ -41,7 +41,9 @@ def save_state(path: str | Path, tensors: dict[str, dict[str, Any]], meta: dict[
     return Path(path)
 
 
-def load_state(path: str | Path, required: tuple[str, ...] = ()) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
+def load_state(
+    path: str | Path, required: tuple[str, ...] = ()
+) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
     """``({group: {key: tensor}}, meta)`` of a file written by :func:`save_state`.
 
     A file that is not one (truncated, zeroed, a pickle, another format) or whose JSON part
