@@ -34,7 +34,7 @@ def test_a_failing_job_raises_in_the_caller(workers):
 def test_bad_options_are_refused_before_any_job():
     with pytest.raises(ValueError, match="unknown backend 'dask'"):
         check_backend("dask", None)
-    with pytest.raises(ValueError, match="workers must be a positive integer"):
+    with pytest.raises(ValueError, match=r"workers must be an integer in \[1, inf\]"):
         run_jobs(pow, [(1,)], 2, workers=0)
     with pytest.raises(ValueError, match="a Ray address needs --backend ray"):
         run_jobs(pow, [(1,)], 2, address="auto")

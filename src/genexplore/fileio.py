@@ -1,4 +1,9 @@
-"""Atomic file writes: results appear whole or not at all (write to a temp file, then rename)."""
+"""Atomic file writes and single-writer locks.
+
+Results appear whole or not at all (write to a temp file, then rename), and a folder that a
+long run writes (a data set store, an experiment ``--out``) is held by one process at a time
+through :func:`exclusive_lock`.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +12,8 @@ import os
 import tempfile
 from pathlib import Path
 from typing import Iterator
+
+from genexplore.errors import InputError
 
 
 @contextlib.contextmanager
@@ -48,3 +55,35 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
     return Path(path)
+
+
+class LockedError(InputError):
+    """Another process holds the lock on a folder that this run wants to write."""
+
+
+@contextlib.contextmanager
+def exclusive_lock(lock_file: str | Path, what: str) -> Iterator[Path]:
+    """Hold an exclusive OS lock on ``lock_file`` (``filelock``) for the ``with`` block.
+
+    A second holder is refused at once with :class:`LockedError` naming ``what`` (e.g.
+    ``"dataset store out.zarr"``) instead of waiting: two writers of one folder would ruin it.
+    The lock is the operating system's (``flock`` on Unix), so it is released when its process
+    dies, even by ``kill -9``, and a stale lock file never blocks a resume; the file itself is
+    left in place (deleting it would let a third process lock a different inode).
+    """
+    import filelock
+
+    lock_file = Path(lock_file)
+    lock_file.parent.mkdir(parents=True, exist_ok=True)
+    lock = filelock.FileLock(str(lock_file), timeout=0)
+    try:
+        lock.acquire()
+    except filelock.Timeout:
+        raise LockedError(
+            f"{what} is being written by another process (lock {lock_file}); wait for it to "
+            "finish or stop it"
+        ) from None
+    try:
+        yield lock_file
+    finally:
+        lock.release()

@@ -13,7 +13,11 @@ Backends:
 
 * ``"local"``: ``workers`` processes of a ``ProcessPoolExecutor`` (forkserver where available:
   a forked numba or torch runtime is not safe); ``workers=1`` runs the jobs in this process,
-  which keeps tracebacks and debuggers simple.
+  which keeps tracebacks and debuggers simple.  A worker is a child of the forkserver, not of
+  this process, and it only notices a dead parent when it next talks to it, after its job;
+  so each worker runs a watchdog thread (:func:`watch_parent`) that ends it within
+  :data:`PARENT_POLL_S` when the process that started the pool is gone, even after a
+  ``kill -9``, instead of finishing (maybe minutes of) work nobody will collect.
 * ``"ray"``: one Ray task per job, one CPU each.  It uses the Ray this process has already
   initialised, else ``ray.init(address=address)``; without an address a new local Ray is
   started (``address="local"``: never a cluster found by chance) with ``num_cpus=workers``,
@@ -24,24 +28,26 @@ from __future__ import annotations
 
 import contextlib
 import os
+import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-from genexplore.config import check_choice
+from genexplore.config import check_choice, check_int
 from genexplore.errors import InputError
 
 BACKENDS = ("local", "ray")
 WINDOW_PER_WORKER = 2  # jobs in flight per worker: one running, one queued
+PARENT_POLL_S = 0.5
+"""How often a local worker checks that the process that started it is still alive."""
 
 _SHARED: Any = None  # ``shared`` of the jobs, set in each worker process by its initializer
 
 
 def check_workers(workers: Any) -> None:
     """``workers`` must be ``None`` (all CPUs) or a positive integer."""
-    if workers is not None and (
-        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
-    ):
-        raise InputError(f"workers must be a positive integer, got {workers!r}")
+    if workers is not None:
+        check_int("workers", workers, 1)
 
 
 def check_backend(backend: str, workers: Any, address: str | None = None) -> None:
@@ -60,6 +66,43 @@ def default_workers(n_jobs: int) -> int:
 def _set_shared(shared: Any) -> None:
     global _SHARED
     _SHARED = shared
+
+
+def watch_parent(parent_pid: int, poll_s: float = PARENT_POLL_S) -> threading.Thread:
+    """Start a daemon thread that ends this process (``os._exit``) once ``parent_pid`` is dead.
+
+    "Dead" means gone, a zombie, or a new process under a recycled pid (its start time
+    differs from the one seen now).  ``os._exit`` skips cleanup on purpose: the parent that
+    would collect the results is gone, and a clean shutdown could block on its pipes.
+    """
+    import psutil
+
+    def identity() -> float | None:
+        try:
+            proc = psutil.Process(parent_pid)
+            if proc.status() == psutil.STATUS_ZOMBIE:
+                return None
+            return proc.create_time()
+        except psutil.Error:  # NoSuchProcess, AccessDenied...: treat as gone
+            return None
+
+    started = identity()
+
+    def loop() -> None:
+        while True:
+            if started is None or identity() != started:
+                os._exit(1)
+            time.sleep(poll_s)
+
+    thread = threading.Thread(target=loop, name="genexplore-parent-watchdog", daemon=True)
+    thread.start()
+    return thread
+
+
+def _init_worker(shared: Any, parent_pid: int) -> None:
+    """Initializer of each local worker: the jobs' shared value, and the parent watchdog."""
+    _set_shared(shared)
+    watch_parent(parent_pid)
 
 
 def _call(fn: Callable[..., Any], task: tuple) -> Any:
@@ -127,7 +170,8 @@ def _run_local(fn: Callable[..., Any], tasks: list[tuple], shared: Any, workers:
 
     method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
-                                initializer=_set_shared, initargs=(shared,)) as pool:
+                                initializer=_init_worker,
+                                initargs=(shared, os.getpid())) as pool:
         # closed before the pool shuts down, so an error cancels the queued jobs instead of
         # waiting for them
         with contextlib.closing(_windowed(

@@ -46,10 +46,10 @@ ATTRS = {"town_version": "town-test", "config": {"seed": 3, "n": [1, 2]}, "seed"
 @pytest.fixture
 def store(tmp_path):
     path = tmp_path / "ds.zarr"
-    writer = StoreWriter.open_or_create(path, [_layout(), _layout("test", 2, 1)], ATTRS)
-    for m in (0, 2, 3):
-        writer.write_map("train", _block(m))
-    writer.write_map("test", _block(1, n_rollouts=1))
+    with StoreWriter.open_or_create(path, [_layout(), _layout("test", 2, 1)], ATTRS) as writer:
+        for m in (0, 2, 3):
+            writer.write_map("train", _block(m))
+        writer.write_map("test", _block(1, n_rollouts=1))
     return path
 
 
@@ -118,8 +118,8 @@ def test_open_errors(tmp_path):
 
 
 def test_reopen_accepts_same_config_and_refuses_another(store):
-    writer = StoreWriter.open_or_create(store, [_layout()], ATTRS)
-    assert writer.done("train").tolist() == [True, False, True, True]
+    with StoreWriter.open_or_create(store, [_layout()], ATTRS) as writer:
+        assert writer.done("train").tolist() == [True, False, True, True]
     other = json.loads(json.dumps(ATTRS))
     other["config"]["seed"] = 4
     with pytest.raises(ValueError, match=r"different config \(differs in config.seed\)"):
@@ -132,9 +132,9 @@ def test_rewrite_is_idempotent_and_partial_files_are_cleaned(store):
     part = store / "train" / "truth" / "c" / "1" / "0" / "0.deadbeef.partial"
     part.parent.mkdir(parents=True, exist_ok=True)
     part.write_bytes(b"half a chunk")
-    writer = StoreWriter.open_or_create(store, [_layout()], ATTRS)
-    assert not part.exists()
-    writer.write_map("train", _block(2))  # a restart rewrites an un-flagged map: same data
+    with StoreWriter.open_or_create(store, [_layout()], ATTRS) as writer:
+        assert not part.exists()
+        writer.write_map("train", _block(2))  # a restart rewrites an un-flagged map: same data
     ds = SnapshotStore.open(store)
     np.testing.assert_array_equal(ds.read("train", np.array([[2, 1, 1]]))[0][0],
                                   _block(2).snapshots[1, 1])
@@ -142,10 +142,10 @@ def test_rewrite_is_idempotent_and_partial_files_are_cleaned(store):
 
 
 def test_write_rejects_wrong_shapes(store):
-    writer = StoreWriter.open_or_create(store, [_layout()], ATTRS)
-    with pytest.raises(ValueError, match="snapshots shape"):
-        writer.write_map("train", _block(1, n_rollouts=3))
-    assert not writer.done("train")[1]
+    with StoreWriter.open_or_create(store, [_layout()], ATTRS) as writer:
+        with pytest.raises(ValueError, match="snapshots shape"):
+            writer.write_map("train", _block(1, n_rollouts=3))
+        assert not writer.done("train")[1]
 
 
 def test_summary_counts(store):

@@ -66,8 +66,8 @@ def test_config_round_trips_through_a_dict():
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    (dict(n_maps=0), "n_maps must be >= 1"),
-    (dict(n_rollouts=-1), "n_rollouts must be >= 1"),
+    (dict(n_maps=0), r"n_maps must be an integer in \[1, inf\]"),
+    (dict(n_rollouts=-1), r"n_rollouts must be an integer in \[1, inf\]"),
     (dict(levels=(0.5, 0.2)), "strictly increasing"),
     (dict(levels=(0.0, 0.5)), r"in \(0, 1\)"),
     (dict(levels=()), "must not be empty"),
@@ -179,7 +179,7 @@ def test_bad_backend_options(tmp_path):
         generate_dataset(tiny_config(), tmp_path / "x.zarr", backend="dask")
     with pytest.raises(ValueError, match="a Ray address needs --backend ray"):
         generate_dataset(tiny_config(), tmp_path / "x.zarr", ray_address="auto")
-    with pytest.raises(ValueError, match="workers must be a positive integer"):
+    with pytest.raises(ValueError, match=r"workers must be an integer in \[1, inf\]"):
         generate_dataset(tiny_config(), tmp_path / "x.zarr", workers=0)
     assert not (tmp_path / "x.zarr").exists()
 

@@ -3,6 +3,10 @@
 * ``generate`` writes (or resumes) a Zarr store of maps and exploration snapshots
   (:mod:`genexplore.datagen.generate`, schema in :mod:`genexplore.datagen.dataset`);
 * ``info`` summarises a store;
+* ``verify`` checks every finished map of a store against its checksums: one line per damaged
+  map (or chunk of the small per-map arrays) and exit code 1 when anything is damaged, 0 when
+  the store is whole, 2 when it is no readable data set at all.  ``generate`` with the same
+  options regenerates what ``verify`` reports;
 * ``rollout-gif`` writes one exploration rollout as an animated GIF.
 """
 
@@ -116,6 +120,8 @@ def generate(
                          train_rollouts=train_rollouts, test_rollouts=test_rollouts)
     result = generate_dataset(cfg, out, workers=workers, backend=backend,
                               ray_address=ray_address, progress=progress)
+    for line in result.repaired:
+        typer.echo(f"regenerated: {line}", err=True)
     typer.echo(
         f"{out}: wrote {result.maps_written} map(s), {result.snapshots_written} snapshot(s) in "
         f"{result.elapsed_s:.1f} s ({result.snapshots_per_s:.1f} snapshots/s); "
@@ -155,6 +161,26 @@ def info(
             cov = "-" if mean != mean else f"{mean:.3f}"
             typer.echo(f"  level {lv['level']:.2f}: {lv['snapshots']} snapshots "
                        f"(mean coverage {cov}, {lv['missing']} not reached)")
+
+
+@app.command("verify")
+def verify(
+    path: Path = typer.Argument(..., help="Data set store."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+) -> None:
+    """Check every finished map against its checksums; exit 1 if any is damaged."""
+    from genexplore.datagen.dataset import SnapshotStore
+
+    store = SnapshotStore.open(path)
+    damage = store.verify(progress=progress)
+    for d in damage:
+        typer.echo(d.describe(store.path))
+    if damage:
+        typer.echo(f"{store.path}: {len(damage)} damaged part(s); rerun `genexplore dataset "
+                   "generate` with the same options to regenerate them", err=True)
+        raise typer.Exit(1)
+    done = sum(int(store.done(s).sum()) for s in store.splits)
+    typer.echo(f"{store.path}: all {done} finished map(s) match their checksums")
 
 
 @app.command("rollout-gif")

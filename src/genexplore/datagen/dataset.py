@@ -5,9 +5,9 @@ the tri-state exploration snapshots taken while simulated robots explored it (pa
 "Training Set").  Training and evaluation read it through :class:`SnapshotStore`; the
 generator (:mod:`genexplore.datagen.generate`) writes it through :class:`StoreWriter`.
 
-Schema (``format = "genexplore-dataset-v1"``; readers may rely on every name below)::
+Schema (``format = "genexplore-dataset-v2"``; readers may rely on every name below)::
 
-    root attrs: format        "genexplore-dataset-v1"
+    root attrs: format        "genexplore-dataset-v2"
                 town_version  version of the town generator that drew the maps
                 config        resolved DatasetConfig as a dict (genexplore.config.to_dict)
                 seed          the data set seed
@@ -25,7 +25,21 @@ Schema (``format = "genexplore-dataset-v1"``; readers may rely on every name bel
       valid      bool    [n_maps, n_rollouts, n_levels]   the level was reached in the rollout
       map_seed   uint64  [n_maps]    seed of the map: np.random.SeedSequence(map_seed) drives
                          its town and its rollouts (see generate.map_seed)
-      done       bool    [n_maps]    the map's whole block is written (set last)
+      snapshot_checksum uint64 [n_maps, n_rollouts, n_levels]  checksum of each snapshot
+      checksum   uint64  [n_maps, 3] checksums of the map's truth, labels and record (its
+                         coverage, time_s, valid, map_seed and snapshot_checksum rows)
+      done       bool    [n_maps]    the map's whole block and its checksums are written (last)
+
+Checksums.  A checksum is the 64-bit BLAKE2b digest of an array's decoded bytes (C order),
+read as a little-endian integer.  Zarr fills a missing chunk with the fill value (zeros)
+without a word, and a damaged one ends in a codec error, so neither may reach a caller: every
+read of a finished map is checked against its checksums (hashing costs about as much as
+decoding), and the small per-map arrays are written in full when the store is created, so a
+chunk file that is missing later is damage, not "not written yet".  A mismatch, a missing
+chunk or an undecodable chunk raises :class:`~genexplore.errors.DataError` naming the store,
+the map and the array.  :meth:`SnapshotStore.verify` (``genexplore dataset verify``) checks a
+whole store, and a resumed writer regenerates the maps that fail it.  Format v1 stores have no
+checksums and are refused with the advice to regenerate them.
 
 Layout and crash safety.  Every map owns fixed slots (index ``map`` along axis 0), so a map
 is never stored twice.  ``truth``/``labels`` have one chunk per map; ``snapshots`` has one
@@ -33,16 +47,24 @@ chunk per snapshot ``(1, 1, 1, H, W)`` grouped into one shard (one file) per map
 snapshot reads one small chunk without producing 180,000 files.  The small per-map arrays are
 chunked by :data:`SMALL_CHUNK_MAPS` maps.  Zarr's local store writes each file to a temporary
 name and renames it into place, so a file is always either its old or its new version.  The
-single writer stores a map's truth, labels, snapshots, coverage, time and validity and only
-then sets ``done``; a run killed at any moment leaves some maps without ``done``, and a
-restart rewrites exactly those (generation is deterministic, so rewriting is idempotent).
-Leftover ``*.partial`` temporary files from a killed write are removed when a writer opens
-the store.  The store skeleton itself is created in a temporary directory and renamed into
-place, so a half-created store never exists.
+single writer stores a map's truth, labels, snapshots, coverage, time, validity and checksums
+and only then sets ``done``; a run killed at any moment leaves some maps without ``done``,
+and a restart rewrites exactly those (generation is deterministic, so rewriting is
+idempotent).  The store skeleton itself is created in a temporary directory
+(``.<name>.creating-*``) and renamed into place, so a half-created store never exists.
+
+One writer at a time.  :meth:`StoreWriter.open_or_create` holds an OS file lock
+(:func:`genexplore.fileio.exclusive_lock`) on ``.<name>.lock`` beside the store until the
+writer is closed; a second writer is refused at once.  The lock dies with its process, so a
+store left by a ``kill -9`` resumes without help.  Only the lock holder removes leftovers (the
+``.creating-*`` folders and zarr's ``*.partial`` files of a killed run), so two runs can never
+delete each other's files.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import json
 import math
 import os
@@ -54,15 +76,74 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from genexplore.errors import InputError
+from genexplore.config import check_int
+from genexplore.errors import DataError, InputError
+from genexplore.fileio import exclusive_lock
 
-DATASET_FORMAT = "genexplore-dataset-v1"
+DATASET_FORMAT = "genexplore-dataset-v2"
+OLD_FORMATS = ("genexplore-dataset-v1",)
+"""Formats of older genexplore versions: refused with the advice to regenerate (no checksums)."""
 SMALL_CHUNK_MAPS = 256
-"""Maps per chunk of the small per-map arrays (coverage, time_s, valid, map_seed, done)."""
+"""Maps per chunk of the small per-map arrays (:data:`SMALL_ARRAYS`)."""
+SMALL_ARRAYS = ("coverage", "time_s", "valid", "map_seed", "snapshot_checksum", "checksum", "done")
+"""The per-map arrays chunked by :data:`SMALL_CHUNK_MAPS` maps, written in full at creation."""
+CHECKSUM_COLUMNS = ("truth", "labels", "record")
+"""What the columns of the ``checksum`` array cover."""
 
 _ZSTD_LEVEL = 3
 _WHOLE_SHARD_FRACTION = 4
 """``read`` fetches a map's whole shard when it needs at least 1/4 of the map's snapshots."""
+_FILL: dict[str, Any] = {"coverage": np.nan, "time_s": np.nan, "valid": False, "map_seed": 0,
+                         "snapshot_checksum": 0, "checksum": 0, "done": False}
+_DECODE_ERRORS = (RuntimeError, ValueError, OSError)
+"""What zarr and its codecs raise for a damaged chunk: ``RuntimeError`` (Zstd: "invalid input
+data"), ``ValueError`` (the shard index's CRC: "Stored and computed checksum do not match")."""
+_ADVICE = "rerun `genexplore dataset generate` with the same options to regenerate it"
+
+
+def checksum(*arrays: Any) -> int:
+    """The 64-bit BLAKE2b digest of the arrays' bytes (C order), as an unsigned integer."""
+    h = hashlib.blake2b(digest_size=8)
+    for a in arrays:
+        h.update(memoryview(np.ascontiguousarray(a)).cast("B"))
+    return int.from_bytes(h.digest(), "little")
+
+
+def record_checksum(coverage: np.ndarray, time_s: np.ndarray, valid: np.ndarray, seed: Any,
+                    snapshot_checksums: np.ndarray) -> int:
+    """Checksum of one map's small rows (the third column of ``checksum``)."""
+    return checksum(np.asarray(coverage, np.float32), np.asarray(time_s, np.float32),
+                    np.asarray(valid, bool), np.asarray(seed, np.uint64),
+                    np.asarray(snapshot_checksums, np.uint64))
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
+
+
+@dataclass(frozen=True)
+class Damage:
+    """One damaged part of a store: maps ``first..end-1`` of ``split``, the array, the problem."""
+
+    split: str
+    first: int
+    end: int
+    array: str
+    problem: str
+
+    def describe(self, path: str | Path) -> str:
+        where = (f"map {self.split}/{self.first}" if self.end == self.first + 1
+                 else f"maps {self.split}/{self.first}-{self.end - 1}")
+        return f"dataset store {path}: {where}: {self.array} {self.problem}"
+
+
+class StoreDamagedError(DataError):
+    """A read met a damaged map (``.damage`` says where); the message is one line."""
+
+    def __init__(self, path: str | Path, damage: Damage) -> None:
+        self.damage = damage
+        super().__init__(f"{damage.describe(path)}; {_ADVICE}")
 
 
 @dataclass(frozen=True)
@@ -79,6 +160,8 @@ class SplitLayout:
     map_seeds: np.ndarray  # uint64 [n_maps]
 
     def __post_init__(self) -> None:
+        check_int(f"split {self.name!r}: n_maps", self.n_maps, 1)
+        check_int(f"split {self.name!r}: n_rollouts", self.n_rollouts, 1)
         seeds = np.asarray(self.map_seeds, dtype=np.uint64)
         if seeds.shape != (self.n_maps,):
             raise InputError(
@@ -134,16 +217,16 @@ def _create_split(root, layout: SplitLayout) -> None:
     grp.create_array("snapshots", shape=(n, r, lv, h, w), dtype="uint8",
                      chunks=(1, 1, 1, h, w), shards=(1, r, lv, h, w),
                      compressors=comp, fill_value=0, config=full)
-    for name in ("coverage", "time_s"):
-        grp.create_array(name, shape=(n, r, lv), dtype="float32", chunks=(small, r, lv),
-                         compressors=comp, fill_value=np.nan)
-    grp.create_array("valid", shape=(n, r, lv), dtype="bool", chunks=(small, r, lv),
-                     compressors=comp, fill_value=False)
-    seeds = grp.create_array("map_seed", shape=(n,), dtype="uint64", chunks=(small,),
-                             compressors=comp, fill_value=0)
-    seeds[:] = layout.map_seeds
-    grp.create_array("done", shape=(n,), dtype="bool", chunks=(small,), compressors=comp,
-                     fill_value=False)
+    shapes = {"coverage": ((n, r, lv), "float32"), "time_s": ((n, r, lv), "float32"),
+              "valid": ((n, r, lv), "bool"), "map_seed": ((n,), "uint64"),
+              "snapshot_checksum": ((n, r, lv), "uint64"),
+              "checksum": ((n, len(CHECKSUM_COLUMNS)), "uint64"), "done": ((n,), "bool")}
+    for name in SMALL_ARRAYS:
+        shape, dtype = shapes[name]
+        arr = grp.create_array(name, shape=shape, dtype=dtype, chunks=(small, *shape[1:]),
+                               compressors=comp, fill_value=_FILL[name], config=full)
+        # every chunk is written now, so a chunk file missing later is damage
+        arr[:] = layout.map_seeds if name == "map_seed" else np.full(shape, _FILL[name], dtype)
 
 
 def _jsonable(value: Any) -> Any:
@@ -169,31 +252,75 @@ def _differences(stored: Any, wanted: Any, prefix: str = "") -> list[str]:
     return [] if stored == wanted else [prefix or "<root>"]
 
 
+def lock_file(path: str | Path) -> Path:
+    """The lock file of the store at ``path``: ``.<name>.lock`` beside it (it exists before
+    the store does, so it also guards the store's creation)."""
+    path = Path(path)
+    return path.parent / f".{path.name}.lock"
+
+
 class StoreWriter:
     """The single writer of a data set store: creates it (atomically) or resumes it.
 
-    Only one writer may have a store open at a time (the generator's parent process).
+    It holds the store's lock (module docstring) from :meth:`open_or_create` until
+    :meth:`close` (or the end of a ``with`` block).  ``repaired`` lists the damaged maps found
+    when an existing store was opened; they are marked not done, so they are generated again.
     """
 
-    def __init__(self, path: Path, group) -> None:
+    def __init__(self, path: Path, group, lock: contextlib.ExitStack | None = None) -> None:
         self.path = path
         self._root = group
         self._arrays: dict[str, dict[str, Any]] = {}
+        self._lock = lock
+        self.repaired: list[Damage] = []
+
+    def close(self) -> None:
+        """Release the store's lock (the writer can no longer be used)."""
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
+
+    def __enter__(self) -> "StoreWriter":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
 
     @classmethod
     def open_or_create(
-        cls, path: str | Path, splits: Sequence[SplitLayout], attrs: dict[str, Any]
+        cls, path: str | Path, splits: Sequence[SplitLayout], attrs: dict[str, Any], *,
+        progress: bool = False,
     ) -> "StoreWriter":
-        """Open the store at ``path`` for writing, creating it if it does not exist.
+        """Lock the store at ``path`` and open it for writing, creating it if it does not exist.
 
         ``attrs`` are the root attributes (``format`` is added); an existing store is
         accepted only if its ``format``, ``town_version`` and ``config`` equal these, so a
-        rerun with another seed or config is refused instead of mixing two data sets.
+        rerun with another seed or config is refused instead of mixing two data sets.  An
+        existing store is verified (a progress bar with ``progress``) and its damaged maps
+        are reset, to be generated again.  A store locked by another writer is refused with
+        :class:`~genexplore.fileio.LockedError`.
         """
+        path = Path(path)
+        stack = contextlib.ExitStack()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        stack.enter_context(exclusive_lock(lock_file(path), f"dataset store {path}"))
+        try:
+            writer = cls._open_locked(path, splits, attrs, progress)
+        except BaseException:
+            stack.close()
+            raise
+        writer._lock = stack
+        return writer
+
+    @classmethod
+    def _open_locked(cls, path: Path, splits: Sequence[SplitLayout], attrs: dict[str, Any],
+                     progress: bool) -> "StoreWriter":
         import zarr
 
-        path = Path(path)
         attrs = _jsonable({**attrs, "format": DATASET_FORMAT})
+        # leftovers of a killed run: only the lock holder gets here, so none is in use
+        for stale in path.parent.glob(f".{path.name}.creating-*"):
+            shutil.rmtree(stale, ignore_errors=True)
         if path.exists():
             reader = SnapshotStore.open(path)  # validates the format
             for key in ("town_version", "config"):
@@ -206,33 +333,63 @@ class StoreWriter:
                         "choose another --out"
                     )
             _remove_partial_files(path)
-        else:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            for stale in path.parent.glob(f".{path.name}.creating-*"):
-                shutil.rmtree(stale, ignore_errors=True)
-            tmp = path.parent / f".{path.name}.creating-{uuid.uuid4().hex}"
-            try:
-                root = zarr.open_group(str(tmp), mode="w", attributes=attrs)
-                for layout in splits:
-                    _create_split(root, layout)
-                os.rename(tmp, path)
-            except BaseException:
-                shutil.rmtree(tmp, ignore_errors=True)
-                raise
+            damage = reader.verify(progress=progress)
+            writer = cls(path, zarr.open_group(str(path), mode="r+"))
+            writer._reset(damage, {s.name: s for s in splits})
+            return writer
+        tmp = path.parent / f".{path.name}.creating-{uuid.uuid4().hex}"
+        try:
+            root = zarr.open_group(str(tmp), mode="w", attributes=attrs)
+            for layout in splits:
+                _create_split(root, layout)
+            os.rename(tmp, path)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
         return cls(path, zarr.open_group(str(path), mode="r+"))
+
+    def _reset(self, damage: Sequence[Damage], layouts: dict[str, SplitLayout]) -> None:
+        """Mark damaged maps not done (deleting their chunks first, so rewriting them never
+        has to decode a damaged file); a damaged small chunk is written afresh."""
+        for d in damage:
+            grp = self._root[d.split]
+            maps = range(d.first, d.end)
+            for name in ("truth", "labels", "snapshots"):
+                arr = grp[name]
+                for m in maps:
+                    key = arr.metadata.encode_chunk_key((m,) + (0,) * (arr.ndim - 1))
+                    (self.path / d.split / name / key).unlink(missing_ok=True)
+            if d.array in SMALL_ARRAYS:  # a whole small chunk: write every small array afresh
+                seeds = layouts[d.split].map_seeds if d.split in layouts else None
+                for name in SMALL_ARRAYS:
+                    arr = grp[name]
+                    step = arr.chunks[0]
+                    for c in range(d.first // step, (d.end - 1) // step + 1):
+                        key = arr.metadata.encode_chunk_key((c,) + (0,) * (arr.ndim - 1))
+                        (self.path / d.split / name / key).unlink(missing_ok=True)
+                    sl = slice(d.first, d.end)
+                    if name == "map_seed" and seeds is not None:
+                        arr[sl] = seeds[sl]
+                    else:
+                        arr[sl] = np.full((d.end - d.first, *arr.shape[1:]), _FILL[name],
+                                          arr.dtype)
+            else:
+                grp["done"][d.first:d.end] = False
+        self.repaired = list(damage)
 
     def _split(self, split: str) -> dict[str, Any]:
         if split not in self._arrays:
             grp = self._root[split]
             self._arrays[split] = {name: grp[name] for name in (
-                "truth", "labels", "snapshots", "coverage", "time_s", "valid", "done")}
+                "truth", "labels", "snapshots", *SMALL_ARRAYS)}
         return self._arrays[split]
 
     def done(self, split: str) -> np.ndarray:
         return np.asarray(self._split(split)["done"][:], dtype=bool)
 
     def write_map(self, split: str, block: MapBlock) -> None:
-        """Store one map's block, then mark it done (the order is what makes resume safe)."""
+        """Store one map's block and its checksums, then mark it done (the order is what
+        makes resume safe)."""
         arrays = self._split(split)
         m = int(block.map_index)
         snaps = arrays["snapshots"]
@@ -241,12 +398,24 @@ class StoreWriter:
             raise InputError(
                 f"map {split}/{m}: snapshots shape {block.snapshots.shape}, expected {expected}"
             )
-        arrays["truth"][m] = block.truth.astype(np.uint8, copy=False)
-        arrays["labels"][m] = block.labels.astype(np.int32, copy=False)
-        snaps[m] = block.snapshots.astype(np.uint8, copy=False)
-        arrays["coverage"][m] = block.coverage.astype(np.float32, copy=False)
-        arrays["time_s"][m] = block.time_s.astype(np.float32, copy=False)
-        arrays["valid"][m] = block.valid.astype(bool, copy=False)
+        truth = np.ascontiguousarray(block.truth, dtype=np.uint8)
+        labels = np.ascontiguousarray(block.labels, dtype=np.int32)
+        snapshots = np.ascontiguousarray(block.snapshots, dtype=np.uint8)
+        coverage = np.asarray(block.coverage, dtype=np.float32)
+        time_s = np.asarray(block.time_s, dtype=np.float32)
+        valid = np.asarray(block.valid, dtype=bool)
+        snap_sums = np.array([[checksum(s) for s in row] for row in snapshots], dtype=np.uint64)
+        seed = np.asarray(arrays["map_seed"][m], dtype=np.uint64)
+        sums = np.array([checksum(truth), checksum(labels),
+                         record_checksum(coverage, time_s, valid, seed, snap_sums)], np.uint64)
+        arrays["truth"][m] = truth
+        arrays["labels"][m] = labels
+        snaps[m] = snapshots
+        arrays["coverage"][m] = coverage
+        arrays["time_s"][m] = time_s
+        arrays["valid"][m] = valid
+        arrays["snapshot_checksum"][m] = snap_sums
+        arrays["checksum"][m] = sums
         arrays["done"][m] = True
 
 
@@ -258,8 +427,21 @@ def _remove_partial_files(path: Path) -> None:
                 Path(dirpath, name).unlink(missing_ok=True)
 
 
+@dataclass
+class _Small:
+    """The small per-map arrays of one split as read, and the damage found in them."""
+
+    arrays: dict[str, np.ndarray]
+    damage: list[Damage]
+
+
 class SnapshotStore:
-    """A read-only view of a data set store (see the module docstring for the schema)."""
+    """A read-only view of a data set store (see the module docstring for the schema).
+
+    Every read of map data is checked against the map's checksums (module docstring).  The
+    small per-map arrays of a split are read and checked once, at its first use; open a new
+    ``SnapshotStore`` to see maps written since.
+    """
 
     def __init__(self, path: Path, group) -> None:
         self.path = path
@@ -268,6 +450,7 @@ class SnapshotStore:
         self.splits: list[str] = sorted(
             name for name in group.group_keys() if "snapshots" in group[name]
         )
+        self._small_cache: dict[str, _Small] = {}
 
     @classmethod
     def open(cls, path: str | Path) -> "SnapshotStore":
@@ -284,6 +467,11 @@ class SnapshotStore:
         except Exception as exc:  # zarr raises several types for a bad store
             raise InputError(f"{path} is not a readable zarr group: {exc}") from None
         fmt = group.attrs.get("format")
+        if fmt in OLD_FORMATS:
+            raise DataError(
+                f"dataset store {path} has the old format {fmt!r} (no checksums, so damage "
+                f"cannot be detected); regenerate it with `genexplore dataset generate --out NEW`"
+            )
         if fmt != DATASET_FORMAT:
             raise InputError(
                 f"{path} has format {fmt!r}; this version of genexplore reads {DATASET_FORMAT!r}"
@@ -297,6 +485,13 @@ class SnapshotStore:
                 f"split {split!r} is not in {self.path}; splits: {', '.join(self.splits)}"
             )
         return self._root[split]
+
+    def _array(self, split: str, name: str):
+        grp = self._group(split)
+        if name not in grp:
+            raise DataError(f"dataset store {self.path}: split {split!r} has no array {name!r} "
+                            "(a damaged store); regenerate it")
+        return grp[name]
 
     @property
     def config(self) -> dict[str, Any]:
@@ -324,36 +519,155 @@ class SnapshotStore:
         return float(self._group(split).attrs["resolution_m"])
 
     def done(self, split: str) -> np.ndarray:
-        return np.asarray(self._group(split)["done"][:], dtype=bool)
+        return self._small_checked(split)["done"].copy()
 
     def valid(self, split: str) -> np.ndarray:
-        return np.asarray(self._group(split)["valid"][:], dtype=bool)
+        return self._small_checked(split)["valid"].copy()
 
     def coverage(self, split: str) -> np.ndarray:
-        return np.asarray(self._group(split)["coverage"][:], dtype=np.float32)
+        return self._small_checked(split)["coverage"].copy()
 
     def time_s(self, split: str) -> np.ndarray:
-        return np.asarray(self._group(split)["time_s"][:], dtype=np.float32)
+        return self._small_checked(split)["time_s"].copy()
 
     def map_seeds(self, split: str) -> np.ndarray:
-        return np.asarray(self._group(split)["map_seed"][:], dtype=np.uint64)
+        return self._small_checked(split)["map_seed"].copy()
+
+    # -- checks -----------------------------------------------------------------------------
+    def _small(self, split: str) -> _Small:
+        """Read the small arrays chunk by chunk: a missing or undecodable chunk becomes a
+        :class:`Damage` of its maps (read as not done); then each done map's row is checked
+        against its record checksum."""
+        if split in self._small_cache:
+            return self._small_cache[split]
+        n = self.n_maps(split)
+        arrays: dict[str, np.ndarray] = {}
+        damage: list[Damage] = []
+        bad = np.zeros(n, dtype=bool)
+        for name in SMALL_ARRAYS:
+            arr = self._array(split, name)
+            if arr.shape[0] != n:
+                raise DataError(f"dataset store {self.path}: split {split!r}: {name} has "
+                                f"{arr.shape[0]} rows for {n} maps (a damaged store); regenerate it")
+            out = np.empty(arr.shape, arr.dtype)
+            step = arr.chunks[0]
+            for lo in range(0, n, step):
+                hi = min(lo + step, n)
+                key = arr.metadata.encode_chunk_key((lo // step,) + (0,) * (arr.ndim - 1))
+                problem = None
+                if not (self.path / split / name / key).is_file():
+                    problem = f"chunk {key} is missing"
+                else:
+                    try:
+                        out[lo:hi] = arr[lo:hi]
+                    except _DECODE_ERRORS as exc:
+                        problem = f"chunk {key} cannot be decoded ({_one_line(exc)})"
+                if problem is not None:
+                    damage.append(Damage(split, lo, hi, name, problem))
+                    out[lo:hi] = _FILL[name]
+                    bad[lo:hi] = True
+            arrays[name] = out
+        done = arrays["done"]
+        done &= ~bad
+        for m in np.flatnonzero(done).tolist():
+            want = record_checksum(arrays["coverage"][m], arrays["time_s"][m], arrays["valid"][m],
+                                   arrays["map_seed"][m], arrays["snapshot_checksum"][m])
+            if want != int(arrays["checksum"][m, 2]):
+                damage.append(Damage(split, m, m + 1, "coverage/time_s/valid/map_seed",
+                                     "rows do not match their checksum"))
+                done[m] = False
+        self._small_cache[split] = _Small(arrays, damage)
+        return self._small_cache[split]
+
+    def _small_checked(self, split: str) -> dict[str, np.ndarray]:
+        small = self._small(split)
+        if small.damage:
+            raise StoreDamagedError(self.path, small.damage[0])
+        return small.arrays
+
+    def _finished_map(self, split: str, map_id: Any, strict: bool = True
+                      ) -> tuple[int, dict[str, np.ndarray]]:
+        """The map id and the split's small arrays; ``strict`` refuses a split with any
+        damage (readers), else damaged maps just count as not finished (:meth:`verify`)."""
+        n = self.n_maps(split)
+        m = check_int(f"map id of split {split!r}", map_id, 0, n - 1)
+        small = self._small_checked(split) if strict else self._small(split).arrays
+        if not small["done"][m]:
+            raise DataError(f"dataset store {self.path}: map {split}/{m} is not finished (an "
+                            "interrupted `dataset generate`; rerun it to finish the store)")
+        return m, small
+
+    def _decode(self, split: str, m: int, name: str, selection: tuple) -> np.ndarray:
+        arr = self._array(split, name)
+        try:
+            return np.asarray(arr[selection])
+        except _DECODE_ERRORS as exc:
+            raise StoreDamagedError(self.path, Damage(
+                split, m, m + 1, name, f"cannot be decoded ({_one_line(exc)})")) from None
+
+    def _mismatch(self, split: str, m: int, what: str) -> StoreDamagedError:
+        return StoreDamagedError(self.path, Damage(
+            split, m, m + 1, what, "does not match its checksum (a missing, zeroed or changed chunk)"))
+
+    def _checked_map_array(self, split: str, map_id: Any, name: str, strict: bool = True
+                           ) -> np.ndarray:
+        m, small = self._finished_map(split, map_id, strict)
+        value = self._decode(split, m, name, (m,))
+        if checksum(value) != int(small["checksum"][m, CHECKSUM_COLUMNS.index(name)]):
+            raise self._mismatch(split, m, name)
+        return value
+
+    def _checked_snapshot(self, split: str, m: int, r: int, lv: int, value: np.ndarray,
+                          small: dict[str, np.ndarray]) -> None:
+        if checksum(value) != int(small["snapshot_checksum"][m, r, lv]):
+            raise self._mismatch(split, m, f"snapshots[rollout {r}, level {lv}]")
 
     # -- data -------------------------------------------------------------------------------
-    def _check_map(self, split: str, map_id: int) -> int:
-        n = self.n_maps(split)
-        if not 0 <= int(map_id) < n:
-            raise InputError(f"map id {map_id} out of range for split {split!r} (0..{n - 1})")
-        return int(map_id)
-
     def truth(self, split: str, map_id: int) -> np.ndarray:
-        """Ground truth of one map, uint8 [H, W] (CellState FREE / OCCUPIED)."""
-        m = self._check_map(split, map_id)
-        return np.asarray(self._group(split)["truth"][m])
+        """Ground truth of one finished map, uint8 [H, W] (CellState FREE / OCCUPIED)."""
+        return self._checked_map_array(split, map_id, "truth")
 
     def labels(self, split: str, map_id: int) -> np.ndarray:
-        """Building instance ids of one map, int32 [H, W] (0 where no building)."""
-        m = self._check_map(split, map_id)
-        return np.asarray(self._group(split)["labels"][m])
+        """Building instance ids of one finished map, int32 [H, W] (0 where no building)."""
+        return self._checked_map_array(split, map_id, "labels")
+
+    def map_snapshots(self, split: str, map_id: int) -> np.ndarray:
+        """All snapshots of one finished map, uint8 [R, L, H, W] (one read of its shard)."""
+        return self._map_snapshots(split, map_id)
+
+    def _map_snapshots(self, split: str, map_id: int, strict: bool = True) -> np.ndarray:
+        m, small = self._finished_map(split, map_id, strict)
+        block = self._decode(split, m, "snapshots", (m,))
+        for r in range(block.shape[0]):
+            for lv in range(block.shape[1]):
+                self._checked_snapshot(split, m, r, lv, block[r, lv], small)
+        return block
+
+    def verify_map(self, split: str, map_id: int, *, strict: bool = True) -> None:
+        """Decode one finished map whole and check every checksum (raises DataError;
+        ``strict=False`` ignores damage of the split's other maps)."""
+        self._checked_map_array(split, map_id, "truth", strict)
+        self._checked_map_array(split, map_id, "labels", strict)
+        self._map_snapshots(split, map_id, strict)
+
+    def verify(self, *, progress: bool = False) -> list[Damage]:
+        """Every damaged part of the store (empty when it is whole): the small arrays' chunks
+        and records of every split, then each finished map decoded and checked in full."""
+        from tqdm.auto import tqdm
+
+        found: list[Damage] = []
+        todo: list[tuple[str, int]] = []
+        for split in self.splits:
+            small = self._small(split)
+            found.extend(small.damage)
+            todo.extend((split, int(m)) for m in np.flatnonzero(small.arrays["done"]))
+        for split, m in tqdm(todo, unit="map", desc=f"verify {self.path.name}",
+                             disable=not progress, dynamic_ncols=True):
+            try:
+                self.verify_map(split, m, strict=False)
+            except StoreDamagedError as exc:
+                found.append(exc.damage)
+        return found
 
     def index(
         self, split: str, *, levels: Sequence[float] | None = None, only_done: bool = True
@@ -386,14 +700,14 @@ class SnapshotStore:
 
         Returns ``(snapshots uint8 [B, H, W], truth uint8 [B, H, W])`` in the order of
         ``idx``; reads go map by map (each truth once; one chunk per snapshot, or the map's
-        whole shard when many of its snapshots are asked for).
+        whole shard when many of its snapshots are asked for), every one checked against its
+        checksum.  Only finished maps can be read.
         """
         idx = np.asarray(idx)
         if idx.ndim != 2 or idx.shape[1] != 3 or not np.issubdtype(idx.dtype, np.integer):
             raise InputError(f"idx must be an integer array [B, 3] (map, rollout, level_idx), "
                              f"got {idx.dtype} {idx.shape}")
-        grp = self._group(split)
-        snaps = grp["snapshots"]
+        snaps = self._array(split, "snapshots")
         n, r, lv, h, w = snaps.shape
         for col, (name, bound) in enumerate((("map", n), ("rollout", r), ("level_idx", lv))):
             bad = (idx[:, col] < 0) | (idx[:, col] >= bound)
@@ -404,14 +718,17 @@ class SnapshotStore:
         order = np.lexsort((idx[:, 2], idx[:, 1], idx[:, 0]))
         maps, starts = np.unique(idx[order, 0], return_index=True)
         for m, rows in zip(maps.tolist(), np.split(order, starts[1:])):
+            truth[rows] = self.truth(split, m)
             # one read per snapshot chunk, or the map's whole shard when that is cheaper
             if len(rows) * _WHOLE_SHARD_FRACTION >= r * lv:
-                block = np.asarray(snaps[m])
+                block = self.map_snapshots(split, m)
                 out[rows] = block[idx[rows, 1], idx[rows, 2]]
             else:
+                _, small = self._finished_map(split, m)
                 for i in rows:
-                    out[i] = snaps[m, int(idx[i, 1]), int(idx[i, 2])]
-            truth[rows] = np.asarray(grp["truth"][m])
+                    ri, li = int(idx[i, 1]), int(idx[i, 2])
+                    out[i] = self._decode(split, m, "snapshots", (m, ri, li))
+                    self._checked_snapshot(split, m, ri, li, out[i], small)
         return out, truth
 
     # -- summary ----------------------------------------------------------------------------

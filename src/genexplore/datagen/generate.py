@@ -16,7 +16,10 @@ Writing and resume.  Workers only compute; the parent is the single writer.  It 
 window of maps in flight (so memory stays flat however large the data set), writes each block
 as it arrives and only then marks the map done (:class:`~genexplore.datagen.dataset.StoreWriter`).
 Started again with the same config, it skips done maps and recomputes the rest; started with
-a different config or seed on an existing store, it refuses.
+a different config or seed on an existing store, it refuses.  The parent holds the store's
+lock for the whole run, so a second ``generate`` on the same ``--out`` is refused at once
+instead of racing it; on a resume it first verifies every done map against its checksums and
+generates the damaged ones again (:mod:`genexplore.datagen.dataset`, "Checksums").
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from genexplore.config import to_dict
+from genexplore.config import check_instance, check_int, check_number, check_positive, to_dict
 from genexplore.datagen.dataset import MapBlock, SplitLayout, StoreWriter
 from genexplore.datagen.robots import BounceConfig, run_rollout, start_cells
 from genexplore.errors import InputError
@@ -45,15 +48,6 @@ TEST_LEVELS: tuple[float, ...] = (0.2, 0.35, 0.5, 0.65, 0.8)
 PAPER_MAPS = 2000
 MAX_TOWN_ATTEMPTS = 20
 """Towns drawn for one map before giving up when the robots cannot start in any of them."""
-
-
-def _check_int(name: str, value: Any, low: int, high: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise InputError(f"{name} must be an integer, got {value!r}")
-    if value < low or (high is not None and value > high):
-        allowed = f">= {low}" if high is None else f"in [{low}, {high}]"
-        raise InputError(f"{name} must be {allowed}, got {value!r}")
-    return int(value)
 
 
 @dataclass(frozen=True)
@@ -70,12 +64,16 @@ class SplitConfig:
             raise InputError(
                 f"split name must be a non-empty identifier (letters, digits, _), got {self.name!r}"
             )
-        _check_int(f"split {self.name}: n_maps", self.n_maps, 1)
-        _check_int(f"split {self.name}: n_rollouts", self.n_rollouts, 1)
-        levels = tuple(float(v) for v in self.levels)
+        check_int(f"split {self.name}: n_maps", self.n_maps, 1)
+        check_int(f"split {self.name}: n_rollouts", self.n_rollouts, 1)
+        if isinstance(self.levels, (str, bytes)) or not hasattr(self.levels, "__iter__"):
+            raise InputError(f"split {self.name}: levels must be a list of coverage fractions, "
+                             f"got {self.levels!r}")
+        levels = tuple(check_number(f"split {self.name}: level", v, low=0.0, high=1.0)
+                       for v in self.levels)
         if not levels:
             raise InputError(f"split {self.name}: levels must not be empty")
-        if any(not (0.0 < v < 1.0) or not math.isfinite(v) for v in levels):
+        if any(not (0.0 < v < 1.0) for v in levels):
             raise InputError(
                 f"split {self.name}: levels must be coverage fractions in (0, 1), got {levels}"
             )
@@ -110,21 +108,18 @@ class DatasetConfig:
     lidar: LidarConfig = field(default_factory=LidarConfig)
 
     def __post_init__(self) -> None:
-        _check_int("seed", self.seed, 0, 2**63 - 1)
+        check_int("seed", self.seed, 0, 2**63 - 1)
         splits = tuple(self.splits)
         if not splits:
             raise InputError("splits must hold at least one SplitConfig")
         for s in splits:
-            if not isinstance(s, SplitConfig):
-                raise InputError(f"splits must hold SplitConfig values, got {type(s).__name__}")
+            check_instance("each of splits", s, SplitConfig)
         names = [s.name for s in splits]
         if len(set(names)) != len(names):
             raise InputError(f"split names must be unique, got {names}")
         object.__setattr__(self, "splits", splits)
         for name, cls in (("town", TownConfig), ("bounce", BounceConfig), ("lidar", LidarConfig)):
-            if not isinstance(getattr(self, name), cls):
-                raise InputError(f"{name} must be a {cls.__name__}, got "
-                                 f"{type(getattr(self, name)).__name__}")
+            check_instance(name, getattr(self, name), cls)
 
     @classmethod
     def paper_scale(cls, seed: int = 0, **kwargs: Any) -> "DatasetConfig":
@@ -259,6 +254,8 @@ class GenerateResult:
     maps_skipped: int
     snapshots_written: int
     elapsed_s: float
+    repaired: tuple[str, ...] = ()
+    """One line per damaged part found when the store was resumed (its maps were redone)."""
 
     @property
     def snapshots_per_s(self) -> float:
@@ -284,7 +281,17 @@ def generate_dataset(
     """
     check_backend(backend, workers, ray_address)
     out = Path(out)
-    writer = StoreWriter.open_or_create(out, _layouts(config), store_attrs(config))
+    with StoreWriter.open_or_create(out, _layouts(config), store_attrs(config),
+                                    progress=progress) as writer:
+        return _generate_into(writer, config, out, workers=workers, backend=backend,
+                              ray_address=ray_address, progress=progress,
+                              on_map_done=on_map_done)
+
+
+def _generate_into(writer: StoreWriter, config: DatasetConfig, out: Path, *, workers: int | None,
+                   backend: str, ray_address: str | None, progress: bool,
+                   on_map_done: Callable[[str, int], None] | None) -> GenerateResult:
+    """The body of :func:`generate_dataset`, run while ``writer`` holds the store's lock."""
     tasks: list[Task] = []
     skipped = 0
     for s in config.splits:
@@ -313,7 +320,8 @@ def generate_dataset(
             bar.set_postfix(snap_per_s=f"{snapshots / max(time.perf_counter() - t0, 1e-9):.1f}")
             if on_map_done is not None:
                 on_map_done(split, block.map_index)
-    return GenerateResult(out, written, skipped, snapshots, time.perf_counter() - t0)
+    return GenerateResult(out, written, skipped, snapshots, time.perf_counter() - t0,
+                          repaired=tuple(d.describe(out) for d in writer.repaired))
 
 
 # -- one rollout as a picture -----------------------------------------------------------------
@@ -337,9 +345,10 @@ def rollout_gif(
 
     if Path(out).suffix.lower() != ".gif":
         raise InputError(f"GIF path must end in .gif, got {out}")
-    _check_int("seed", seed, 0, 2**63 - 1)
-    _check_int("frame_every", frame_every, 1)
-    _check_int("scale", scale, 1, 16)
+    check_int("seed", seed, 0, 2**63 - 1)
+    check_int("frame_every", frame_every, 1)
+    check_int("scale", scale, 1, 16)
+    check_positive("fps", fps)
     town_ss, rollout_ss = np.random.SeedSequence(int(seed)).spawn(2)
     town = generate_town(config.town, np.random.default_rng(town_ss), seed=int(seed))
     if not _robots_fit(town, config.bounce):

@@ -302,22 +302,21 @@ def read_by_map(store: Any, split: str, rows: np.ndarray) -> tuple[np.ndarray, n
     The store keeps each map's snapshots in one shard (schema in
     :mod:`genexplore.datagen.dataset`), so reading ``snapshots[map]`` whole and picking rows
     from it is far faster than one read per snapshot when a chunk holds many of a map's
-    snapshots, as training chunks do.  ``rows`` must be sorted by map.
+    snapshots, as training chunks do.  ``rows`` must be sorted by map.  Every map read is
+    checked against its checksums (:meth:`SnapshotStore.map_snapshots`), so a damaged map
+    raises :class:`~genexplore.errors.DataError` naming the store, the map and the array.
     """
-    import zarr
-
-    grp = zarr.open_group(str(store.path), mode="r")[split]
-    snaps_arr, truth_arr = grp["snapshots"], grp["truth"]
-    h, w = snaps_arr.shape[-2:]
+    rows = np.asarray(rows)
+    h, w = store.shape(split)
     snaps = np.empty((len(rows), h, w), np.uint8)
     truths = np.empty_like(snaps)
     maps, starts = np.unique(rows[:, 0], return_index=True)
     bounds = list(starts[1:]) + [len(rows)]
     for m, lo, hi in zip(maps, starts, bounds):
-        block = np.asarray(snaps_arr[int(m)])  # [R, L, H, W]
+        block = store.map_snapshots(split, int(m))  # [R, L, H, W], checked
         part = rows[lo:hi]
         snaps[lo:hi] = block[part[:, 1], part[:, 2]]
-        truths[lo:hi] = np.asarray(truth_arr[int(m)])
+        truths[lo:hi] = store.truth(split, int(m))
     return snaps, truths
 
 
