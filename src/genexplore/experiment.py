@@ -18,7 +18,10 @@ Layout of the output folder::
     DIR/animation.gif              one trial with the entropy overlay
 
 A rerun into the same folder skips finished trials (resume after a kill) and rebuilds the
-figures and tables from all trial logs.
+figures and tables from all trial logs.  A run holds an OS lock on ``DIR/.lock`` while it
+writes (:func:`genexplore.fileio.exclusive_lock`), so a second run on the same folder is
+refused at once; the lock dies with its process, so a killed run never blocks the resume,
+which first deletes the half-written ``trials/<reward>/.<i>.tmp-*`` folders it left.
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ import numpy as np
 
 from genexplore.config import check_choice, from_dict, to_dict
 from genexplore.errors import InputError
-from genexplore.fileio import atomic_write_text
+from genexplore.fileio import atomic_write_text, exclusive_lock
 from genexplore.mission import REWARDS, MissionConfig, TrialLog, run_trial
 from genexplore.parallel import check_backend, run_jobs
 from genexplore.town import TownConfig
@@ -222,29 +225,41 @@ def run_experiment(
     _WORKER["predictor"] = load_predictor(config.mission.predictor)  # fails early if missing
     _WORKER["name"] = config.mission.predictor
     out.mkdir(parents=True, exist_ok=True)
-    _check_or_write_config(out, config)
+    with exclusive_lock(out / ".lock", f"experiment folder {out}"):
+        _check_or_write_config(out, config)
+        _remove_stale_trial_folders(out)
 
-    jobs = config.jobs()
-    todo = [j for j in jobs if not is_finished(out, *j)]
-    skipped = [j for j in jobs if j not in todo]
-    stream = run_jobs(_worker_job, todo, (config.to_dict(), str(out)), backend=backend,
-                      workers=workers, address=address)
-    bar = None
-    if progress and todo:
-        from tqdm import tqdm
+        jobs = config.jobs()
+        todo = [j for j in jobs if not is_finished(out, *j)]
+        skipped = [j for j in jobs if j not in todo]
+        stream = run_jobs(_worker_job, todo, (config.to_dict(), str(out)), backend=backend,
+                          workers=workers, address=address)
+        bar = None
+        if progress and todo:
+            from tqdm import tqdm
 
-        bar = tqdm(total=len(todo), desc="trials", unit="trial")
-    computed: list[Job] = []
-    try:
-        for _, job in stream:
-            computed.append(job)
+            bar = tqdm(total=len(todo), desc="trials", unit="trial")
+        computed: list[Job] = []
+        try:
+            for _, job in stream:
+                computed.append(job)
+                if bar is not None:
+                    bar.update(1)
+        finally:
             if bar is not None:
-                bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
-    outputs = write_outputs(out, config)
+                bar.close()
+        outputs = write_outputs(out, config)
     return ExperimentResult(out=out, outputs=outputs, computed=computed, skipped=skipped)
+
+
+def _remove_stale_trial_folders(out: Path) -> None:
+    """Delete the ``trials/<reward>/.<i>.tmp-*`` folders of a killed run (``TrialLog.save``
+    writes a trial there and renames it into place); under the lock none is in use."""
+    import shutil
+
+    for tmp in (out / "trials").glob("*/.*.tmp-*"):
+        if tmp.is_dir():
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def load_logs(out: str | Path, config: ExperimentConfig) -> dict[str, list[TrialLog]]:

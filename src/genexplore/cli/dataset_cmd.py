@@ -4,8 +4,8 @@
   (:mod:`genexplore.datagen.generate`, schema in :mod:`genexplore.datagen.dataset`);
 * ``info`` summarises a store;
 * ``verify`` checks every finished map of a store against its checksums: one line per damaged
-  map (or chunk of the small per-map arrays) and exit code 1 when anything is damaged, 0 when
-  the store is whole, 2 when it is no readable data set at all.  ``generate`` with the same
+  map (or chunk of the small per-map arrays) on stdout, then, like every damaged file, one
+  error line and exit code 2; exit 0 when the store is whole.  ``generate`` with the same
   options regenerates what ``verify`` reports;
 * ``rollout-gif`` writes one exploration rollout as an animated GIF.
 """
@@ -18,7 +18,7 @@ from typing import Optional
 
 import typer
 
-from genexplore.errors import InputError
+from genexplore.errors import DataError, InputError
 
 app = typer.Typer(
     help="Generate and inspect the snapshot data set (maps + exploration snapshots).",
@@ -168,7 +168,7 @@ def verify(
     path: Path = typer.Argument(..., help="Data set store."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
-    """Check every finished map against its checksums; exit 1 if any is damaged."""
+    """Check every finished map against its checksums; exit 2 if any is damaged."""
     from genexplore.datagen.dataset import SnapshotStore
 
     store = SnapshotStore.open(path)
@@ -176,9 +176,8 @@ def verify(
     for d in damage:
         typer.echo(d.describe(store.path))
     if damage:
-        typer.echo(f"{store.path}: {len(damage)} damaged part(s); rerun `genexplore dataset "
-                   "generate` with the same options to regenerate them", err=True)
-        raise typer.Exit(1)
+        raise DataError(f"dataset store {store.path}: {len(damage)} damaged part(s); rerun "
+                        "`genexplore dataset generate` with the same options to regenerate them")
     done = sum(int(store.done(s).sum()) for s in store.splits)
     typer.echo(f"{store.path}: all {done} finished map(s) match their checksums")
 

@@ -118,8 +118,9 @@ def record_checksum(coverage: np.ndarray, time_s: np.ndarray, valid: np.ndarray,
 
 
 def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
+    """The codec's message, first sentence only (the CRC error goes on with raw bytes)."""
+    text = " ".join(str(exc).split()).split(". ")[0].rstrip(".")
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 @dataclass(frozen=True)
@@ -352,17 +353,16 @@ class StoreWriter:
         """Mark damaged maps not done (deleting their chunks first, so rewriting them never
         has to decode a damaged file); a damaged small chunk is written afresh."""
         for d in damage:
-            grp = self._root[d.split]
             maps = range(d.first, d.end)
             for name in ("truth", "labels", "snapshots"):
-                arr = grp[name]
+                arr = self._array(d.split, name)
                 for m in maps:
                     key = arr.metadata.encode_chunk_key((m,) + (0,) * (arr.ndim - 1))
                     (self.path / d.split / name / key).unlink(missing_ok=True)
             if d.array in SMALL_ARRAYS:  # a whole small chunk: write every small array afresh
                 seeds = layouts[d.split].map_seeds if d.split in layouts else None
                 for name in SMALL_ARRAYS:
-                    arr = grp[name]
+                    arr = self._array(d.split, name)
                     step = arr.chunks[0]
                     for c in range(d.first // step, (d.end - 1) // step + 1):
                         key = arr.metadata.encode_chunk_key((c,) + (0,) * (arr.ndim - 1))
@@ -374,15 +374,19 @@ class StoreWriter:
                         arr[sl] = np.full((d.end - d.first, *arr.shape[1:]), _FILL[name],
                                           arr.dtype)
             else:
-                grp["done"][d.first:d.end] = False
+                self._array(d.split, "done")[d.first:d.end] = False
         self.repaired = list(damage)
 
     def _split(self, split: str) -> dict[str, Any]:
         if split not in self._arrays:
-            grp = self._root[split]
-            self._arrays[split] = {name: grp[name] for name in (
+            self._arrays[split] = {name: self._array(split, name) for name in (
                 "truth", "labels", "snapshots", *SMALL_ARRAYS)}
         return self._arrays[split]
+
+    def _array(self, split: str, name: str):
+        """An array opened to write every chunk, even one that holds only the fill value
+        (zarr's default skips those, and a missing small chunk must mean damage)."""
+        return self._root[split][name].with_config({"write_empty_chunks": True})
 
     def done(self, split: str) -> np.ndarray:
         return np.asarray(self._split(split)["done"][:], dtype=bool)
