@@ -42,3 +42,59 @@ def test_bad_options_are_refused_before_any_job():
 
 def test_no_tasks_gives_nothing():
     assert list(run_jobs(pow, [], 2, workers=2)) == []
+
+
+def test_a_worker_watchdog_ends_its_process_when_the_parent_is_gone(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()  # a pid that no longer runs (the one the watchdog watches)
+    code = (f"import time\nfrom genexplore.parallel import watch_parent\n"
+            f"watch_parent({gone.pid}, poll_s=0.05)\ntime.sleep(60)\nprint('still alive')\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                          timeout=50)
+    assert done.returncode == 1 and "still alive" not in done.stdout
+
+
+@pytest.mark.slow
+def test_workers_exit_when_the_parent_of_generate_is_killed(tmp_path):
+    """Killing only the parent of ``dataset generate --workers 2`` left its forkserver workers
+    running their maps for over a minute."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    from genexplore.config import save_config
+    from genexplore.datagen.generate import DatasetConfig, SplitConfig
+
+    cfg = DatasetConfig(seed=0, splits=(SplitConfig("train", 200, 10),))  # minutes of work
+    config_file = save_config(tmp_path / "cfg.json", cfg)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.Popen([sys.executable, "-m", "genexplore", "dataset", "generate",
+                             "--config", str(config_file), "--out", str(tmp_path / "ds.zarr"),
+                             "--workers", "2", "--no-progress"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    parent = psutil.Process(proc.pid)
+    try:
+        deadline = time.monotonic() + 120
+        workers = []
+        while time.monotonic() < deadline and len(workers) < 2:
+            time.sleep(0.2)
+            # the two pool workers: grandchildren, forked by the forkserver
+            workers = [p for p in parent.children(recursive=True) if p.ppid() != proc.pid]
+        assert len(workers) >= 2, "the pool never started"
+        descendants = parent.children(recursive=True)
+        os.kill(proc.pid, signal.SIGKILL)  # only the parent; it stays a zombie until wait()
+        _, alive = psutil.wait_procs(descendants, timeout=10)
+        assert not alive, [p.cmdline() for p in alive]
+    finally:
+        for p in parent.children(recursive=True) if parent.is_running() else []:
+            p.kill()
+        proc.wait()
