@@ -455,6 +455,8 @@ class SnapshotStore:
             name for name in group.group_keys() if "snapshots" in group[name]
         )
         self._small_cache: dict[str, _Small] = {}
+        self._groups: dict[str, Any] = {}
+        self._arrays: dict[tuple[str, str], Any] = {}
 
     @classmethod
     def open(cls, path: str | Path) -> "SnapshotStore":
@@ -484,18 +486,22 @@ class SnapshotStore:
 
     # -- metadata ---------------------------------------------------------------------------
     def _group(self, split: str):
-        if split not in self.splits:
-            raise KeyError(
-                f"split {split!r} is not in {self.path}; splits: {', '.join(self.splits)}"
-            )
-        return self._root[split]
+        if split not in self._groups:  # opened once: each open reads its metadata from disk
+            if split not in self.splits:
+                raise KeyError(
+                    f"split {split!r} is not in {self.path}; splits: {', '.join(self.splits)}"
+                )
+            self._groups[split] = self._root[split]
+        return self._groups[split]
 
     def _array(self, split: str, name: str):
-        grp = self._group(split)
-        if name not in grp:
-            raise DataError(f"dataset store {self.path}: split {split!r} has no array {name!r} "
-                            "(a damaged store); regenerate it")
-        return grp[name]
+        if (split, name) not in self._arrays:
+            grp = self._group(split)
+            if name not in grp:
+                raise DataError(f"dataset store {self.path}: split {split!r} has no array "
+                                f"{name!r} (a damaged store); regenerate it")
+            self._arrays[split, name] = grp[name]
+        return self._arrays[split, name]
 
     @property
     def config(self) -> dict[str, Any]:
