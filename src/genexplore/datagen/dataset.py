@@ -95,7 +95,7 @@ _WHOLE_SHARD_FRACTION = 4
 """``read`` fetches a map's whole shard when it needs at least 1/4 of the map's snapshots."""
 _FILL: dict[str, Any] = {"coverage": np.nan, "time_s": np.nan, "valid": False, "map_seed": 0,
                          "snapshot_checksum": 0, "checksum": 0, "done": False}
-_DECODE_ERRORS = (RuntimeError, ValueError, OSError)
+_DECODE_ERRORS = (RuntimeError, ValueError)
 """What zarr and its codecs raise for a damaged chunk: ``RuntimeError`` (Zstd: "invalid input
 data"), ``ValueError`` (the shard index's CRC: "Stored and computed checksum do not match")."""
 _ADVICE = "rerun `genexplore dataset generate` with the same options to regenerate it"
@@ -350,32 +350,39 @@ class StoreWriter:
         return cls(path, zarr.open_group(str(path), mode="r+"))
 
     def _reset(self, damage: Sequence[Damage], layouts: dict[str, SplitLayout]) -> None:
-        """Mark damaged maps not done (deleting their chunks first, so rewriting them never
-        has to decode a damaged file); a damaged small chunk is written afresh."""
+        """Mark damaged maps not done, then delete their chunks (so rewriting them never has to
+        decode a damaged file); a damaged small chunk is written afresh, ``done`` first."""
         for d in damage:
-            maps = range(d.first, d.end)
-            for name in ("truth", "labels", "snapshots"):
-                arr = self._array(d.split, name)
-                for m in maps:
-                    key = arr.metadata.encode_chunk_key((m,) + (0,) * (arr.ndim - 1))
-                    (self.path / d.split / name / key).unlink(missing_ok=True)
-            if d.array in SMALL_ARRAYS:  # a whole small chunk: write every small array afresh
-                seeds = layouts[d.split].map_seeds if d.split in layouts else None
-                for name in SMALL_ARRAYS:
-                    arr = self._array(d.split, name)
-                    step = arr.chunks[0]
-                    for c in range(d.first // step, (d.end - 1) // step + 1):
-                        key = arr.metadata.encode_chunk_key((c,) + (0,) * (arr.ndim - 1))
-                        (self.path / d.split / name / key).unlink(missing_ok=True)
-                    sl = slice(d.first, d.end)
-                    if name == "map_seed" and seeds is not None:
-                        arr[sl] = seeds[sl]
-                    else:
-                        arr[sl] = np.full((d.end - d.first, *arr.shape[1:]), _FILL[name],
-                                          arr.dtype)
+            small_chunk = d.array in SMALL_ARRAYS
+            if small_chunk:  # the done chunk may be the damaged one
+                self._write_small_afresh(d, "done", None)
             else:
                 self._array(d.split, "done")[d.first:d.end] = False
+            for name in ("truth", "labels", "snapshots"):
+                arr = self._array(d.split, name)
+                for m in range(d.first, d.end):
+                    key = arr.metadata.encode_chunk_key((m,) + (0,) * (arr.ndim - 1))
+                    (self.path / d.split / name / key).unlink(missing_ok=True)
+            if small_chunk:
+                seeds = layouts[d.split].map_seeds if d.split in layouts else None
+                for name in SMALL_ARRAYS:
+                    if name != "done":
+                        self._write_small_afresh(d, name, seeds)
         self.repaired = list(damage)
+
+    def _write_small_afresh(self, d: Damage, name: str, seeds: np.ndarray | None) -> None:
+        """Delete the chunk(s) of small array ``name`` over maps ``d.first..d.end-1`` and write
+        their fill values (``map_seed``: the layout's seeds)."""
+        arr = self._array(d.split, name)
+        step = arr.chunks[0]
+        for c in range(d.first // step, (d.end - 1) // step + 1):
+            key = arr.metadata.encode_chunk_key((c,) + (0,) * (arr.ndim - 1))
+            (self.path / d.split / name / key).unlink(missing_ok=True)
+        sl = slice(d.first, d.end)
+        if name == "map_seed" and seeds is not None:
+            arr[sl] = seeds[sl]
+        else:
+            arr[sl] = np.full((d.end - d.first, *arr.shape[1:]), _FILL[name], arr.dtype)
 
     def _split(self, split: str) -> dict[str, Any]:
         if split not in self._arrays:
@@ -554,7 +561,9 @@ class SnapshotStore:
         arrays: dict[str, np.ndarray] = {}
         damage: list[Damage] = []
         bad = np.zeros(n, dtype=bool)
-        for name in SMALL_ARRAYS:
+        # ``done`` first: the writer sets it last, so the rows of a map read as done were
+        # complete before this read began, even while a writer is at work
+        for name in ("done", *(a for a in SMALL_ARRAYS if a != "done")):
             arr = self._array(split, name)
             if arr.shape[0] != n:
                 raise DataError(f"dataset store {self.path}: split {split!r}: {name} has "
