@@ -37,3 +37,15 @@ def test_a_writer_that_replaces_the_file_still_gets_normal_permissions(tmp_path)
     finally:
         os.umask(umask)
     assert stat.S_IMODE((tmp_path / "w.bin").stat().st_mode) == 0o644
+
+
+def test_exclusive_lock_refuses_a_second_holder_at_once_and_is_released(tmp_path):
+    from genexplore.fileio import LockedError, exclusive_lock
+
+    lock = tmp_path / "sub" / ".out.lock"
+    with exclusive_lock(lock, "store out"):
+        with pytest.raises(LockedError, match=r"^store out is being written by another process"):
+            with exclusive_lock(lock, "store out"):
+                pass
+    with exclusive_lock(lock, "store out"):  # released at the end of the block
+        assert lock.is_file()
