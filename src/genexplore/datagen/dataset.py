@@ -33,9 +33,9 @@ Schema (``format = "genexplore-dataset-v2"``; readers may rely on every name bel
 Checksums.  A checksum is the 64-bit BLAKE2b digest of an array's decoded bytes (C order),
 read as a little-endian integer.  Zarr fills a missing chunk with the fill value (zeros)
 without a word, and a damaged one ends in a codec error, so neither may reach a caller: every
-read of a finished map is checked against its checksums (hashing costs about as much as
-decoding), and the small per-map arrays are written in full when the store is created, so a
-chunk file that is missing later is damage, not "not written yet".  A mismatch, a missing
+read of a finished map is checked against its checksums (hashing a snapshot costs about a
+tenth of decoding it), and the small per-map arrays are written in full when the store is
+created, so a chunk file missing later is damage, not "not written yet".  A mismatch, a missing
 chunk or an undecodable chunk raises :class:`~genexplore.errors.DataError` naming the store,
 the map and the array.  :meth:`SnapshotStore.verify` (``genexplore dataset verify``) checks a
 whole store, and a resumed writer regenerates the maps that fail it.  Format v1 stores have no
