@@ -307,3 +307,15 @@ def test_tiny_predictor_store_evaluates_then_refuses_after_damage(tmp_path, caps
         "missing, zeroed or changed chunk); rerun `genexplore dataset generate` with the same "
         "options to regenerate it"]
     assert "Accuracy" not in out
+
+
+def test_the_reader_configs_use_the_shared_validators(pristine):
+    from genexplore.predictors.data import DataConfig, SnapshotBatches
+
+    assert DataConfig(maps_per_chunk=np.int64(2)).maps_per_chunk == 2  # numpy ints pass
+    with pytest.raises(ValueError, match=r"maps_per_chunk must be an integer in \[1, inf\]"):
+        DataConfig(maps_per_chunk=True)  # bools do not
+    with pytest.raises(ValueError, match="level must be a number"):
+        DataConfig(levels=("a",))
+    with pytest.raises(ValueError, match=r"batch_size must be an integer in \[1, inf\]"):
+        SnapshotBatches(pristine, resolution=16, batch_size=0, seed=0)

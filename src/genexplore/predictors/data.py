@@ -7,7 +7,9 @@ and yields training batches forever, epoch after epoch.
 Order and memory.  Each epoch permutes the maps, cuts the permutation into *chunks* of
 ``DataConfig.maps_per_chunk`` maps, and shuffles the snapshots within each chunk; batches are
 consecutive runs of that order.  A chunk is read when the first batch needs it, with one read
-of each map's shard (:func:`read_by_map`; the same result as :meth:`SnapshotStore.read`), and
+of each map's shard (:func:`read_by_map`; the same result as :meth:`SnapshotStore.read`, and
+like it checked against the map's checksums, so a damaged store raises
+:class:`~genexplore.errors.DataError` instead of training on zeros), and
 at most two chunks are held at once, so peak memory is about ``2 x maps_per_chunk x rollouts
 x levels x H x W x 2`` bytes (about 0.3 GB for 16 maps x 90 snapshots of 200 x 200).
 
@@ -47,7 +49,7 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 
-from genexplore.config import check_range
+from genexplore.config import check_bool, check_int, check_number, check_range
 from genexplore.errors import InputError
 from genexplore.grid import UNKNOWN
 
@@ -71,13 +73,15 @@ class DataConfig:
         if not isinstance(self.split, str) or not self.split:
             raise InputError(f"split must be a non-empty string, got {self.split!r}")
         if self.levels is not None:
-            levels = tuple(float(v) for v in self.levels)
-            if not levels or any(not 0.0 < v <= 1.0 for v in levels):
+            if isinstance(self.levels, (str, bytes)) or not hasattr(self.levels, "__iter__"):
+                raise InputError(f"levels must be a list of coverage fractions in (0, 1], "
+                                 f"got {self.levels!r}")
+            levels = tuple(check_number("level", v, low=0.0, high=1.0) for v in self.levels)
+            if not levels or any(v <= 0.0 for v in levels):
                 raise InputError(f"levels must be coverage fractions in (0, 1], got {self.levels!r}")
             object.__setattr__(self, "levels", levels)
-        if isinstance(self.maps_per_chunk, bool) or not isinstance(self.maps_per_chunk, int) \
-                or self.maps_per_chunk < 1:
-            raise InputError(f"maps_per_chunk must be a positive integer, got {self.maps_per_chunk!r}")
+        check_int("maps_per_chunk", self.maps_per_chunk, 1)
+        check_bool("dihedral", self.dihedral)
         check_range("large_mask_prob", self.large_mask_prob, 0.0, 1.0)
 
 
@@ -195,11 +199,9 @@ class SnapshotBatches:
                 f"dataset store {store.path} has no split {self.config.split!r}; "
                 f"splits: {', '.join(store.splits) or 'none'}"
             )
-        if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-            raise InputError(f"batch_size must be a positive integer, got {batch_size!r}")
-        self.resolution = int(resolution)
-        self.batch_size = batch_size
-        self.seed = int(seed)
+        self.batch_size = check_int("batch_size", batch_size, 1)
+        self.resolution = check_int("resolution", resolution, 1)
+        self.seed = check_int("seed", seed, 0)
         self.rows = store.index(self.config.split, levels=self.config.levels)
         if len(self.rows) < batch_size:
             raise InputError(
