@@ -3,6 +3,10 @@
 * ``generate`` writes (or resumes) a Zarr store of maps and exploration snapshots
   (:mod:`genexplore.datagen.generate`, schema in :mod:`genexplore.datagen.dataset`);
 * ``info`` summarises a store;
+* ``verify`` checks every finished map of a store against its checksums: one line per damaged
+  map (or chunk of the small per-map arrays) on stdout, then, like every damaged file, one
+  error line and exit code 2; exit 0 when the store is whole.  ``generate`` with the same
+  options regenerates what ``verify`` reports;
 * ``rollout-gif`` writes one exploration rollout as an animated GIF.
 """
 
@@ -14,7 +18,7 @@ from typing import Optional
 
 import typer
 
-from genexplore.errors import InputError
+from genexplore.errors import DataError, InputError
 
 app = typer.Typer(
     help="Generate and inspect the snapshot data set (maps + exploration snapshots).",
@@ -116,6 +120,8 @@ def generate(
                          train_rollouts=train_rollouts, test_rollouts=test_rollouts)
     result = generate_dataset(cfg, out, workers=workers, backend=backend,
                               ray_address=ray_address, progress=progress)
+    for line in result.repaired:
+        typer.echo(f"regenerated: {line}", err=True)
     typer.echo(
         f"{out}: wrote {result.maps_written} map(s), {result.snapshots_written} snapshot(s) in "
         f"{result.elapsed_s:.1f} s ({result.snapshots_per_s:.1f} snapshots/s); "
@@ -155,6 +161,25 @@ def info(
             cov = "-" if mean != mean else f"{mean:.3f}"
             typer.echo(f"  level {lv['level']:.2f}: {lv['snapshots']} snapshots "
                        f"(mean coverage {cov}, {lv['missing']} not reached)")
+
+
+@app.command("verify")
+def verify(
+    path: Path = typer.Argument(..., help="Data set store."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+) -> None:
+    """Check every finished map against its checksums; exit 2 if any is damaged."""
+    from genexplore.datagen.dataset import SnapshotStore
+
+    store = SnapshotStore.open(path)
+    damage = store.verify(progress=progress)
+    for d in damage:
+        typer.echo(d.describe(store.path))
+    if damage:
+        raise DataError(f"dataset store {store.path}: {len(damage)} damaged part(s); rerun "
+                        "`genexplore dataset generate` with the same options to regenerate them")
+    done = sum(int(store.done(s).sum()) for s in store.splits)
+    typer.echo(f"{store.path}: all {done} finished map(s) match their checksums")
 
 
 @app.command("rollout-gif")

@@ -7,7 +7,9 @@ and yields training batches forever, epoch after epoch.
 Order and memory.  Each epoch permutes the maps, cuts the permutation into *chunks* of
 ``DataConfig.maps_per_chunk`` maps, and shuffles the snapshots within each chunk; batches are
 consecutive runs of that order.  A chunk is read when the first batch needs it, with one read
-of each map's shard (:func:`read_by_map`; the same result as :meth:`SnapshotStore.read`), and
+of each map's shard (:func:`read_by_map`; the same result as :meth:`SnapshotStore.read`, and
+like it checked against the map's checksums, so a damaged store raises
+:class:`~genexplore.errors.DataError` instead of training on zeros), and
 at most two chunks are held at once, so peak memory is about ``2 x maps_per_chunk x rollouts
 x levels x H x W x 2`` bytes (about 0.3 GB for 16 maps x 90 snapshots of 200 x 200).
 
@@ -72,13 +74,13 @@ class DataConfig:
             raise InputError(f"split must be a non-empty string, got {self.split!r}")
         if self.levels is not None:
             if isinstance(self.levels, (str, bytes)) or not hasattr(self.levels, "__iter__"):
-                raise InputError(f"levels must be a list of coverage fractions, got {self.levels!r}")
-            levels = tuple(check_number("levels entry", v, low=0.0, high=1.0) for v in self.levels)
-            if not levels or 0.0 in levels:
+                raise InputError(f"levels must be a list of coverage fractions in (0, 1], "
+                                 f"got {self.levels!r}")
+            levels = tuple(check_number("level", v, low=0.0, high=1.0) for v in self.levels)
+            if not levels or any(v <= 0.0 for v in levels):
                 raise InputError(f"levels must be coverage fractions in (0, 1], got {self.levels!r}")
             object.__setattr__(self, "levels", levels)
-        object.__setattr__(self, "maps_per_chunk",
-                           check_int("maps_per_chunk", self.maps_per_chunk, 1, 100_000))
+        check_int("maps_per_chunk", self.maps_per_chunk, 1)
         check_bool("dihedral", self.dihedral)
         check_range("large_mask_prob", self.large_mask_prob, 0.0, 1.0)
 
@@ -302,22 +304,21 @@ def read_by_map(store: Any, split: str, rows: np.ndarray) -> tuple[np.ndarray, n
     The store keeps each map's snapshots in one shard (schema in
     :mod:`genexplore.datagen.dataset`), so reading ``snapshots[map]`` whole and picking rows
     from it is far faster than one read per snapshot when a chunk holds many of a map's
-    snapshots, as training chunks do.  ``rows`` must be sorted by map.
+    snapshots, as training chunks do.  ``rows`` must be sorted by map.  Every map read is
+    checked against its checksums (:meth:`SnapshotStore.map_snapshots`), so a damaged map
+    raises :class:`~genexplore.errors.DataError` naming the store, the map and the array.
     """
-    import zarr
-
-    grp = zarr.open_group(str(store.path), mode="r")[split]
-    snaps_arr, truth_arr = grp["snapshots"], grp["truth"]
-    h, w = snaps_arr.shape[-2:]
+    rows = np.asarray(rows)
+    h, w = store.shape(split)
     snaps = np.empty((len(rows), h, w), np.uint8)
     truths = np.empty_like(snaps)
     maps, starts = np.unique(rows[:, 0], return_index=True)
     bounds = list(starts[1:]) + [len(rows)]
     for m, lo, hi in zip(maps, starts, bounds):
-        block = np.asarray(snaps_arr[int(m)])  # [R, L, H, W]
+        block = store.map_snapshots(split, int(m))  # [R, L, H, W], checked
         part = rows[lo:hi]
         snaps[lo:hi] = block[part[:, 1], part[:, 2]]
-        truths[lo:hi] = np.asarray(truth_arr[int(m)])
+        truths[lo:hi] = store.truth(split, int(m))
     return snaps, truths
 
 
