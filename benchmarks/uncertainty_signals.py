@@ -30,6 +30,15 @@ cells.  Writes ``uncertainty_signals.csv`` (per town, signal, level) and
 
     PYTHONPATH=src OMP_NUM_THREADS=1 nice -n 10 python benchmarks/uncertainty_signals.py \\
         --towns 5 --out out/uncertainty_signals
+
+Measured (session 5, towns (0, 0)-(0, 4), shipped lama with temperature 0.918; mean AUROC
+over towns at 20 / 35 / 50 % explored): paper .54/.64/.66, predictive .76/.86/.93, stream
+tau=2/4/8 .76/.86/.93, .76/.86/.93, .76/.85/.93, tta total .76/.87/.93, tta epistemic
+.66/.82/.88, proximity .57/.64/.64.  The belief of the paper is the outlier; the predictor's
+own entropy, its decaying mean and the 8-view total rank the errors almost identically
+(test-time augmentation adds no information worth its 8x inference cost here), and the
+views' disagreement alone is worse than the entropy of their mean.  Temperature scaling
+changes no ``predictive`` AUROC (H(sigmoid(z / T)) ranks cells by |z| for any T).
 """
 
 from __future__ import annotations
