@@ -26,9 +26,6 @@ def test_check_choice_refuses_unhashable_values():
         check_choice("predictor", ["lama"], {"a": 1, "b": 2})
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError,
-                   reason="predictors/base.py MapPredictor.from_pretrained tests `family not in "
-                          "_REGISTRY` on the raw JSON value (not in this helper's files)")
 def test_checkpoint_config_with_a_list_predictor_refused(tmp_path):
     from genexplore.predictors.base import CHECKPOINT_FORMAT, CONFIG_NAME, MapPredictor
 

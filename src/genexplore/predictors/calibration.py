@@ -31,7 +31,6 @@ import argparse
 import dataclasses
 import json
 import math
-from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
