@@ -270,14 +270,17 @@ def load_logs(out: str | Path, config: ExperimentConfig) -> dict[str, list[Trial
 
 
 def write_outputs(out: str | Path, config: ExperimentConfig) -> list[Path]:
-    """(Re)build results.png, thresholds.md/.csv, figure_entropy.png and animation.gif."""
+    """(Re)build results.png, thresholds.md/.csv (+ thresholds_paired.csv), uncertainty.csv/.md,
+    reliability.png, figure_entropy.png and animation.gif."""
     from genexplore import experiment_figures as figs
+    from genexplore.uncertainty import write_uncertainty
 
     out = Path(out)
     logs = load_logs(out, config)
     outputs = [out / "experiment.json"]
     outputs.append(figs.results_figure(logs, out / "results.png"))
     outputs += figs.threshold_table(logs, out / "thresholds.csv", out / "thresholds.md")
+    outputs += write_uncertainty(logs, out)
     snap_log = _pick_log(logs, config, prefer=("generative",), need="snapshots")
     if snap_log is not None:
         outputs.append(figs.entropy_figure(snap_log, out / "figure_entropy.png"))

@@ -9,6 +9,11 @@
 * :func:`threshold_table`: time to reach each threshold per reward (median, mean, IQR, how
   many trials reached it) for the predicted map (observable cells and all cells) and the
   observed-only map, beside the paper's figures.
+* :func:`paired_rows`: for every pair of rewards and every threshold, the per-town paired
+  difference of the time to reach it (trials are paired by trial index: the same town and
+  starts for every reward), its median with a bootstrap interval, the Wilcoxon signed-rank
+  p-value and the ratio of medians; written under the threshold table and to
+  ``thresholds_paired.csv``.
 * :func:`entropy_figure`: the paper's Figures 1-2: team map with robot paths and tasks (top)
   and generative entropy (bottom, darker = higher) at 20/35/50 % explored.
 * :func:`animation`: a GIF of one trial: team map with the entropy overlay and the robots.
@@ -33,8 +38,10 @@ from genexplore.mission import TrialLog
 PREDICTED = ("pred_acc_observable", "predicted-map accuracy", (0.95, 0.99, 0.998))
 PREDICTED_ALL = ("pred_acc_all", "predicted-map accuracy (all cells)", (0.95, 0.99, 0.998))
 OBSERVED = ("explored", "explored (observed-only)", (0.90, 0.98, 0.996))
-REWARD_COLOURS = {"constant": "tab:gray", "visible": "tab:blue", "generative": "tab:red"}
-REWARD_LABELS = {"constant": "Constant", "visible": "Visible Entropy", "generative": "Generative Entropy"}
+REWARD_COLOURS = {"constant": "tab:gray", "visible": "tab:blue", "generative": "tab:red",
+                  "generative-paper": "tab:orange"}
+REWARD_LABELS = {"constant": "Constant", "visible": "Visible Entropy", "generative": "Generative Entropy",
+                 "generative-paper": "Generative Entropy (paper's belief)"}
 #: Colours for rewards without a fixed one (any name registered in genexplore.rewards).
 _SPARE_COLOURS = ("tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
                   "tab:cyan", "black")
@@ -149,15 +156,141 @@ def threshold_rows(logs: dict[str, list[TrialLog]]) -> list[dict]:
     return rows
 
 
+#: Fewest paired towns for a Wilcoxon p-value: with 5 the exact two-sided test cannot go
+#: below 0.0625 whatever the data, so a p-value would only look like evidence.
+MIN_PAIRED = 6
+
+PAIRED_COLUMNS = ("reward_a", "reward_b", "quantity", "threshold_pct", "towns", "n", "censored_a",
+                  "censored_b", "median_a_s", "median_b_s", "median_diff_s", "median_diff_lo_s",
+                  "median_diff_hi_s", "mean_diff_s", "wilcoxon_p", "wilcoxon_note", "ratio_of_medians")
+
+
+def paired_statistics(times_a, times_b) -> dict[str, float | int | str]:
+    """Paired comparison of two rewards' times to reach one threshold, town by town.
+
+    ``times_a[i]`` and ``times_b[i]`` are the times of the same town (NaN: never reached, i.e.
+    censored at the trial's end).  A town censored in either reward is left out of the
+    comparison and counted (``censored_a`` / ``censored_b``; a town censored in both counts in
+    both).  Over the ``n`` towns both reached: the median of the differences ``a - b`` (> 0:
+    ``b`` was sooner) with a 95 % percentile-bootstrap interval of that median
+    (:func:`genexplore.uncertainty.bootstrap_interval`, fixed seed), their mean, the two-sided
+    Wilcoxon signed-rank p-value (``scipy.stats.wilcoxon``, zero differences dropped as in its
+    default ``zero_method="wilcox"``; NaN with ``wilcoxon_note`` when ``n <`` :data:`MIN_PAIRED`
+    or every difference is 0) and the ratio of the medians ``median(a) / median(b)`` over the
+    same towns (> 1: ``b`` was sooner; NaN when ``median(b)`` is 0).
+    """
+    from scipy.stats import wilcoxon
+
+    from genexplore.uncertainty import bootstrap_interval
+
+    a = np.asarray(times_a, dtype=np.float64)
+    b = np.asarray(times_b, dtype=np.float64)
+    if a.shape != b.shape or a.ndim != 1:
+        raise InputError(f"paired times must be two 1-D arrays of one length, got {a.shape} and {b.shape}")
+    both = np.isfinite(a) & np.isfinite(b)
+    d = a[both] - b[both]
+    n = int(both.sum())
+    out: dict[str, float | int | str] = {
+        "towns": int(a.size), "n": n,
+        "censored_a": int(np.count_nonzero(~np.isfinite(a))),
+        "censored_b": int(np.count_nonzero(~np.isfinite(b))),
+        "median_a_s": float(np.median(a[both])) if n else math.nan,
+        "median_b_s": float(np.median(b[both])) if n else math.nan,
+        "median_diff_s": float(np.median(d)) if n else math.nan,
+        "median_diff_lo_s": math.nan, "median_diff_hi_s": math.nan,
+        "mean_diff_s": float(d.mean()) if n else math.nan,
+        "wilcoxon_p": math.nan, "wilcoxon_note": "", "ratio_of_medians": math.nan,
+    }
+    out["median_diff_lo_s"], out["median_diff_hi_s"] = bootstrap_interval(d, np.median)
+    if n and out["median_b_s"] > 0:
+        out["ratio_of_medians"] = float(out["median_a_s"] / out["median_b_s"])
+    if n < MIN_PAIRED:
+        out["wilcoxon_note"] = f"n < {MIN_PAIRED}"
+    elif not np.any(d):
+        out["wilcoxon_note"] = "all differences 0"
+    else:
+        out["wilcoxon_p"] = float(wilcoxon(d, alternative="two-sided").pvalue)
+    return out
+
+
+def _times_by_trial(runs: Sequence[TrialLog], column: str, threshold: float) -> dict[int, float]:
+    from genexplore.uncertainty import trial_index
+
+    return {trial_index(log, i): log.time_to_reach(column, threshold) for i, log in enumerate(runs)}
+
+
+def paired_rows(logs: dict[str, list[TrialLog]]) -> list[dict]:
+    """:func:`paired_statistics` for every pair of rewards (in the order given: ``a`` before
+    ``b``) and every threshold of :func:`threshold_rows`, over the trials both rewards ran
+    (paired by trial index: the same town and starts)."""
+    import itertools
+
+    rows = []
+    for reward_a, reward_b in itertools.combinations([r for r, runs in logs.items() if runs], 2):
+        for column, label, thresholds in (PREDICTED, PREDICTED_ALL, OBSERVED):
+            for th in thresholds:
+                ta = _times_by_trial(logs[reward_a], column, th)
+                tb = _times_by_trial(logs[reward_b], column, th)
+                common = sorted(set(ta) & set(tb))
+                stats = paired_statistics([ta[i] for i in common], [tb[i] for i in common])
+                rows.append({"reward_a": reward_a, "reward_b": reward_b, "quantity": label,
+                             "threshold_pct": round(100 * th, 3), **stats})
+    return rows
+
+
+def paired_markdown(rows: list[dict]) -> list[str]:
+    """The paired comparisons as Markdown lines (a section under the threshold table)."""
+    def fmt(v: float, spec: str = ".1f") -> str:
+        return "-" if not math.isfinite(v) else format(v, spec)
+
+    lines = [
+        "## Paired comparisons between rewards",
+        "",
+        "Every reward explores the same towns from the same starts (trial i = town i), so times "
+        "are compared town by town. n: towns where both rewards reached the threshold; a town "
+        "where one of them never reached it (before the end of its trial) is censored: it is "
+        "counted (censored a / b) and left out of every statistic of the row. Difference: "
+        "a - b in seconds (> 0: b was sooner), its median over the n towns with a 95 % "
+        "percentile-bootstrap interval of the median (fixed seed). p: two-sided Wilcoxon "
+        "signed-rank test on the differences (scipy; zero differences dropped); '-' when "
+        f"n < {MIN_PAIRED} (the test cannot reach 0.05) or every difference is 0. "
+        "Ratio: median(a) / median(b) over the same n towns (> 1: b was that many times sooner).",
+        "",
+    ]
+    if not rows:
+        return lines + ["Only one reward has trials: nothing to pair."]
+    lines += [
+        "| a | b | quantity | threshold | n | censored a / b | median a | median b | median a - b | 95 % CI | Wilcoxon p | median a / b |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in rows:
+        ci = ("-" if not math.isfinite(r["median_diff_lo_s"])
+              else f"{r['median_diff_lo_s']:.1f} to {r['median_diff_hi_s']:.1f}")
+        p = fmt(r["wilcoxon_p"], ".3g") if math.isfinite(r["wilcoxon_p"]) else f"- ({r['wilcoxon_note']})"
+        lines.append(
+            f"| {r['reward_a']} | {r['reward_b']} | {r['quantity']} | {r['threshold_pct']:g} % "
+            f"| {r['n']}/{r['towns']} | {r['censored_a']} / {r['censored_b']} | {fmt(r['median_a_s'])} "
+            f"| {fmt(r['median_b_s'])} | {fmt(r['median_diff_s'])} | {ci} | {p} | {fmt(r['ratio_of_medians'], '.2f')} |"
+        )
+    return lines
+
+
 def threshold_table(logs: dict[str, list[TrialLog]], csv_path: str | Path,
-                    md_path: str | Path) -> list[Path]:
-    """Write the threshold table as CSV and Markdown; returns both paths."""
+                    md_path: str | Path, paired_csv_path: str | Path | None = None) -> list[Path]:
+    """Write the threshold table as CSV and Markdown, with the paired comparisons
+    (:func:`paired_rows`) under it and in ``paired_csv_path`` (default: ``thresholds_paired.csv``
+    beside ``csv_path``); returns the three paths."""
     import pandas as pd
 
     rows = threshold_rows(logs)
     frame = pd.DataFrame(rows)
     with atomic_path(csv_path) as tmp:
         frame.to_csv(tmp, index=False)
+    if paired_csv_path is None:
+        paired_csv_path = Path(csv_path).with_name(f"{Path(csv_path).stem}_paired.csv")
+    paired = paired_rows(logs)
+    with atomic_path(paired_csv_path) as tmp:
+        pd.DataFrame(paired, columns=list(PAIRED_COLUMNS)).to_csv(tmp, index=False)
 
     def fmt(v: float) -> str:
         return "-" if not math.isfinite(v) else f"{v:.1f}"
@@ -179,8 +312,9 @@ def threshold_table(logs: dict[str, list[TrialLog]], csv_path: str | Path,
             f"| {r['reward']} | {r['quantity']} | {r['threshold_pct']:g} % | {r['reached']}/{r['trials']} "
             f"| {fmt(r['median_s'])} | {fmt(r['mean_s'])} | {iqr} | {fmt(r['paper_s'])} | {r['paper_iqr'] or '-'} |"
         )
+    lines += [""] + paired_markdown(paired)
     atomic_write_text(md_path, "\n".join(lines) + "\n")
-    return [Path(csv_path), Path(md_path)]
+    return [Path(csv_path), Path(md_path), Path(paired_csv_path)]
 
 
 def entropy_figure(log: TrialLog, path: str | Path) -> Path:
