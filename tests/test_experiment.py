@@ -43,8 +43,9 @@ def finished(tmp_path_factory):
 def test_outputs_exist_and_are_listed(finished):
     out, result = finished
     names = {p.name for p in result.outputs}
-    assert {"experiment.json", "results.png", "thresholds.csv", "thresholds.md",
-            "figure_entropy.png", "animation.gif"} <= names
+    assert {"experiment.json", "results.png", "thresholds.csv", "thresholds.md", "thresholds_paired.csv",
+            "uncertainty.csv", "uncertainty.md", "reliability.png", "figure_entropy.png",
+            "animation.gif"} <= names
     for p in result.outputs:
         assert p.is_file() and p.stat().st_size > 0
     assert len(result.computed) == 4 and not result.skipped
@@ -148,6 +149,42 @@ def test_time_to_reach_and_resampling(finished):
     values = figs.resample(log, "explored", times)
     assert values[0] == values[1] == log.series["explored"].iloc[0]
     assert values[-1] == log.series["explored"].iloc[-1]  # held after the trial ends
+
+
+def test_uncertainty_table_scores_every_trial_level_and_signal(finished):
+    import pandas as pd
+
+    from genexplore.uncertainty import COLUMNS, score_experiment
+
+    out, _ = finished
+    frame = pd.read_csv(out / "uncertainty.csv", dtype={"level": str}, keep_default_na=False,
+                        na_values=[""])
+    logs = load_logs(out, _config())
+    assert list(frame.columns) == list(COLUMNS)
+    expected = sum(1 + sum(k.startswith("signal/") for k in snap)  # the driver and each signal
+                   for runs in logs.values() for log in runs for snap in log.snapshots.values())
+    assert expected > 0 and len(frame) == expected
+    assert set(frame["setting"]) == {"visible", "generative"} and set(frame["trial"]) == {0, 1}
+    assert set(frame["level"]) <= {"0.20", "0.30"}
+    oracle = frame[frame["signal"] == "oracle"]
+    assert len(oracle) and (oracle["note"] == "ground-truth upper bound").all()
+    assert np.allclose(oracle["auroc"].dropna(), 1.0)  # the oracle is the error itself
+    again, _ = score_experiment(logs)
+    assert np.allclose(again["auroc"].to_numpy(float), frame["auroc"].to_numpy(float), equal_nan=True)
+    text = (out / "uncertainty.md").read_text()
+    assert "| visible | oracle (ground-truth upper bound) |" in text and "ECE pooled" in text
+
+
+def test_thresholds_hold_the_paired_comparison(finished):
+    import pandas as pd
+
+    out, _ = finished
+    paired = pd.read_csv(out / "thresholds_paired.csv")
+    assert len(paired) == 9  # one pair x 9 thresholds
+    assert set(zip(paired["reward_a"], paired["reward_b"])) == {("visible", "generative")}
+    assert (paired["towns"] == 2).all() and (paired["n"] <= 2).all()
+    assert paired["wilcoxon_p"].isna().all() and (paired["wilcoxon_note"] == "n < 6").all()
+    assert "## Paired comparisons between rewards" in (out / "thresholds.md").read_text()
 
 
 @pytest.mark.slow

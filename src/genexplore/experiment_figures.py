@@ -100,7 +100,15 @@ def median_iqr(logs: Sequence[TrialLog], column: str) -> tuple[np.ndarray, np.nd
 
 def results_figure(logs: dict[str, list[TrialLog]], path: str | Path) -> Path:
     """Explored fraction (top) and predicted-map accuracy (bottom) over time, per reward."""
-    from genexplore.viz import new_figure, save_figure
+    from genexplore.viz import save_figure
+
+    return save_figure(build_results_figure(logs), path)
+
+
+def build_results_figure(logs: dict[str, list[TrialLog]]):
+    """The figure of :func:`results_figure`: a curve (median) and band (IQR) per reward with
+    trials, each in its own colour (:func:`reward_colours`), whatever the number of rewards."""
+    from genexplore.viz import new_figure
 
     fig, (top, bottom) = new_figure(2, 1, size_in=(7.0, 7.0))
     colours = reward_colours(list(logs))
@@ -127,7 +135,7 @@ def results_figure(logs: dict[str, list[TrialLog]], path: str | Path) -> Path:
     bottom.set_ylim(bottom=max(0.0, min(bottom.get_ylim()[0], 85.0)), top=100.2)
     bottom.set_xlabel("time [s]")
     top.legend(loc="lower right", fontsize=8)
-    return save_figure(fig, path)
+    return fig
 
 
 def threshold_rows(logs: dict[str, list[TrialLog]]) -> list[dict]:
