@@ -102,7 +102,7 @@ def test_paired_rows_pair_by_trial_index_and_table_is_written(tmp_path):
     text = paths[1].read_text()
     assert "## Paired comparisons between rewards" in text and "censored" in text
     p = f"{vg['wilcoxon_p']:.3g}"
-    assert f"| visible | generative | predicted-map accuracy | 99.8 % | 7/7 | 0 / 0 |" in text
+    assert "| visible | generative | predicted-map accuracy | 99.8 % | 7/7 | 0 / 0 |" in text
     assert f"| {p} | {vg['ratio_of_medians']:.2f} |" in text
     assert "| visible | constant | predicted-map accuracy | 99.8 % | 5/8 | 0 / 3 |" in text
 

@@ -15,7 +15,7 @@
   p-value and the ratio of medians; written under the threshold table and to
   ``thresholds_paired.csv``.
 * :func:`entropy_figure`: the paper's Figures 1-2: team map with robot paths and tasks (top)
-  and generative entropy (bottom, darker = higher) at 20/35/50 % explored.
+  and the trial's uncertainty signal (bottom, darker = higher) at 20/35/50 % explored.
 * :func:`animation`: a GIF of one trial: team map with the entropy overlay and the robots.
 
 A trial that ended before the time cap (full coverage) keeps its last values to the end of the
@@ -355,7 +355,7 @@ def entropy_figure(log: TrialLog, path: str | Path) -> Path:
         (ox, oy), (w, h) = grid.origin_m, grid.size_m
         ax.imshow(np.asarray(snap["entropy"]), origin="lower", cmap="gray_r", vmin=0.0, vmax=1.0,
                   extent=(ox, ox + w, oy, oy + h), interpolation="nearest")
-        ax.set_title("generative entropy", fontsize=9)
+        ax.set_title(f"uncertainty: {log.config.entropy.signal} signal", fontsize=9)
         ax.set_xticks([])
         ax.set_yticks([])
     return save_figure(fig, path)

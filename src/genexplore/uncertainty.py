@@ -117,11 +117,17 @@ def score_trial(log: Any, *, setting: str = "", trial: int = 0) -> list[dict[str
     for level, snap in log.snapshots.items():
         mask, wrong, occupied = scored_cells(log, snap, level, observable)
         ece = calibration(snap["prediction"], occupied, mask, n_bins=N_BINS)["ece"]
+        driver_scores = None
         for name, signal in _signals(log, snap):
             if np.shape(signal) != mask.shape:
                 raise DataError(f"snapshot {level}: signal {name} has shape {np.shape(signal)}, "
                                 f"the truth {mask.shape}")
-            s = uncertainty_scores(np.asarray(signal), wrong, mask)
+            if name == driver and driver_scores is not None and np.array_equal(signal, snap["entropy"]):
+                s = driver_scores  # the driver is this signal: scored once (sklearn is the cost)
+            else:
+                s = uncertainty_scores(np.asarray(signal), wrong, mask)
+            if name == DRIVER:
+                driver_scores = s
             is_oracle = name == ORACLE or (name == DRIVER and driver == ORACLE)
             rows.append({
                 "setting": setting, "trial": int(trial), "level": level,
