@@ -28,11 +28,12 @@ test-fast: $(STAMP)
 bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(PY) benchmarks/run.py
 
-# The paper's experiment in full: 3 rewards x 10 trials with the default predictor (resumable:
-# rerun the same command after a kill). Results and figures land in $(OUT)/reproduce.
+# The paper's experiment on 20 towns: the paper's three reward settings (its generative entropy
+# literally, as generative-paper) and this project's generative setting, with the default
+# predictor (resumable: rerun the same command after a kill). Results land in $(OUT)/reproduce.
 reproduce: $(STAMP)
-	$(VENV)/bin/genexplore experiment --rewards constant,visible,generative --trials 10 \
-		--predictor default --workers 2 --out $(OUT)/reproduce
+	$(VENV)/bin/genexplore experiment --rewards constant,visible,generative-paper,generative \
+		--trials 20 --predictor default --workers 2 --out $(OUT)/reproduce
 
 clean:
 	rm -rf $(OUT) .pytest_cache

@@ -34,12 +34,15 @@ from genexplore.tasks import TaskConfig
 START_MODES = ("together", "scattered")
 TRAVEL_MODES = ("geodesic", "straight")
 
-#: The signal and task set of the default ``generative`` setting: the best measured (see
-#: REPRODUCTION.md, "Uncertainty signals"): the binary entropy of a running mean of the predicted
-#: probabilities (``stream``), tasks at every frontier and high-uncertainty cluster
-#: (``covering``), and a small visible-entropy floor so the robots never idle.
-DEFAULT_SIGNAL = "stream"
+#: The signal and task set of the default ``generative`` setting: the best measured on tuning
+#: towns (seed 1, trials 0-5; the experiment reports seed 0), see REPRODUCTION.md: the binary
+#: entropy of the latest predicted probability (``predictive``; a running mean, ``stream``,
+#: scored the same AUROC and was slower to 99.8 % there), tasks at every long frontier and at
+#: every cluster of at least 4 unknown cells above 0.5 bits (``covering``; single-cell clusters
+#: scattered the team more), and a visible-entropy floor of weight 1e-3 so the robots never idle.
+DEFAULT_SIGNAL = "predictive"
 DEFAULT_TASK_PRESET = "covering"
+DEFAULT_MIN_UNCERTAINTY_CELLS = 4
 DEFAULT_FALLBACK_WEIGHT = 1e-3
 
 #: Every signal scored at the snapshots (``uncertainty.csv``), the oracle included.
@@ -98,7 +101,8 @@ def _task_preset(name: str, base: TaskConfig | None = None) -> TaskConfig:
 
 
 def _default_tasks() -> TaskConfig:
-    return _task_preset(DEFAULT_TASK_PRESET)
+    return dataclasses.replace(_task_preset(DEFAULT_TASK_PRESET),
+                               min_uncertainty_cells=DEFAULT_MIN_UNCERTAINTY_CELLS)
 
 
 def _default_entropy() -> EntropyConfig:
