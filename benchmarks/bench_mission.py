@@ -1,8 +1,9 @@
 """Mission speed: simulated seconds per wall-clock second of one 3-robot trial.
 
-Targets (issue 5): with the default predictor every 2.5 s at least 20x faster than real time,
+Targets: with the default predictor every 2.5 s and the default uncertainty signal and task set
+of the ``generative`` setting at least 20x faster than real time,
 with the prior predictor (no learned model) at least 100x, and the full reproduction
-(3 rewards x 10 trials of 400 s) in at most 30 minutes on this 2-core machine.  Each trial
+(4 settings x 20 trials of 400 s) in at most 30 minutes on this 2-core machine.  Each trial
 runs on the paper's map (100 m x 100 m, 0.5 m cells) with the generative reward; the CPU time
 of the process is reported beside the wall time because the machine is shared.  When no
 default checkpoint ships yet, an untrained model of the default family stands in (the same
@@ -73,10 +74,11 @@ def run() -> list[dict]:
     rows.append({"name": "trial speed, untrained lama at its default config (CPU)",
                  "value": lama_res["sim_s"] / lama_res["cpu_s"], "unit": "x real time", "target": ">= 20",
                  "note": f"CPU s by part: {parts}"})
-    # 30 trials of 400 s on 2 worker processes, each as costly as the one measured
+    # make reproduce: 4 settings x 20 trials of 400 s on 2 worker processes, each as costly as
+    # the one measured
     per_trial = 400.0 / res["sim_s"]
-    rows.append({"name": "reproduction estimate, wall (3 rewards x 10 trials, 2 workers)",
-                 "value": 30 * res["wall_s"] * per_trial / 2 / 60, "unit": "min", "target": "<= 30",
+    rows.append({"name": "reproduction estimate, wall (4 settings x 20 trials, 2 workers)",
+                 "value": 80 * res["wall_s"] * per_trial / 2 / 60, "unit": "min", "target": "<= 30",
                  "note": "from the default-predictor trial's wall time (inflated when the machine is shared)"})
     rows.append({"name": "reproduction estimate, CPU (3 rewards x 10 trials, 2 cores)",
                  "value": 30 * res["cpu_s"] * per_trial / 2 / 60, "unit": "min", "target": "<= 30",
