@@ -43,3 +43,18 @@ def test_recorder_rows_match_metric_columns(log):
 
     assert list(log.series.columns[: len(SERIES_COLUMNS)]) == list(SERIES_COLUMNS)
     assert set(METRIC_COLUMNS) <= set(SERIES_COLUMNS)
+
+
+def test_a_log_from_before_the_signals_reads_as_what_it_ran(log, tmp_path):
+    import json
+
+    folder = log.save(tmp_path / "old")
+    payload = json.loads((folder / "log.json").read_text())
+    payload["format"] = "genexplore-trial-v1"
+    for key in ("reward_fallback_weight", "augment", "scored_signals"):
+        payload["config"].pop(key)
+    payload["config"]["entropy"].pop("signal")
+    (folder / "log.json").write_text(json.dumps(payload))
+    old = TrialLog.load(folder)
+    assert old.config.entropy.signal == "paper" and old.config.reward_fallback_weight == 0.0
+    assert old.config.scored_signals == ()

@@ -25,7 +25,11 @@ import numpy as np
 from genexplore.errors import DataError, InputError
 from genexplore.mission.config import MissionConfig
 
-LOG_FORMAT = "genexplore-trial-v1"
+LOG_FORMAT = "genexplore-trial-v2"
+#: Logs written before the uncertainty signals existed: their config lacks the fields below, and
+#: they ran the paper's belief with no reward floor, whatever today's defaults are.
+_V1_FORMAT = "genexplore-trial-v1"
+_V1_DEFAULTS = {"reward_fallback_weight": 0.0, "augment": False, "scored_signals": []}
 
 #: The logged metrics (keys of :func:`genexplore.metrics.exploration_metrics`).
 METRIC_COLUMNS = ("explored", "pred_acc_observable", "pred_acc_all", "obs_acc_observable", "obs_acc_all")
@@ -140,10 +144,16 @@ class TrialLog:
             payload = json.loads(path.read_text())
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise DataError(f"{path}: not valid JSON ({exc})") from None
-        if not isinstance(payload, dict) or payload.get("format") != LOG_FORMAT:
+        if not isinstance(payload, dict) or payload.get("format") not in (LOG_FORMAT, _V1_FORMAT):
             fmt = payload.get("format") if isinstance(payload, dict) else None
             raise InputError(f"{path} is not a genexplore trial log (format {fmt!r})")
-        config = MissionConfig.from_dict(payload["config"])
+        if not isinstance(payload.get("config"), dict):
+            raise DataError(f"{path}: the trial log has no config")
+        config_dict = payload["config"]
+        if payload["format"] == _V1_FORMAT:  # read it as what it ran, not as today's defaults
+            config_dict = {**_V1_DEFAULTS, **config_dict}
+            config_dict["entropy"] = {"signal": "paper", **config_dict.get("entropy", {})}
+        config = MissionConfig.from_dict(config_dict)
         for name in ("series.parquet", "arrays.npz"):
             if not (folder / name).is_file():
                 raise DataError(f"trial log {folder} is incomplete: {name} is missing")
