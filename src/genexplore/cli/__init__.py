@@ -90,7 +90,10 @@ def _one_line(text: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI, mapping user errors to one line and exit code 2."""
     try:
-        app(args=argv, standalone_mode=False)
+        # With standalone_mode=False click does not raise the ``Exit`` a command raises
+        # (``typer.Exit(1)``, ``ctx.exit(1)``): it catches it and *returns* its exit code, so
+        # that return value is the command's status and must not be dropped.
+        rc = app(args=argv, standalone_mode=False)
     except _EXIT as exc:
         return int(getattr(exc, "exit_code", 0) or 0)
     except _ABORT:
@@ -107,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         click.echo(f"error: {msg}", err=True)
         return 2
-    return 0
+    return rc if isinstance(rc, int) and not isinstance(rc, bool) else 0
 
 
 def entry() -> None:  # pragma: no cover - console script shim
