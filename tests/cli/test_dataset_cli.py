@@ -148,3 +148,40 @@ def test_kill_9_and_rerun_gives_the_uninterrupted_data(tmp_path):
     for key in ref:
         np.testing.assert_array_equal(ref[key], got[key], err_msg=key)
     assert not list(out.rglob("*.partial"))
+
+
+def test_config_file_errors_name_the_file(tmp_path, capsys):
+    """A --config file is read safely (no aliases, UTF-8 only) and every refused field names
+    the file; nothing is written."""
+    out = tmp_path / "x.zarr"
+    big = tmp_path / "big.yaml"
+    big.write_text("town:\n  size_m: [1000000.0, 1000000.0]\n")
+    assert main(["dataset", "generate", "--config", str(big), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert f"--config file {big}:" in err and "MAX_CELLS" in err
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text('a: &a ["x","x"]\nb: &b [*a,*a]\nc: [*b,*b]\n')
+    assert main(["dataset", "generate", "--config", str(bomb), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert str(bomb) in err and "aliases" in err
+    latin = tmp_path / "latin.yaml"
+    latin.write_bytes(b"seed: 0 # caf\xe9\n")
+    assert main(["dataset", "generate", "--config", str(latin), "--out", str(out)]) == 2
+    assert f"--config file {latin} is not UTF-8" in capsys.readouterr().err
+    assert main(["dataset", "generate", "--config", str(tmp_path / "none.yaml"),
+                 "--out", str(out)]) == 2
+    assert "none.yaml not found" in capsys.readouterr().err
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000)
+    assert main(["dataset", "generate", "--config", str(deep), "--out", str(out)]) == 2
+    assert str(deep) in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_json_config_exponent_floats(tmp_path):
+    """A .json config is parsed as JSON: YAML 1.1 would read 5e-1 as a string."""
+    path = tmp_path / "c.json"
+    path.write_text('{"seed": 3, "bounce": {"dt_s": 5e-1}}')
+    cfg = resolve_config(config_file=path)
+    assert cfg.bounce.dt_s == 0.5 and cfg.seed == 3

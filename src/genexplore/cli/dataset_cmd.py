@@ -29,24 +29,55 @@ app = typer.Typer(
 
 
 def _load_config_file(path: Path):
-    """A DatasetConfig from a JSON or YAML file (a bare config or ``{"config": {...}}``)."""
-    import yaml
+    """A DatasetConfig from a JSON or YAML file (a bare config or ``{"config": {...}}``).
 
+    The file is read with :func:`genexplore.mapio.read_yaml_file` (regular UTF-8 files of a
+    bounded size only, no YAML aliases: a few hundred bytes of nested anchors would otherwise
+    fill the memory), and every refused field names the file, so that e.g. a 1e6 m town says
+    which file asked for it.
+    """
     from genexplore.config import from_dict
     from genexplore.datagen.generate import DatasetConfig
+    from genexplore.mapio import read_yaml_file
 
-    if not path.is_file():
-        raise FileNotFoundError(f"--config file {path} does not exist")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise InputError(f"--config file {path} is not valid JSON/YAML: {exc}".splitlines()[0]) \
-            from None
+    path = Path(path)
+    if path.suffix.lower() == ".json":
+        data = _read_json_file(path, "--config file")
+    else:
+        data = read_yaml_file(path, "--config file")
     if isinstance(data, dict) and isinstance(data.get("config"), dict):
         data = data["config"]
     if not isinstance(data, dict):
         raise InputError(f"--config file {path} must hold a mapping of DatasetConfig fields")
-    return from_dict(DatasetConfig, data)
+    try:
+        return from_dict(DatasetConfig, data)
+    except InputError as exc:
+        raise InputError(f"--config file {path}: {exc}") from None
+
+
+def _read_json_file(path: Path, what: str):
+    """The data of a JSON file, read with the same limits as a YAML one.
+
+    A ``.json`` file is parsed as JSON, not as YAML: PyYAML (YAML 1.1) reads JSON's
+    ``1e-05`` as the string ``'1e-05'``, so a valid JSON config would be refused.
+    """
+    from genexplore.mapio import MAX_YAML_BYTES, _open_regular
+
+    with _open_regular(path, what) as fh:
+        raw = fh.read(MAX_YAML_BYTES + 1)
+    if len(raw) > MAX_YAML_BYTES:
+        raise InputError(f"{what} {path} is larger than {MAX_YAML_BYTES} bytes; "
+                         "is it the right file?")
+    try:
+        return json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{what} {path} is not UTF-8 text (byte {exc.object[exc.start]:#04x} "
+                         f"at offset {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{what} {path} is not valid JSON ({exc.msg} at line {exc.lineno}, "
+                         f"column {exc.colno})") from None
+    except RecursionError:
+        raise InputError(f"{what} {path} is nested too deeply") from None
 
 
 def resolve_config(
