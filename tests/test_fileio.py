@@ -4,6 +4,7 @@ import stat
 import pytest
 
 from genexplore.fileio import atomic_path, atomic_write_text
+from genexplore.errors import InputError
 
 
 def test_atomic_write_leaves_nothing_on_error(tmp_path):
@@ -49,3 +50,30 @@ def test_exclusive_lock_refuses_a_second_holder_at_once_and_is_released(tmp_path
                 pass
     with exclusive_lock(lock, "store out"):  # released at the end of the block
         assert lock.is_file()
+
+
+def test_read_json_file_limits(tmp_path):
+    from genexplore.errors import DataError
+    from genexplore.fileio import read_json_file
+
+    good = tmp_path / "c.json"
+    good.write_text('{"lr": 1e-05, "n": [1, 2]}')
+    assert read_json_file(good, "cfg") == {"lr": 1e-05, "n": [1, 2]}  # a float, not '1e-05'
+    with pytest.raises(InputError, match="is larger than 10 bytes"):
+        read_json_file(good, "cfg", max_bytes=10)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(DataError, match=r"checkpoint config .*bad.json is not valid JSON"):
+        read_json_file(bad, "checkpoint config", error=DataError)
+    bad.write_bytes(b'{"a": "caf\xe9"}')
+    with pytest.raises(InputError, match="not UTF-8"):
+        read_json_file(bad, "cfg")
+    bad.write_text("[" * 200_000)
+    with pytest.raises(InputError, match="bad.json"):
+        read_json_file(bad, "cfg")
+    with pytest.raises(InputError, match="is a folder"):
+        read_json_file(tmp_path, "cfg")
+    with pytest.raises(InputError, match="not a regular file"):
+        read_json_file("/dev/zero", "cfg")
+    with pytest.raises(FileNotFoundError, match="cfg .*none.json not found"):
+        read_json_file(tmp_path / "none.json", "cfg")

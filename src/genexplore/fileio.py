@@ -11,7 +11,7 @@ import contextlib
 import os
 import tempfile
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator
 
 from genexplore.errors import InputError
 
@@ -51,10 +51,38 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     return Path(path)
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(data)
-    return Path(path)
+def read_json_file(path: str | Path, what: str = "file", *, max_bytes: int | None = None,
+                   error: type[InputError] = InputError) -> Any:
+    """The data of a JSON file a user gives, read with the limits of a YAML one.
+
+    Like :func:`genexplore.mapio.read_yaml_file`: only a regular file (a fifo or ``/dev/zero``
+    would be read forever) of at most ``max_bytes`` (default ``mapio.MAX_YAML_BYTES``) UTF-8
+    bytes; nesting too deep for the parser is refused instead of ending in a
+    ``RecursionError``.  JSON is parsed as JSON, not as YAML: PyYAML (YAML 1.1) reads JSON's
+    ``1e-05`` as the string ``'1e-05'``.  Every problem is one ``error`` line (an
+    :class:`InputError`; a checkpoint reader passes ``DataError``) starting with ``what`` and
+    the path; a missing file is a ``FileNotFoundError``.
+    """
+    import json
+
+    from genexplore.mapio import MAX_YAML_BYTES, _open_regular
+
+    path = Path(path)
+    limit = MAX_YAML_BYTES if max_bytes is None else max_bytes
+    with _open_regular(path, what) as fh:
+        raw = fh.read(limit + 1)
+    if len(raw) > limit:
+        raise error(f"{what} {path} is larger than {limit} bytes; is it the right file?")
+    try:
+        return json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise error(f"{what} {path} is not UTF-8 text (byte {exc.object[exc.start]:#04x} at "
+                    f"offset {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise error(f"{what} {path} is not valid JSON ({exc.msg} at line {exc.lineno}, "
+                    f"column {exc.colno})") from None
+    except RecursionError:
+        raise error(f"{what} {path} is nested too deeply") from None
 
 
 class LockedError(InputError):

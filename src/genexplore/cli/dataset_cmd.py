@@ -38,11 +38,12 @@ def _load_config_file(path: Path):
     """
     from genexplore.config import from_dict
     from genexplore.datagen.generate import DatasetConfig
+    from genexplore.fileio import read_json_file
     from genexplore.mapio import read_yaml_file
 
     path = Path(path)
-    if path.suffix.lower() == ".json":
-        data = _read_json_file(path, "--config file")
+    if path.suffix.lower() == ".json":  # YAML 1.1 would read JSON's 5e-1 as a string
+        data = read_json_file(path, "--config file")
     else:
         data = read_yaml_file(path, "--config file")
     if isinstance(data, dict) and isinstance(data.get("config"), dict):
@@ -53,31 +54,6 @@ def _load_config_file(path: Path):
         return from_dict(DatasetConfig, data)
     except InputError as exc:
         raise InputError(f"--config file {path}: {exc}") from None
-
-
-def _read_json_file(path: Path, what: str):
-    """The data of a JSON file, read with the same limits as a YAML one.
-
-    A ``.json`` file is parsed as JSON, not as YAML: PyYAML (YAML 1.1) reads JSON's
-    ``1e-05`` as the string ``'1e-05'``, so a valid JSON config would be refused.
-    """
-    from genexplore.mapio import MAX_YAML_BYTES, _open_regular
-
-    with _open_regular(path, what) as fh:
-        raw = fh.read(MAX_YAML_BYTES + 1)
-    if len(raw) > MAX_YAML_BYTES:
-        raise InputError(f"{what} {path} is larger than {MAX_YAML_BYTES} bytes; "
-                         "is it the right file?")
-    try:
-        return json.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{what} {path} is not UTF-8 text (byte {exc.object[exc.start]:#04x} "
-                         f"at offset {exc.start})") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{what} {path} is not valid JSON ({exc.msg} at line {exc.lineno}, "
-                         f"column {exc.colno})") from None
-    except RecursionError:
-        raise InputError(f"{what} {path} is nested too deeply") from None
 
 
 def resolve_config(

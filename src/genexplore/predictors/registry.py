@@ -10,7 +10,6 @@ it resolved, so the two modules do not import each other.
 from __future__ import annotations
 
 import importlib
-import json
 from pathlib import Path
 from typing import Any
 
@@ -114,10 +113,9 @@ def read_checkpoint_config(folder: str | Path) -> dict[str, Any]:
         raise FileNotFoundError(f"checkpoint folder not found: {folder}")
     if not cfg_path.is_file():
         raise FileNotFoundError(f"checkpoint {folder} has no {CONFIG_NAME}")
-    try:
-        payload = json.loads(cfg_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DataError(f"checkpoint config {cfg_path} is not valid JSON: {exc}") from None
+    from genexplore.fileio import read_json_file
+
+    payload = read_json_file(cfg_path, "checkpoint config", error=DataError)
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
         raise DataError(
             f"{cfg_path} is not a genexplore predictor checkpoint (format "
