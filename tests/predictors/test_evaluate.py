@@ -90,3 +90,22 @@ def test_markdown_handles_missing_values():
     md = markdown_tables(rows, (0.2,))
     assert "n/a" in md and "| m | 0.500 | n/a |" in md
     assert np.isnan(rows[0]["accuracy_unknown"])
+
+
+def test_plugin_name_is_labelled_as_a_name(monkeypatch):
+    """A plug-in's name is a name (not 'family:folder') even before its entry points load."""
+    import importlib.metadata
+
+    from genexplore.predictors import make_predictor, registry
+    from genexplore.predictors.evaluate import _label
+
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
+    monkeypatch.setattr(registry, "_entry_points_loaded", False)
+    ep = importlib.metadata.EntryPoint("myprior", "genexplore.predictors.prior:PriorPredictor",
+                                       registry.ENTRY_POINT_GROUP)
+    monkeypatch.setattr(importlib.metadata, "entry_points",
+                        lambda *, group: [ep] if group == ep.group else [])
+    taken = set()
+    assert _label("myprior", make_predictor("prior"), taken) == "myprior"
+    assert _label("myprior", make_predictor("prior"), taken) == "myprior#2"
+    assert _label("some/run/final", make_predictor("prior"), taken) == "prior:run"

@@ -42,6 +42,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from genexplore.config import check_int
 from genexplore.errors import InputError
 from genexplore.fileio import atomic_path, atomic_write_text
 
@@ -85,9 +86,14 @@ class EvalResult:
 
 
 def _label(spec: str, predictor: Any, taken: set[str]) -> str:
-    from genexplore.predictors.registry import _REGISTRY
+    """The table label of a model: its name, or ``family:folder`` for a checkpoint folder.
 
-    if spec in _REGISTRY or spec == "default":
+    Names are recognised through the registry's public check, which loads the installed
+    plug-ins first, so a plug-in's name is a name even before anything else loaded them.
+    """
+    from genexplore.predictors.registry import is_predictor_name
+
+    if is_predictor_name(spec):
         label = spec
     else:
         path = Path(spec)
@@ -144,10 +150,9 @@ def evaluate(
 
     if not models:
         raise InputError("evaluate needs at least one model")
-    if max_per_level is not None and (not isinstance(max_per_level, int) or max_per_level < 1):
-        raise InputError(f"max_per_level must be a positive integer, got {max_per_level!r}")
-    if not isinstance(n_threads, int) or n_threads < 1:
-        raise InputError(f"n_threads must be a positive integer, got {n_threads!r}")
+    if max_per_level is not None:
+        max_per_level = check_int("max_per_level", max_per_level, low=1)
+    n_threads = check_int("n_threads", n_threads, low=1)
     store = SnapshotStore.open(data_path)
     if split not in store.splits:
         raise InputError(f"dataset store {store.path} has no split {split!r}; "
