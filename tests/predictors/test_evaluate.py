@@ -99,6 +99,7 @@ def test_plugin_name_is_labelled_as_a_name(monkeypatch):
     from genexplore.predictors import make_predictor, registry
     from genexplore.predictors.evaluate import _label
 
+    prior = make_predictor("prior")  # built first: building loads the entry points
     monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
     monkeypatch.setattr(registry, "_entry_points_loaded", False)
     ep = importlib.metadata.EntryPoint("myprior", "genexplore.predictors.prior:PriorPredictor",
@@ -106,6 +107,6 @@ def test_plugin_name_is_labelled_as_a_name(monkeypatch):
     monkeypatch.setattr(importlib.metadata, "entry_points",
                         lambda *, group: [ep] if group == ep.group else [])
     taken = set()
-    assert _label("myprior", make_predictor("prior"), taken) == "myprior"
-    assert _label("myprior", make_predictor("prior"), taken) == "myprior#2"
-    assert _label("some/run/final", make_predictor("prior"), taken) == "prior:run"
+    assert _label("myprior", prior, taken) == "myprior"
+    assert _label("myprior", prior, taken) == "myprior#2"
+    assert _label("some/run/final", prior, taken) == "prior:run"
