@@ -274,11 +274,15 @@ train("lama", {str(tiny_store)!r}, {str(out)!r},
 def test_a_second_writer_is_refused(tiny_store, tmp_path):
     import filelock
 
+    from genexplore.fileio import LockedError
+
     out = tmp_path / "run"
     out.mkdir()
     with filelock.FileLock(str(out / LOCK_NAME), timeout=0):
-        with pytest.raises(InputError, match="being written by another process"):
+        with pytest.raises(LockedError, match=f"^training run {out} is being written by "
+                           "another process") as info:
             train("lama", tiny_store, out, TrainConfig(steps=1, **FAST), model_config=TINY_LAMA)
+        assert "\n" not in str(info.value)
     assert not (out / "train_config.json").exists()
     train("lama", tiny_store, out, TrainConfig(steps=1, **FAST), model_config=TINY_LAMA)
 

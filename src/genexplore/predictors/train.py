@@ -57,7 +57,7 @@ from genexplore.config import (
     to_dict,
 )
 from genexplore.errors import DataError, InputError
-from genexplore.fileio import atomic_path, atomic_write_text
+from genexplore.fileio import atomic_path, atomic_write_text, exclusive_lock
 from genexplore.predictors.data import DataConfig
 
 CHECKPOINT_NAME = "checkpoint.safetensors"
@@ -273,28 +273,6 @@ def _remove_stale_temporaries(out_dir: Path) -> list[Path]:
     return removed
 
 
-@contextlib.contextmanager
-def _run_lock(out_dir: Path):
-    """Hold the run folder's lock (``filelock``, the operating system's ``flock``) while
-    training writes it: a second ``train`` on the same folder is refused at once instead of
-    interleaving checkpoints.  The OS drops the lock when its process dies, so a run killed
-    with ``kill -9`` never blocks its resume."""
-    import filelock
-
-    lock = filelock.FileLock(str(out_dir / LOCK_NAME), timeout=0)
-    try:
-        lock.acquire()
-    except filelock.Timeout:
-        raise InputError(
-            f"training run {out_dir} is being written by another process (lock "
-            f"{out_dir / LOCK_NAME}); wait for it to finish or choose another --out"
-        ) from None
-    try:
-        yield
-    finally:
-        lock.release()
-
-
 def _first_non_finite(state: dict[str, Any]) -> str | None:
     import torch
 
@@ -375,7 +353,10 @@ def train(
     run = _Run(model_name, store, out_dir, config, model_config, init_from, resume)
     locked = False
     try:
-        with _run_lock(out_dir):
+        # one writer per run folder: a second ``train`` on it is refused at once instead of
+        # interleaving checkpoints; the OS lock dies with its process, so a run killed with
+        # ``kill -9`` never blocks its resume
+        with exclusive_lock(out_dir / LOCK_NAME, f"training run {out_dir}"):
             locked = True
             try:
                 return run.run()
