@@ -8,7 +8,8 @@ Random weights (speed does not depend on training).  On 2 torch threads (``THREA
 * ``repaint`` K = 1 and K = 4 samples of one 200 x 200 map as configured (100 steps, jumps 10/10 = 910 UNet
   evaluations; the paper: about 30 s on an A100);
 * training steps per hour at batch 16 (AdamW step included): repaint, ldm stage vae, ldm stage
-  unet (design.md: 2,000-5,500 steps per hour at 64 x 64).
+  unet (an earlier measurement of a diffusers UNet at 64 x 64, batch 16, on this 2-core CPU:
+  2,000-5,500 steps per hour, bf16 the faster).
 
 Run: ``python benchmarks/run.py diffusion``.  The machine is shared; the figures are the
 median of a few repeats.
@@ -119,7 +120,7 @@ def run() -> list[dict]:
                               f"{rc.jump_n_sample}; paper: ~30 s on an A100"))
 
     rows.append(dict(name="repaint training, batch 16", value=_train_steps_per_hour(rp, None),
-                     unit="steps/h", note="fp32; design.md: 2,000-5,500 at 64x64"))
+                     unit="steps/h", note="fp32; earlier on this CPU: 2,000-5,500 at 64x64"))
     for stage in ("vae", "unet"):
         rows.append(dict(name=f"ldm training stage {stage}, batch 16",
                          value=_train_steps_per_hour(ldm, stage), unit="steps/h", note="fp32"))

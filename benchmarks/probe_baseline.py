@@ -1,15 +1,16 @@
-"""design.md's throwaway probe, rebuilt on this project's data: a like-for-like baseline for lama.
+"""An early throwaway probe network, rebuilt on our data: a like-for-like baseline for lama.
 
-design.md reports a quick probe (its own town generator, a 2.56 M-parameter LaMa-like net of
-dilated residual blocks at 128 x 128, BCE on unknown cells, bf16, batch 8, 5,333 steps) with
-an occupied-cell IoU among unknown cells of .27/.42/.55/.65/.78 at 20-80 % coverage.  Its
+Early in the project, before this package existed, a quick probe was trained on this machine
+(its own town generator, a 2.56 M-parameter LaMa-like net of dilated residual blocks at
+128 x 128, BCE on unknown cells, bf16, batch 8, 5,333 steps) and scored an occupied-cell IoU
+among unknown cells of .27/.42/.55/.65/.78 at 20-80 % coverage.  Its
 towns are not ours (it hides about twice as much building per unknown cell), so those figures
 do not say how lama compares with that recipe on *our* task.  This script answers that: it
 rebuilds the probe's network and loss as a predictor plug-in (``register_predictor``), trains
 it with the project's trainer on the project's store and scores it with the project's
 evaluation, on the same test snapshots as lama.
 
-The network (what design.md says of it; the unstated details are chosen here and listed):
+The network (what the one-line description kept of the probe says; the unstated details are chosen here and listed):
 a 7x7 stem to 32 channels at 128 x 128, three stride-2 convolutions to 128 channels at
 16 x 16, seven residual blocks of two 3x3 convolutions with dilations 1, 2, 4, 8, 1, 2, 4
 (GroupNorm, ReLU), three transposed convolutions back to 128 x 128 and a 3x3 head that also
@@ -22,7 +23,7 @@ Fourier convolutions: that is the difference from lama.
     python benchmarks/probe_baseline.py compare --data /work/data/test.zarr \
         --models lama,runs/probe/final --max-per-level 100
 
-``train`` resumes from ``OUT/checkpoint.pt`` when rerun (the project trainer); ``evaluate``
+``train`` resumes from ``OUT/checkpoint.safetensors`` when rerun (the project trainer); ``evaluate``
 writes the same tables, CSV and figure as ``genexplore predictor evaluate`` (with ``prior``
 first); ``compare`` prints occupied IoU per level with map-bootstrap intervals and paired
 differences.  A checkpoint of the plug-in loads only in a process that has imported this
@@ -238,7 +239,7 @@ def compare(data: str, models: list[str], *, max_per_level: int = 100, n_boot: i
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    tr = sub.add_parser("train", help="train the probe (resumes from OUT/checkpoint.pt)")
+    tr = sub.add_parser("train", help="train the probe (resumes from OUT/checkpoint.safetensors)")
     tr.add_argument("--data", required=True)
     tr.add_argument("--out", required=True)
     tr.add_argument("--steps", type=int, default=5333)

@@ -14,7 +14,8 @@ one place that conversion happens, in both directions:
   ``[S, S]``.  Note the polarity: the *input* image is brightness (occupied = 0.0), the
   *target* and the model output are occupancy probability (occupied = 1.0).
 
-Resampling rules (design.md, "lessons"):
+Resampling rules (learnt from a throwaway network trained early in the project, the reasons
+given with each rule):
 
 * **Padding.**  A grid that is not square is padded to a square of side ``L = max(H, W)``:
   the grid sits in the lower-left corner (rows ``0..H-1``, columns ``0..W-1``, row 0 is the

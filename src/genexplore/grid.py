@@ -206,9 +206,9 @@ class OccupancyGrid:
 def observable_mask(truth: OccupancyGrid | np.ndarray) -> np.ndarray:
     """Cells a lidar can ever observe: free cells and occupied cells 8-adjacent to a free cell.
 
-    Coverage and map accuracy are counted over these cells (design.md, "Definitions the paper
-    leaves open"): building interiors can never be seen, so counting them would cap coverage
-    well below the paper's thresholds.
+    Coverage and map accuracy are counted over these cells, a definition the paper leaves
+    open: building interiors can never be seen, so counting them would cap coverage well below
+    the paper's 99.6 % "cells uncovered" threshold.
     """
     from scipy.ndimage import binary_dilation
 
