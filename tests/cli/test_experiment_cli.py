@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from genexplore.cli import main
@@ -33,13 +35,38 @@ def test_tiny_experiment_lists_its_outputs_and_resumes(tmp_path, capsys):
     assert "trials: 0 run, 2 already finished" in stdout
 
 
-def test_other_config_into_same_out_is_one_line_error(tmp_path, capsys):
+def _write_experiment_json(monkeypatch, capsys, out, *argv):
+    """``out/experiment.json`` exactly as ``genexplore experiment *argv`` writes it, without
+    running a trial: the CLI builds its config as usual, and a stand-in for ``run_experiment``
+    hands it to the experiment module's own config writer and stops there."""
+    import genexplore.experiment as experiment
+
+    class _Stop(Exception):
+        pass
+
+    def write_config_only(config, out_dir, **kwargs):
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        experiment._check_or_write_config(Path(out_dir), config)
+        raise _Stop
+
+    with monkeypatch.context() as m:
+        m.setattr(experiment, "run_experiment", write_config_only)
+        with pytest.raises(_Stop):
+            main(["experiment", "--out", str(out), *argv])
+    capsys.readouterr()
+    assert (out / "experiment.json").is_file()
+
+
+def test_other_config_into_same_out_is_one_line_error(tmp_path, capsys, monkeypatch):
     out = tmp_path / "exp"
-    assert run(capsys, "experiment", "--rewards", "constant", "--out", str(out), *TINY)[0] == 0
+    _write_experiment_json(monkeypatch, capsys, out, "--rewards", "constant", *TINY)
+    # the real run_experiment, with another speed: refused against the stored config
     code, _, err = run(capsys, "experiment", "--rewards", "constant", "--out", str(out), *TINY,
                        "--speed-mps", "3")
     assert code == 2
     assert err.startswith("error: ") and "different config" in err and err.count("\n") == 1
+    assert "speed_mps" in err
+    assert not (out / "trials").exists()  # refused before any trial ran
 
 
 @pytest.mark.parametrize("args,message", [
