@@ -129,3 +129,19 @@ def test_importing_sd_does_not_import_transformers_or_accelerate():
             "print('transformers' in sys.modules or 'accelerate' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_damaged_progress_file_is_one_data_error(tiny_pipeline, tiny_store, tmp_path):
+    from genexplore.errors import DataError
+    from genexplore.predictors.sd import SDFinetuneConfig, finetune
+
+    cfg = SDFinetuneConfig(resolution=RES, steps=1, batch_size=2, cpu=True)
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "progress.json").write_text('{"step": 1, "conf')
+    with pytest.raises(DataError, match=r"fine-tuning progress file .*progress.json is not "
+                                        "valid JSON"):
+        finetune(tiny_pipeline, tiny_store, out, cfg)
+    (out / "progress.json").write_text('[1, 2]')
+    with pytest.raises(DataError, match="no 'config' mapping"):
+        finetune(tiny_pipeline, tiny_store, out, cfg)

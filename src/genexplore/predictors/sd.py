@@ -44,7 +44,7 @@ from genexplore.config import (
     check_positive,
     check_range,
 )
-from genexplore.errors import InputError
+from genexplore.errors import DataError, InputError
 from genexplore.predictors.data import DataConfig
 from genexplore.predictors.common import check_resolution
 from genexplore.predictors.torch_base import TorchPredictor, torch_generator
@@ -214,7 +214,12 @@ def _load_scheduler(path: Path):
     """The pipeline's own noise scheduler class, read from its ``scheduler/`` config."""
     import diffusers
 
-    cfg = json.loads((path / "scheduler" / "scheduler_config.json").read_text())
+    from genexplore.fileio import read_json_file
+
+    cfg = read_json_file(path / "scheduler" / "scheduler_config.json", "scheduler config",
+                         error=DataError)
+    if not isinstance(cfg, dict):
+        raise DataError(f"{path}/scheduler/scheduler_config.json must hold a JSON object")
     cls = getattr(diffusers, cfg.get("_class_name", "PNDMScheduler"), None)
     if cls is None:
         raise InputError(f"{path}/scheduler names an unknown scheduler {cfg.get('_class_name')!r}")
@@ -247,7 +252,7 @@ def finetune(
 
     from genexplore.config import to_dict
     from genexplore.datagen.dataset import SnapshotStore
-    from genexplore.fileio import atomic_write_text
+    from genexplore.fileio import atomic_write_text, read_json_file
     from genexplore.predictors.data import SnapshotBatches
 
     config = config or SDFinetuneConfig()
@@ -255,7 +260,12 @@ def finetune(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     progress_path = out_dir / PROGRESS_NAME
-    progress = json.loads(progress_path.read_text()) if progress_path.is_file() else None
+    progress = (read_json_file(progress_path, "fine-tuning progress file", error=DataError)
+                if progress_path.is_file() else None)
+    if progress is not None and not (isinstance(progress, dict)
+                                     and isinstance(progress.get("config"), dict)):
+        raise DataError(f"fine-tuning progress file {progress_path} has no 'config' mapping; "
+                        "is it from genexplore?")
     wanted = {**to_dict(config), "pipeline_dir": str(path)}
     if progress is not None:
         stored = progress["config"]
