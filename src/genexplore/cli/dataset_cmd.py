@@ -29,24 +29,31 @@ app = typer.Typer(
 
 
 def _load_config_file(path: Path):
-    """A DatasetConfig from a JSON or YAML file (a bare config or ``{"config": {...}}``)."""
-    import yaml
+    """A DatasetConfig from a JSON or YAML file (a bare config or ``{"config": {...}}``).
 
+    The file is read with :func:`genexplore.mapio.read_yaml_file` (regular UTF-8 files of a
+    bounded size only, no YAML aliases: a few hundred bytes of nested anchors would otherwise
+    fill the memory), and every refused field names the file, so that e.g. a 1e6 m town says
+    which file asked for it.
+    """
     from genexplore.config import from_dict
     from genexplore.datagen.generate import DatasetConfig
+    from genexplore.fileio import read_json_file
+    from genexplore.mapio import read_yaml_file
 
-    if not path.is_file():
-        raise FileNotFoundError(f"--config file {path} does not exist")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise InputError(f"--config file {path} is not valid JSON/YAML: {exc}".splitlines()[0]) \
-            from None
+    path = Path(path)
+    if path.suffix.lower() == ".json":  # YAML 1.1 would read JSON's 5e-1 as a string
+        data = read_json_file(path, "--config file")
+    else:
+        data = read_yaml_file(path, "--config file")
     if isinstance(data, dict) and isinstance(data.get("config"), dict):
         data = data["config"]
     if not isinstance(data, dict):
         raise InputError(f"--config file {path} must hold a mapping of DatasetConfig fields")
-    return from_dict(DatasetConfig, data)
+    try:
+        return from_dict(DatasetConfig, data)
+    except InputError as exc:
+        raise InputError(f"--config file {path}: {exc}") from None
 
 
 def resolve_config(
