@@ -170,12 +170,11 @@ def _check_or_write_config(out: Path, config: ExperimentConfig) -> None:
     path = out / "experiment.json"
     wanted = {"format": EXPERIMENT_FORMAT, "config": config.to_dict()}
     if path.is_file():
-        try:
-            stored = json.loads(path.read_text())
-        except json.JSONDecodeError:
-            raise InputError(f"{path} is not valid JSON; remove it or use another --out") from None
+        from genexplore.fileio import read_json_file
+
+        stored = read_json_file(path, "experiment config (remove it or use another --out)")
         if stored != wanted:
-            diffs = _differences(stored.get("config", {}), wanted["config"])
+            diffs = _differences(stored.get("config", {}) if isinstance(stored, dict) else {}, wanted["config"])
             raise InputError(
                 f"{out} holds an experiment with a different config ({'; '.join(diffs[:4]) or 'format differs'}); "
                 f"use another --out or the same options"

@@ -34,7 +34,7 @@ def test_damaged_series_is_refused(saved):
 
 def test_broken_json_is_refused(saved):
     (saved / "log.json").write_bytes(b"\xff\xfe{")
-    with pytest.raises(DataError, match="log.json: not valid JSON"):
+    with pytest.raises(DataError, match="log.json is not UTF-8"):
         TrialLog.load(saved)
 
 

@@ -140,10 +140,9 @@ class TrialLog:
         path = folder / "log.json"
         if not path.is_file():
             raise FileNotFoundError(f"no trial log in {folder} (missing log.json)")
-        try:
-            payload = json.loads(path.read_text())
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise DataError(f"{path}: not valid JSON ({exc})") from None
+        from genexplore.fileio import read_json_file
+
+        payload = read_json_file(path, "trial log", max_bytes=64 << 20, error=DataError)
         if not isinstance(payload, dict) or payload.get("format") not in (LOG_FORMAT, _V1_FORMAT):
             fmt = payload.get("format") if isinstance(payload, dict) else None
             raise InputError(f"{path} is not a genexplore trial log (format {fmt!r})")
