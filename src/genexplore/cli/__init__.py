@@ -44,9 +44,11 @@ _GROUPS = [
     ("genexplore.cli.dataset_cmd", "app", "dataset"),
     ("genexplore.cli.predictor_cmd", "app", "predictor"),
     ("genexplore.cli.experiment_cmd", "experiment", "experiment"),
+    ("genexplore.cli.export_cmd", "app", "export"),
 ]
 _COMMANDS = [
     ("genexplore.cli.demo_cmd", "demo"),
+    ("genexplore.cli.replay_cmd", "replay"),
 ]
 
 for _module, _attr, _name in _GROUPS:

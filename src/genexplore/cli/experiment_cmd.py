@@ -51,6 +51,8 @@ def experiment(
     backend: str = typer.Option("local", "--backend", help="local (processes) or ray."),
     address: Optional[str] = typer.Option(None, "--address", help="Ray cluster address (with --backend ray)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+    mcap: bool = typer.Option(False, "--mcap", help="Also write trial.mcap (a ROS 2 recording) into "
+                                                    "each trial folder that lacks one."),
 ) -> None:
     """Run the exploration experiment: reward settings x trials (resumable).
 
@@ -79,6 +81,18 @@ def experiment(
         rewards=names, trials=trials, seed=seed, mission=mission, town=town)
     result = run_experiment(config, out, workers=workers, backend=backend, address=address, progress=progress)
     typer.echo(f"trials: {len(result.computed)} run, {len(result.skipped)} already finished")
+    if mcap:
+        from genexplore.experiment import trial_dir
+        from genexplore.mcap_export import export_mcap
+
+        written = 0
+        for name in names:
+            for i in range(trials):
+                folder = trial_dir(result.out, name, i)
+                if (folder / "log.json").is_file() and not (folder / "trial.mcap").is_file():
+                    export_mcap(folder, folder / "trial.mcap")
+                    written += 1
+        typer.echo(f"trial.mcap: {written} written")
     typer.echo(f"outputs in {result.out}:")
     for path in result.outputs:
         typer.echo(f"  {path}")
