@@ -4,7 +4,8 @@
 2. explore it with the data-generation robots and draw the observed map with their paths,
    plus an animated GIF of the rollout;
 3. run a short version of the paper's exploration experiment (every reward, a few trials)
-   with the shipped default predictor, and write its figures and threshold table.
+   with the shipped default predictor, and write its figures and threshold table, and a
+   replay page (one HTML file) of its animated trial.
 """
 
 from __future__ import annotations
@@ -80,7 +81,11 @@ def _check_options(out: Path, seed: int, trials: int, time_cap_s: float, predict
 
 
 def _experiment(out: Path, config, workers: int) -> list[Path]:
-    from genexplore.experiment import run_experiment
+    from genexplore.experiment import run_experiment, trial_dir
+    from genexplore.replay import write_replay
 
     result = run_experiment(config, out, workers=workers, progress=True)
-    return list(result.outputs)
+    # the replay page of the trial that recorded animation frames
+    page = write_replay(trial_dir(out, config.animate_reward, config.animate_trial), out / "replay.html")
+    typer.echo(f"replay page: {page} (open it in a browser)")
+    return list(result.outputs) + [page]
