@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.errors import InputError
+from genexplore.errors import DataError, InputError
 
 FRAME_ID = "map"
 _SEP = "\n" + "=" * 80 + "\n"
@@ -139,7 +139,7 @@ def team_map_to_ros(cells: np.ndarray) -> np.ndarray:
     lut = np.array([-1, 0, 100], dtype=np.int8)
     cells = np.asarray(cells)
     if cells.size and int(cells.max()) > 2:
-        raise InputError(f"team map holds cell value {int(cells.max())}; allowed are 0, 1, 2")
+        raise DataError(f"team map holds cell value {int(cells.max())}; allowed are 0, 1, 2")
     return lut[cells]
 
 
