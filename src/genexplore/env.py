@@ -183,13 +183,16 @@ class ExploreParallelEnv(ParallelEnv):
 
     ``grid``: a user map (an :class:`~genexplore.grid.OccupancyGrid`, the truth; used at every
     reset) or None for generated towns.  ``config`` plus keyword overrides (:func:`make_config`).
-    ``predictor``: an already loaded predictor object (overrides ``mission.predictor``).
+    ``predictor``: a predictor name (``prior``, ``lama``, ``default``, a checkpoint folder: sets
+    ``mission.predictor``) or an already loaded predictor object.
     """
 
     metadata = {"name": "genexplore_explore_v0", "render_modes": ["rgb_array"], "is_parallelizable": True}
 
     def __init__(self, grid: OccupancyGrid | None = None, config: EnvConfig | None = None, *,
                  predictor: Any = None, render_mode: str | None = None, **overrides: Any):
+        if isinstance(predictor, str):  # a name: as mission.predictor
+            overrides["predictor"], predictor = predictor, None
         self.config = make_config(config, **overrides)
         if grid is not None:
             check_instance("grid", grid, OccupancyGrid)
