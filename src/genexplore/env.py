@@ -317,9 +317,31 @@ class ExploreParallelEnv(ParallelEnv):
     def truth(self) -> np.ndarray:
         return self.sim.world.cells
 
+    @property
+    def team_grid(self) -> OccupancyGrid:
+        """The team map as an OccupancyGrid in the truth's frame (shares the cells)."""
+        return self.sim.map.grid
+
+    @property
+    def uncertainty(self) -> np.ndarray | None:
+        """The signal's field ``[H, W]`` in bits (None with ``predict=False``)."""
+        return None if self.sim.signal is None else self.sim.signal.entropy
+
     def positions(self) -> np.ndarray:
         """Robot positions ``[n_robots, 2]`` (x_m, y_m)."""
         return self.sim.positions()
+
+    def planner(self):
+        """The env's :class:`~genexplore.planner.GridPlanner`, brought up to the team map (for
+        scripted policies that price travel as the mission does)."""
+        self.sim._refresh_planner()
+        return self.sim.planner
+
+    def action_toward(self, agent: str, goal_xy) -> np.ndarray:
+        """The action that sends ``agent`` to ``goal_xy`` (clipped to the action box)."""
+        xy = self.sim.robots[self.possible_agents.index(agent)].xy
+        a = (np.asarray(goal_xy, dtype=np.float64) - xy) / self.sim.half_m
+        return np.clip(a, -1.0, 1.0).astype(np.float32)
 
     def render(self) -> np.ndarray | None:
         """``rgb_array``: the team map (white free, black occupied, grey unknown), the
