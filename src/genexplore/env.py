@@ -23,8 +23,9 @@ mission does every prediction period.
 **Action** (per robot): ``Box(-1, 1, (2,), float32)``, a waypoint relative to the robot, in
 units of the crop's half-width ``crop_cells / 2 * resolution_m`` (16 m for 64 cells of 0.5 m):
 ``goal = (x_m + a[0] * half_m, y_m + a[1] * half_m)`` (x east = columns, y north = rows),
-clipped to the map.  The robot drives toward it along the planner's shortest path on the team
-map (unknown cells count as free, known obstacles inflated by ``robot_radius_m``) at
+clipped to the map.  The robot drives toward it along the shortest path on the team map
+(unknown cells count as free, known obstacles inflated by ``robot_radius_m``): the straight
+line when it is clear, else the :class:`~genexplore.planner.GridPlanner`'s path, at
 ``speed_mps``, re-planning when a newly seen obstacle blocks the path; it stops at the goal
 (within ``tasks.reach_radius_m``) and stays put when the goal cannot be reached on the known map
 (``info["planned"]`` is False).  A move that would cross a truly occupied cell is refused, so
@@ -394,6 +395,8 @@ class _EnvState:
         self.t_s = 0.0
         self.half_m = config.crop_cells / 2 * self.res
         self.size_m = (self.shape[1] * self.res, self.shape[0] * self.res)
+        self._scanned_at: list[tuple[float, float] | None] = [None] * len(self.robots)
+        self._legs: list[list] = [[] for _ in self.robots]  # each path as Python floats
         self._need_acc = config.reward == "accuracy_gain" or predictor is not None
         self._crop = np.empty((N_CHANNELS, config.crop_cells, config.crop_cells), dtype=np.float32)
         self._cells_crop = np.empty((config.crop_cells, config.crop_cells), dtype=np.uint8)
@@ -410,8 +413,14 @@ class _EnvState:
         return self.map.n_known_observable / self.world.n_observable
 
     def sense(self) -> int:
+        """Every robot that moved since its last scan scans the truth (a scan from the same
+        pose sees exactly what the last one saw, so a standing robot is skipped)."""
         new = 0
-        for robot in self.robots:
+        for i, robot in enumerate(self.robots):
+            pose = (float(robot.xy[0]), float(robot.xy[1]))
+            if pose == self._scanned_at[i]:
+                continue
+            self._scanned_at[i] = pose
             n = self.lidar.scan(self.world.cells, robot.xy[0], robot.xy[1], self.map.cells,
                                 count_within=self.world.observable)
             self.map.note_scan(robot.xy, n)
@@ -428,13 +437,23 @@ class _EnvState:
         robot.clear_path()
         if goal is None:
             return
+        from genexplore.planner import polyline_hits
+
         self._refresh_planner()
-        path = self.planner.plan(robot.xy, goal)
+        # the straight line is the shortest path when no inflated known obstacle lies on it
+        # (the robot's own cell aside, as for the planner's start); only otherwise is the grid
+        # search run: it costs ~4 ms on 200 x 200, the straight check microseconds
+        line = np.vstack([robot.xy, goal])
+        if not polyline_hits(self.planner.blocked, line, self.origin[0], self.origin[1], self.res, True, True):
+            path = line
+        else:
+            path = self.planner.plan(robot.xy, goal)
         self.planned[i] = path is not None
         if path is None:
             self.goals[i] = None
         else:
             robot.path, robot.leg = path, 1
+            self._legs[i] = path.tolist()
 
     def _check_paths(self) -> None:
         """Re-plan the robots whose remaining path now crosses a (newly seen) inflated obstacle."""
@@ -450,29 +469,41 @@ class _EnvState:
                 if polyline_hits(self.planner.blocked, way, self.origin[0], self.origin[1], self.res, True, False):
                     self._plan(i)
 
-    def _drive(self, robot: Any, goal_index: int) -> None:
+    def _drive(self, i: int) -> None:
+        """Drive robot ``i`` ``speed_mps * dt_s`` along its path (Python floats: this runs
+        ``n_robots * steps_per_prediction`` times an env step)."""
         from genexplore.planner import segment_hits
 
+        robot = self.robots[i]
+        if robot.path is None and self.goals[i] is not None:
+            self._plan(i)  # the last move was refused: plan again on the fresher map
+        if robot.path is None:
+            return
         budget = self.m.speed_mps * self.m.dt_s
-        while budget > 1e-12 and robot.path is not None:
-            target = robot.path[robot.leg]
-            delta = target - robot.xy
-            dist = math.hypot(delta[0], delta[1])
+        x, y = float(robot.xy[0]), float(robot.xy[1])
+        goal = self.goals[i]
+        gx, gy = float(goal[0]), float(goal[1])
+        legs = self._legs[i]
+        ox, oy = self.origin
+        while budget > 1e-12:
+            tx, ty = legs[robot.leg]
+            dx, dy = tx - x, ty - y
+            dist = math.hypot(dx, dy)
             step = min(dist, budget)
-            new_xy = robot.xy + (delta * (step / dist) if dist > 0 else 0.0)
-            if segment_hits(self.world.occupied, robot.xy[0], robot.xy[1], new_xy[0], new_xy[1],
-                            self.origin[0], self.origin[1], self.res, -1, -1, True):
-                robot.clear_path()  # refused: the truth blocks it; re-planned at the next action
-                return
-            robot.xy = new_xy
+            f = step / dist if dist > 0 else 0.0
+            nx, ny = x + dx * f, y + dy * f
+            if segment_hits(self.world.occupied, x, y, nx, ny, ox, oy, self.res, -1, -1, True):
+                robot.clear_path()  # refused: the truth blocks it
+                break
+            x, y = nx, ny
             budget -= step
             if step >= dist - 1e-12:
                 robot.leg += 1
-            goal = self.goals[goal_index]
-            if robot.leg >= len(robot.path) or (
-                    goal is not None and math.hypot(*(goal - robot.xy)) <= self.reach_m):
+            if robot.leg >= len(legs) or math.hypot(gx - x, gy - y) <= self.reach_m:
                 robot.clear_path()
-                self.goals[goal_index] = None
+                self.goals[i] = None
+                break
+        robot.xy = np.array([x, y])
 
     def refresh(self) -> None:
         """Predict and fold the prediction into the signal (skipped without a predictor)."""
@@ -508,8 +539,8 @@ class _EnvState:
             self._plan(i)
         new = 0
         for _ in range(self.m.steps_per_prediction):
-            for i, robot in enumerate(self.robots):
-                self._drive(robot, i)
+            for i in range(len(self.robots)):
+                self._drive(i)
             new += self.sense()
             self._check_paths()
         self.refresh()
