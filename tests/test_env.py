@@ -61,6 +61,9 @@ def test_gymnasium_make_finds_the_env():
     obs, _ = env.reset(seed=1)
     assert env.observation_space.contains(obs)
     env.close()
+    # gymnasium's "module:id" form imports the module that registers the id
+    env = gymnasium.make("genexplore.env:" + ENV_ID, grid=blocks_grid(), n_robots=2, max_steps=3)
+    assert env.unwrapped.par.possible_agents == ["robot_0", "robot_1"]
 
 
 def test_no_arguments_builds_a_town_env_with_the_documented_spaces():
@@ -238,6 +241,8 @@ def test_episode_ends_by_coverage_or_truncation():
         n += 1
     assert n <= 4
     assert all(term.values()) or all(trunc.values())
+    with pytest.raises(InputError, match="reset"):
+        env.step({})
 
 
 def test_render_rgb_array():

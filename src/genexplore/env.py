@@ -14,6 +14,7 @@ each robot goes next) is the agents' action instead::
 
     import gymnasium, genexplore.env           # importing genexplore.env registers the id
     single = gymnasium.make("genexplore/Explore-v0")   # one robot, a gymnasium.Env
+    single = gymnasium.make("genexplore.env:genexplore/Explore-v0")   # imports it on the way
 
 **Time.**  One env step is one prediction period (``mission.prediction_period_s``, 2.5 s): the
 robots drive ``mission.steps_per_prediction`` motion steps of ``dt_s`` (5 x 0.5 s), scanning
@@ -57,6 +58,12 @@ cells outside the map read as occupied, predicted occupied, certain and empty of
 **Episode.**  Every robot terminates when the team has explored ``mission.stop_coverage`` of
 the observable cells; all are truncated after ``max_steps`` env steps (default
 ``time_cap_s / prediction_period_s`` = 160).
+
+**Info** (per robot): ``explored`` (the team's explored fraction of the observable cells),
+``t_s`` (simulated time), ``planned`` (False when the robot's last waypoint was unreachable on
+the known map) and, with prediction or the ``accuracy_gain`` reward, ``accuracy`` (the
+predicted map's accuracy over the observable cells; the observed-only accuracy without
+prediction).
 
 **Randomness.**  ``reset(seed=s)`` seeds ``self.np_random``; the town seed (for a generated
 town), the starts (:func:`genexplore.mission.trial.choose_starts`) and the predictor's
@@ -242,25 +249,30 @@ class ExploreParallelEnv(ParallelEnv):
 
     # -- the world --------------------------------------------------------------------------
     def _world(self) -> tuple[Any, OccupancyGrid, dict | None]:
+        """(the ``_World``, its grid, the town's metadata) for this reset; the last 8 are kept,
+        so resets on the same town skip generating it and its observable cells."""
         from genexplore.mission.loop import _World
 
         if self._user_grid is not None:
-            key, grid, meta = "user", self._user_grid, None
+            key = "user"
         else:
-            from genexplore.town import town_from_seed
+            key = self.config.town_seed
+            if key is None:
+                key = int(self.np_random.integers(2**31 - 1))
+        hit = self._worlds.get(key)
+        if hit is None:
+            if self._user_grid is not None:
+                grid, meta = self._user_grid, None
+            else:
+                from genexplore.town import town_from_seed
 
-            seed = self.config.town_seed
-            if seed is None:
-                seed = int(self.np_random.integers(2**31 - 1))
-            town = town_from_seed(seed, self.config.town)
-            key, grid, meta = seed, town.grid, town.metadata()
-        world = self._worlds.get(key)
-        if world is None:
-            world = _World(grid)
+                town = town_from_seed(key, self.config.town)
+                grid, meta = town.grid, town.metadata()
+            hit = (_World(grid), grid, meta)
             if len(self._worlds) >= 8:
                 self._worlds.pop(next(iter(self._worlds)))
-            self._worlds[key] = world
-        return world, grid, meta
+            self._worlds[key] = hit
+        return hit
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         from genexplore.mission.trial import choose_starts
@@ -277,8 +289,8 @@ class ExploreParallelEnv(ParallelEnv):
         return self._observations(), self._infos()
 
     def step(self, actions: dict[str, Any]):
-        if self.sim is None:
-            raise InputError("step() before reset(): call reset() first")
+        if self.sim is None or not self.agents:
+            raise InputError("step() without a running episode: call reset() first")
         sim = self.sim
         goals = {}
         for i, agent in enumerate(self.possible_agents):
@@ -586,7 +598,7 @@ class _EnvState:
 
     def info(self) -> dict[str, Any]:
         out = {"explored": float(self.explored()), "t_s": float(self.t_s)}
-        if self.prediction is not None:
+        if self._need_acc:
             out["accuracy"] = self._accuracy() if self.cfg.reward != "accuracy_gain" else self.accuracy
         return out
 
