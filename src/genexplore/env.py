@@ -569,10 +569,14 @@ class _EnvState:
         drop, self.uncertainty_sum = self.uncertainty_sum - total, total
         return drop / (self.shape[0] * self.shape[1])
 
+    def _cell(self, xy: np.ndarray) -> tuple[int, int]:
+        """(row, col) of a point, as :func:`genexplore.grid.world_to_cell` (floor), in floats."""
+        return (math.floor((float(xy[1]) - self.origin[1]) / self.res),
+                math.floor((float(xy[0]) - self.origin[0]) / self.res))
+
     def observe(self, i: int) -> dict[str, np.ndarray]:
         robot = self.robots[i]
-        row, col = self.map.grid.world_to_cell(robot.xy[0], robot.xy[1])
-        row, col = int(row), int(col)
+        row, col = self._cell(robot.xy)
         size = self.cfg.crop_cells
         out = np.empty((N_CHANNELS, size, size), dtype=np.float32)
         _crop(self.map.cells, row, col, size, OCCUPIED, self._cells_crop)
@@ -588,8 +592,8 @@ class _EnvState:
         half = size // 2
         for j, other in enumerate(self.robots):
             if j != i:
-                r, c = self.map.grid.world_to_cell(other.xy[0], other.xy[1])
-                r, c = int(r) - row + half, int(c) - col + half
+                r, c = self._cell(other.xy)
+                r, c = r - row + half, c - col + half
                 if 0 <= r < size and 0 <= c < size:
                     out[3, r, c] = 1.0
         pos = np.array([(robot.xy[0] - self.origin[0]) / self.size_m[0],
