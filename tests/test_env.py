@@ -251,3 +251,16 @@ def test_render_rgb_array():
     img = env.render()
     assert img.shape == (40, 40, 3) and img.dtype == np.uint8
     assert (img == [255, 0, 0]).all(axis=-1).any()  # the robots are drawn
+
+
+@pytest.mark.slow
+def test_learned_predictor_drives_the_prediction_channels():
+    """The shipped default checkpoint (LaMa) through the env: same seed, same observations."""
+    env = ExploreParallelEnv(blocks_grid(64), predictor="default", crop_cells=16, max_steps=3)
+    assert env.config.mission.predictor == "default"
+    a = _rollout(env, 0, 2)
+    b = _rollout(env, 0, 2)
+    assert all(_same(x, y) for x, y in zip(a, b))
+    pred = env.sim.prediction
+    assert pred.shape == (64, 64) and np.all((pred >= 0) & (pred <= 1))
+    assert env.uncertainty is not None and float(env.uncertainty.max()) <= 1.0 + 1e-6
