@@ -77,6 +77,7 @@ mission's learned model; ``predict=False`` skips prediction altogether.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -85,7 +86,7 @@ import numpy as np
 
 from genexplore.config import check_bool, check_choice, check_instance, check_int
 from genexplore.errors import InputError
-from genexplore.grid import OCCUPIED, UNKNOWN, OccupancyGrid
+from genexplore.grid import UNKNOWN, OccupancyGrid
 from genexplore.mission.config import MissionConfig
 from genexplore.town import TownConfig
 
@@ -99,9 +100,6 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
 ENV_ID = "genexplore/Explore-v0"
 REWARDS = ("new_cells", "accuracy_gain", "entropy_reduction")
 N_CHANNELS = 4
-
-#: cell state (UNKNOWN, FREE, OCCUPIED) -> the team-map channel's value
-_MAP_VALUE = np.array([0.5, 0.0, 1.0], dtype=np.float32)
 
 
 def _default_mission() -> MissionConfig:
@@ -170,20 +168,44 @@ def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
     return dataclasses.replace(config, **env_kw) if env_kw else config
 
 
-def _crop(src: np.ndarray, row: int, col: int, size: int, fill: float, out: np.ndarray) -> None:
-    """Write the ``size`` x ``size`` window of ``src`` whose centre cell is (row, col) into
-    ``out`` (cells outside ``src`` take ``fill``)."""
-    half = size // 2
-    r0, c0 = row - half, col - half
-    h, w = src.shape
-    a0, b0 = max(r0, 0), max(c0, 0)
-    a1, b1 = min(r0 + size, h), min(c0 + size, w)
-    if a0 > 0 and b0 > 0 and a1 - a0 == size and b1 - b0 == size:
-        out[...] = src[a0:a1, b0:b1]
-        return
-    out.fill(fill)
-    if a1 > a0 and b1 > b0:
-        out[a0 - r0:a1 - r0, b0 - c0:b1 - c0] = src[a0:a1, b0:b1]
+@functools.cache
+def _crop_kernel():
+    """The observation's channels 0-2 in one pass (numba: a fancy-indexed lookup and three
+    crops cost ~60 us a robot in numpy, a tenth of a 0.5 s env step)."""
+    from numba import njit
+
+    @njit(cache=True)
+    def kernel(cells, pred, ent, has_pred, row, col, out):  # fmt: skip
+        size = out.shape[1]
+        half = size // 2
+        h, w = cells.shape
+        for i in range(size):
+            r = row - half + i
+            for j in range(size):
+                c = col - half + j
+                if r < 0 or r >= h or c < 0 or c >= w:
+                    out[0, i, j] = 1.0
+                    out[1, i, j] = 1.0
+                    out[2, i, j] = 0.0
+                    out[3, i, j] = 0.0
+                    continue
+                v = cells[r, c]
+                m = np.float32(0.5) if v == 0 else (np.float32(0.0) if v == 1 else np.float32(1.0))
+                out[0, i, j] = m
+                if has_pred:
+                    out[1, i, j] = pred[r, c]
+                    e = ent[r, c]
+                    out[2, i, j] = 0.0 if e < 0.0 else (1.0 if e > 1.0 else e)
+                else:
+                    out[1, i, j] = m
+                    out[2, i, j] = 1.0 if v == 0 else 0.0
+                out[3, i, j] = 0.0
+
+    return kernel
+
+
+_NO_FIELD = np.zeros((1, 1), dtype=np.float32)
+_BELOW_ONE = float(np.nextafter(np.float32(1), np.float32(0)))  # the position box is [0, 1]; keep < 1
 
 
 class ExploreParallelEnv(ParallelEnv):
@@ -410,8 +432,6 @@ class _EnvState:
         self._scanned_at: list[tuple[float, float] | None] = [None] * len(self.robots)
         self._legs: list[list] = [[] for _ in self.robots]  # each path as Python floats
         self._need_acc = config.reward == "accuracy_gain" or predictor is not None
-        self._crop = np.empty((N_CHANNELS, config.crop_cells, config.crop_cells), dtype=np.float32)
-        self._cells_crop = np.empty((config.crop_cells, config.crop_cells), dtype=np.uint8)
         self.sense()
         self.refresh()
         self.accuracy = self._accuracy()
@@ -525,6 +545,8 @@ class _EnvState:
         self.prediction = preds[0] if len(preds) == 1 else preds.mean(axis=0)
         truth = self.world.cells if self.m.entropy.signal == "oracle" else None
         self.signal.update(preds, self.map.cells, truth_cells=truth)
+        self._pred32 = np.ascontiguousarray(self.prediction, dtype=np.float32)
+        self._ent32 = np.ascontiguousarray(self.signal.entropy, dtype=np.float32)
 
     def _accuracy(self) -> float:
         if not self._need_acc:
@@ -579,16 +601,10 @@ class _EnvState:
         row, col = self._cell(robot.xy)
         size = self.cfg.crop_cells
         out = np.empty((N_CHANNELS, size, size), dtype=np.float32)
-        _crop(self.map.cells, row, col, size, OCCUPIED, self._cells_crop)
-        out[0] = _MAP_VALUE[self._cells_crop]
         if self.prediction is None:
-            out[1] = out[0]
-            out[2] = self._cells_crop == UNKNOWN
+            _crop_kernel()(self.map.cells, _NO_FIELD, _NO_FIELD, False, row, col, out)
         else:
-            _crop(self.prediction, row, col, size, 1.0, out[1])
-            _crop(self.signal.entropy, row, col, size, 0.0, out[2])
-            np.clip(out[2], 0.0, 1.0, out=out[2])
-        out[3] = 0.0
+            _crop_kernel()(self.map.cells, self._pred32, self._ent32, True, row, col, out)
         half = size // 2
         for j, other in enumerate(self.robots):
             if j != i:
@@ -596,9 +612,10 @@ class _EnvState:
                 r, c = r - row + half, c - col + half
                 if 0 <= r < size and 0 <= c < size:
                     out[3, r, c] = 1.0
-        pos = np.array([(robot.xy[0] - self.origin[0]) / self.size_m[0],
-                        (robot.xy[1] - self.origin[1]) / self.size_m[1]], dtype=np.float32)
-        return {"map": out, "position": np.clip(pos, 0.0, np.nextafter(np.float32(1), np.float32(0)))}
+        top = _BELOW_ONE
+        px = min(max((float(robot.xy[0]) - self.origin[0]) / self.size_m[0], 0.0), top)
+        py = min(max((float(robot.xy[1]) - self.origin[1]) / self.size_m[1], 0.0), top)
+        return {"map": out, "position": np.array([px, py], dtype=np.float32)}
 
     def info(self) -> dict[str, Any]:
         out = {"explored": float(self.explored()), "t_s": float(self.t_s)}
