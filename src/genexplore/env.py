@@ -317,10 +317,10 @@ class ExploreParallelEnv(ParallelEnv):
         goals = {}
         for i, agent in enumerate(self.possible_agents):
             if agent in actions and agent in self.agents:
-                a = np.asarray(actions[agent], dtype=np.float64).reshape(-1)
-                if a.shape != (2,) or not np.all(np.isfinite(a)):
-                    raise InputError(f"action for {agent} must be 2 finite numbers in [-1, 1], got {actions[agent]!r}")
-                goals[i] = np.clip(a, -1.0, 1.0)
+                a = actions[agent]
+                if np.shape(a) != (2,) or not (math.isfinite(a[0]) and math.isfinite(a[1])):
+                    raise InputError(f"action for {agent} must be 2 finite numbers in [-1, 1], got {a!r}")
+                goals[i] = (min(max(float(a[0]), -1.0), 1.0), min(max(float(a[1]), -1.0), 1.0))
         reward = sim.advance(goals)
         done = sim.explored() >= self.config.mission.stop_coverage - 1e-12
         trunc = sim.n_steps >= self.config.episode_steps
@@ -469,15 +469,18 @@ class _EnvState:
         robot.clear_path()
         if goal is None:
             return
-        from genexplore.planner import polyline_hits
+        from genexplore.planner import segment_hits
 
         self._refresh_planner()
         # the straight line is the shortest path when no inflated known obstacle lies on it
         # (the robot's own cell aside, as for the planner's start); only otherwise is the grid
         # search run: it costs ~4 ms on 200 x 200, the straight check microseconds
-        line = np.vstack([robot.xy, goal])
-        if not polyline_hits(self.planner.blocked, line, self.origin[0], self.origin[1], self.res, True, True):
-            path = line
+        x, y = float(robot.xy[0]), float(robot.xy[1])
+        gx, gy = float(goal[0]), float(goal[1])
+        skip_r, skip_c = self._cell(robot.xy)
+        if not segment_hits(self.planner.blocked, x, y, gx, gy, self.origin[0], self.origin[1], self.res,
+                            skip_r, skip_c, True):
+            path = np.array([[x, y], [gx, gy]])
         else:
             path = self.planner.plan(robot.xy, goal)
         self.planned[i] = path is not None
@@ -561,15 +564,16 @@ class _EnvState:
             return float(np.count_nonzero(self.map.cells == UNKNOWN))
         return float(np.sum(self.signal.entropy, dtype=np.float64))
 
-    def advance(self, actions: dict[int, np.ndarray]) -> float:
+    def advance(self, actions: dict[int, tuple[float, float]]) -> float:
         """One env step: set the goals, drive and scan, predict; returns the step's reward."""
         for i, a in actions.items():
             robot = self.robots[i]
-            goal = robot.xy + a * self.half_m
             eps = 1e-6 * self.res
-            goal[0] = min(max(goal[0], self.origin[0] + eps), self.origin[0] + self.size_m[0] - eps)
-            goal[1] = min(max(goal[1], self.origin[1] + eps), self.origin[1] + self.size_m[1] - eps)
-            self.goals[i] = goal
+            gx = float(robot.xy[0]) + a[0] * self.half_m
+            gy = float(robot.xy[1]) + a[1] * self.half_m
+            gx = min(max(gx, self.origin[0] + eps), self.origin[0] + self.size_m[0] - eps)
+            gy = min(max(gy, self.origin[1] + eps), self.origin[1] + self.size_m[1] - eps)
+            self.goals[i] = np.array([gx, gy])
             self._plan(i)
         new = 0
         for _ in range(self.m.steps_per_prediction):
