@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 
-N_STEPS = 300
+N_STEPS = 1000
 
 
 def _rate(env, n_steps: int, seed: int = 0) -> tuple[float, float]:

@@ -111,7 +111,7 @@ def main() -> None:
     for name, cls in (("random", RandomPolicy), ("acbba", AcbbaPolicy)):
         t, acc, explored = run(cls, args)
         when = f"{t:.1f} s" if t is not None else f"not within {args.max_steps * 2.5:.0f} s"
-        print(f"{name:7s} time to {args.target:.0%} predicted accuracy: {when} "
+        print(f"{name:7s} time to {args.target * 100:g} % predicted accuracy: {when} "
               f"(accuracy {acc:.4f}, explored {explored:.3f}; town {args.town}, predictor {args.predictor})")
 
 

@@ -50,8 +50,11 @@ def test_parallel_seed_on_generated_towns():
 
 
 def test_gymnasium_wrapper_passes_check_env():
-    env = ExploreEnv(blocks_grid(), crop_cells=16, max_steps=6)
+    env = ExploreEnv(blocks_grid(), crop_cells=16, max_steps=6, render_mode="rgb_array")
     check_env(env, skip_render_check=True)
+    # made through the registry (a spec), so the checker also tries the render modes
+    made = gymnasium.make(ENV_ID, grid=blocks_grid(), crop_cells=16, max_steps=6, render_mode="rgb_array")
+    check_env(made.unwrapped)
     assert env.observation_space["map"].shape == (4, 16, 16)
 
 
@@ -264,3 +267,21 @@ def test_learned_predictor_drives_the_prediction_channels():
     pred = env.sim.prediction
     assert pred.shape == (64, 64) and np.all((pred >= 0) & (pred <= 1))
     assert env.uncertainty is not None and float(env.uncertainty.max()) <= 1.0 + 1e-6
+
+
+@pytest.mark.slow
+def test_example_runs_both_policies():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run(
+        [sys.executable, str(root / "examples" / "explore_env.py"), "--predictor", "prior", "--max-steps", "4",
+         "--target", "0.9999"],
+        capture_output=True, text=True, check=True, timeout=600,
+        env={**__import__("os").environ, "PYTHONPATH": str(root / "src")})
+    lines = out.stdout.strip().splitlines()
+    assert [ln.split()[0] for ln in lines] == ["random", "acbba"]
+    # four steps of each policy ran (the target is out of reach in 10 s)
+    assert all("predicted accuracy: not within 10 s" in ln for ln in lines)
