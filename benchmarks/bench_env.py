@@ -3,7 +3,10 @@
 Target (issue 15): at least 2,000 env steps/s without prediction.  One env step is one
 prediction period (2.5 s of simulated time = 5 motion steps of 0.5 s, each followed by one
 360-ray 10 m lidar scan per robot that moved), so an env step holds up to 15 scans; the lidar
-alone (~0.1 ms a scan, ``bench_lidar``) caps it near 700 steps/s.  The rows:
+alone (~0.1 ms a scan, ``bench_lidar``; 1.3-1.9 ms an env step measured) caps it near
+500-700 steps/s, and the grid searches for waypoints behind known obstacles (~3 ms each, about
+one step in two on a town) take as long again.  The target is out of reach without a faster
+lidar or a shorter env step.  The rows:
 
 * ``steps/s no prediction``: the default env, ``predict=False``, random waypoints;
 * ``steps/s prior``: with the ``prior`` predictor and the ``predictive`` signal (the default);
