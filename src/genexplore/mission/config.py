@@ -31,7 +31,7 @@ from genexplore.errors import InputError
 from genexplore.lidar import LidarConfig
 from genexplore.tasks import TaskConfig
 
-START_MODES = ("together", "scattered")
+START_MODES = ("together", "scattered", "region")
 TRAVEL_MODES = ("geodesic", "straight")
 
 #: The signal and task set of the default ``generative`` setting: the best measured on tuning

@@ -17,7 +17,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from genexplore.entropy import make_signal
-from genexplore.grid import OCCUPIED, OccupancyGrid, observable_mask
+from genexplore.grid import OCCUPIED, UNKNOWN, OccupancyGrid, observable_mask
 from genexplore.lidar import Lidar
 from genexplore.mission.config import MissionConfig
 from genexplore.mission.log import TrialLog, TrialRecorder
@@ -49,13 +49,23 @@ class Robot:
 
 
 class _World:
-    """The ground truth and what is derived from it once per trial (never shown to the team)."""
+    """The ground truth and what is derived from it once per trial (never shown to the team).
+
+    Cells UNKNOWN in the truth (a ROS map's unmapped surroundings) are outside the world: the
+    simulation treats them as walls (the lidar stops at them, no robot enters them) and no
+    metric counts them (:func:`observable_mask` of the original truth already leaves them
+    out; ``inside`` restricts the all-cells accuracies).  A truth without unknown cells is used
+    as it is (``inside`` is None), so its trial is unchanged.
+    """
 
     def __init__(self, truth: OccupancyGrid):
         self.resolution_m = truth.resolution_m
         self.origin_m = truth.origin_m
         self.shape = truth.shape
-        self.cells = np.ascontiguousarray(truth.cells)
+        outside = truth.cells == UNKNOWN
+        self.inside: np.ndarray | None = ~outside if outside.any() else None
+        cells = np.where(outside, OCCUPIED, truth.cells).astype(np.uint8) if self.inside is not None else truth.cells
+        self.cells = np.ascontiguousarray(cells)
         self.occupied = self.cells == OCCUPIED
         self.observable = observable_mask(truth)
         self.n_observable = max(int(self.observable.sum()), 1)
@@ -265,7 +275,18 @@ class Simulation:
         from genexplore.metrics import exploration_metrics
 
         with self._timed("metrics"):
-            return exploration_metrics(self.map.cells, self.world.cells, self.world.observable, self.prediction)
+            out = exploration_metrics(self.map.cells, self.world.cells, self.world.observable, self.prediction)
+            inside = self.world.inside
+            if inside is not None:  # the "all cells" figures count only the cells inside the world
+                from genexplore.metrics import accuracy, observed_only_accuracy, predicted_occupied
+
+                out["known_all"] = float(np.count_nonzero((self.map.cells != UNKNOWN) & inside)
+                                         / max(int(inside.sum()), 1))
+                out["obs_acc_all"] = observed_only_accuracy(self.map.cells, self.world.cells, inside)
+                if self.prediction is not None:
+                    occ = predicted_occupied(self.prediction, self.map.cells)
+                    out["pred_acc_all"] = accuracy(occ, self.world.cells, inside)
+            return out
 
     # -- motion -----------------------------------------------------------------------------
     def _ensure_path(self, robot: Robot, tasks: dict[int, np.ndarray]) -> None:
@@ -414,5 +435,7 @@ class Simulation:
             "town": self.town_meta,
             "timing_s": {"wall": time.perf_counter() - wall0, "cpu": time.process_time() - cpu0, **self.timing},
         }
+        if self.world.inside is not None:  # only then, so a map without any keeps its log as it was
+            meta["n_outside"] = int((~self.world.inside).sum())
         return recorder.finish(truth=self.world.cells, team_map=self.map.cells, entropy=self.entropy.entropy,
                                meta=meta)

@@ -19,18 +19,67 @@ from genexplore.mission.log import TrialLog
 from genexplore.mission.loop import Simulation
 
 
+def simulation_grid(truth: OccupancyGrid) -> OccupancyGrid:
+    """``truth`` as the simulation sees it: cells UNKNOWN in the map file (a ROS map's unmapped
+    surroundings) are outside the world, so they are walls; a map without any is returned as it is."""
+    from genexplore.grid import OCCUPIED, UNKNOWN
+
+    outside = truth.cells == UNKNOWN
+    if not outside.any():
+        return truth
+    return OccupancyGrid(np.where(outside, OCCUPIED, truth.cells).astype(np.uint8), truth.resolution_m,
+                         truth.origin_m)
+
+
+def region_start_cells(truth: OccupancyGrid, config: MissionConfig) -> np.ndarray:
+    """Candidate start cells ``[k, 2]`` (row, col): the cells of the largest 8-connected region
+    of free cells where a robot of ``robot_radius_m`` fits (a floor plan walled all round has no
+    free edge cell; the largest region is the building's main floor, not a closet)."""
+    from scipy.ndimage import label
+
+    from genexplore.datagen.robots import BounceConfig, _clearance_cells, _obstacle_distance
+
+    grid = simulation_grid(truth)
+    from genexplore.grid import FREE
+
+    ok = (grid.cells == FREE) & (_obstacle_distance(grid) >= _clearance_cells(
+        BounceConfig(n_robots=config.n_robots, robot_radius_m=config.robot_radius_m), grid.resolution_m))
+    labels, n = label(ok, structure=np.ones((3, 3), dtype=bool))
+    if n == 0:
+        raise InputError(
+            f"map of shape {truth.shape} has no free cell with room for a robot of radius "
+            f"{config.robot_radius_m} m"
+        )
+    sizes = np.bincount(labels.ravel())[1:]
+    rows, cols = np.nonzero(labels == int(np.argmax(sizes)) + 1)
+    if rows.size < config.n_robots:
+        raise InputError(
+            f"the largest free region of the map has {rows.size} cell(s) with room for a robot, "
+            f"fewer than n_robots={config.n_robots}"
+        )
+    return np.stack([rows, cols], axis=1)
+
+
 def choose_starts(truth: OccupancyGrid, config: MissionConfig, rng: np.random.Generator) -> np.ndarray:
-    """Start positions ``[n_robots, 2]`` (x_m, y_m, cell centres) on free edge cells.
+    """Start positions ``[n_robots, 2]`` (x_m, y_m, cell centres) on free cells.
 
     ``start="together"`` deploys the team at one random free edge cell and its nearest free
     edge neighbours at least ``start_spacing_m`` apart (a team dropped off at the map
-    boundary); ``"scattered"`` picks distinct random edge cells.  Raises :class:`InputError`
-    when the map has no free edge cell or too few for the team.
+    boundary); ``"scattered"`` picks distinct random edge cells; ``"region"`` deploys the team
+    together (as ``"together"``) from a random cell of the largest free region
+    (:func:`region_start_cells`), for maps whose edge is all wall.  Cells unknown in the map
+    are outside the world and never a start.  Raises :class:`InputError` when the map has no
+    candidate cell or too few for the team.
     """
     from genexplore.datagen.robots import BounceConfig, start_cells
 
-    cand = start_cells(truth, BounceConfig(n_robots=config.n_robots, robot_radius_m=config.robot_radius_m))
+    grid = simulation_grid(truth)
+    if config.start == "region":
+        cand = region_start_cells(grid, config)
+    else:
+        cand = start_cells(grid, BounceConfig(n_robots=config.n_robots, robot_radius_m=config.robot_radius_m))
     n = config.n_robots
+    where = "region" if config.start == "region" else "edge"
     if config.start == "scattered":
         chosen = cand[rng.choice(len(cand), size=n, replace=False)]
     else:
@@ -46,12 +95,38 @@ def choose_starts(truth: OccupancyGrid, config: MissionConfig, rng: np.random.Ge
                 break
         if len(picked) < n:
             raise InputError(
-                f"map has no {n} free edge cells at least start_spacing_m={config.start_spacing_m} m "
+                f"map has no {n} free {where} cells at least start_spacing_m={config.start_spacing_m} m "
                 f"apart for the team"
             )
         chosen = np.stack(picked)
     x, y = truth.cell_to_world(chosen[:, 0], chosen[:, 1])
     return np.stack([x, y], axis=1)
+
+
+def check_starts(truth: OccupancyGrid, starts_m: Any, n_robots: int) -> np.ndarray:
+    """Given starts ``[n_robots, 2]`` (x_m, y_m in the map frame) as float64; a start outside
+    the map, in an obstacle or outside the world (a cell unknown in the map file), or a count
+    other than ``n_robots``, raises :class:`InputError` naming it."""
+    from genexplore.grid import FREE
+
+    arr = np.asarray(starts_m, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 2 or not np.isfinite(arr).all():
+        raise InputError(f"starts must be [n, 2] finite (x_m, y_m) pairs, got shape {arr.shape}")
+    if len(arr) != n_robots:
+        raise InputError(f"{len(arr)} start(s) given for n_robots={n_robots}")
+    (ox, oy), (w, h) = truth.origin_m, truth.size_m
+    for x, y in arr:
+        row, col = truth.world_to_cell(x, y)
+        if not truth.in_bounds(row, col):
+            raise InputError(
+                f"start ({x:g}, {y:g}) is outside the map, which spans x {ox:g}..{ox + w:g} m, "
+                f"y {oy:g}..{oy + h:g} m"
+            )
+        state = truth.cells[int(row), int(col)]
+        if state != FREE:
+            what = "an obstacle" if state != 0 else "a cell unknown in the map (outside the world)"
+            raise InputError(f"start ({x:g}, {y:g}) is inside {what}; choose a free cell")
+    return arr
 
 
 def check_predictor_name(name: str) -> None:
@@ -79,6 +154,7 @@ def run_trial(
     *,
     predictor: Any = None,
     progress: bool = False,
+    starts_m: Any = None,
 ) -> TrialLog:
     """Run one exploration trial on ``truth`` (a :class:`~genexplore.town.Town` or an
     :class:`~genexplore.grid.OccupancyGrid`) and return its :class:`TrialLog`.
@@ -87,6 +163,9 @@ def run_trial(
     trials loads the model once); otherwise ``config.predictor`` is loaded here, and a name that
     names nothing is refused here.  Bad input (a map with no free edge cell to start from, more
     robots than start cells, an unknown predictor) raises :class:`InputError` before any work.
+    ``starts_m`` ``[n_robots, 2]`` (x_m, y_m) gives the starts (checked by :func:`check_starts`)
+    instead of :func:`choose_starts`; the start stream is drawn either way, so the other
+    streams do not depend on it.
     """
     check_instance("config", config, MissionConfig)
     check_instance("rng", rng, np.random.Generator)
@@ -99,7 +178,10 @@ def run_trial(
     else:
         raise InputError(f"truth must be a Town or an OccupancyGrid, got {type(truth).__name__}")
     rng_starts, *streams = rng.spawn(4)
-    starts = choose_starts(grid, config, rng_starts)
+    if starts_m is None:
+        starts = choose_starts(grid, config, rng_starts)
+    else:
+        starts = check_starts(grid, starts_m, config.n_robots)
     if predictor is None:
         from genexplore.predictors import load_predictor
 
