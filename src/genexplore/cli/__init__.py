@@ -49,6 +49,7 @@ _GROUPS = [
 _COMMANDS = [
     ("genexplore.cli.demo_cmd", "demo"),
     ("genexplore.cli.replay_cmd", "replay"),
+    ("genexplore.cli.explore_cmd", "explore"),
 ]
 
 for _module, _attr, _name in _GROUPS:

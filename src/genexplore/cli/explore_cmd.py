@@ -1,0 +1,169 @@
+"""``genexplore explore --map PATH --out DIR``: one exploration mission on the user's own map.
+
+The map (any file :mod:`genexplore.mapio` reads: a ROS map_server YAML with its PGM/PNG,
+``.npy``, ``.npz``) is the simulation's ground truth.  Cells unknown in the file (a ROS map's
+unmapped surroundings) are outside the world: walls to the robots and never counted (see
+:class:`genexplore.mission.loop._World`).  The robots start at ``--start X,Y`` (metres, map
+frame), or together at a seeded random cell of the largest free region (``start="region"``),
+so a floor plan walled all round works.  Every option is checked before anything is written.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from genexplore.errors import InputError
+
+#: The team sizes ``--robots`` accepts (the issue's range; ACBBA is benchmarked up to 30).
+MAX_ROBOTS = 30
+
+#: Animation frame period: one frame per prediction step of the default config.
+FRAME_PERIOD_S = 2.5
+
+
+def parse_start(text: str) -> tuple[float, float]:
+    """``--start X,Y``: two finite numbers in metres."""
+    import math
+
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        x, y = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise InputError(f"--start must be X,Y in metres (for example 12.5,3), got {text!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise InputError(f"--start must be finite X,Y in metres, got {text!r}")
+    return x, y
+
+
+def explore(
+    map_path: Path = typer.Option(..., "--map", help="Map file: ROS map_server .yaml (+ PGM/PNG), .npy or .npz."),
+    out: Path = typer.Option(..., "--out", help="Output folder (trial log, figures, animation)."),
+    reward: str = typer.Option("generative", "--reward",
+                               help="Reward setting: constant, visible, generative (this project's method), "
+                                    "generative-paper, or any registered reward."),
+    entropy: Optional[str] = typer.Option(None, "--entropy",
+                                          help="Uncertainty signal of the generative setting: paper, predictive, "
+                                               "stream, samples, oracle."),
+    predictor: str = typer.Option("default", "--predictor",
+                                  help="Predictor name (prior, lama, repaint, ldm, sd, default) or checkpoint folder."),
+    robots: Optional[int] = typer.Option(None, "--robots",
+                                         help=f"Team size, 1-{MAX_ROBOTS} (default: the number of --start, else 3)."),
+    start: Optional[List[str]] = typer.Option(None, "--start",
+                                              help="A robot's start X,Y in metres in the map frame; repeat it "
+                                                   "once per robot (default: random cells of the largest free region)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the starts, the tasks, the network and the predictor."),
+    speed_mps: Optional[float] = typer.Option(None, "--speed-mps", help="Robot speed (default: MissionConfig's)."),
+    robot_radius_m: Optional[float] = typer.Option(None, "--robot-radius-m",
+                                                   help="Robot radius (m) the planner keeps from walls (default 0.5)."),
+    time_cap_s: Optional[float] = typer.Option(None, "--time-cap-s", help="Simulated seconds (default 400)."),
+    dt_s: Optional[float] = typer.Option(None, "--dt-s", help="Simulation time step (s)."),
+    n_samples: Optional[int] = typer.Option(None, "--n-samples", help="Predicted samples per prediction step."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+) -> None:
+    """Explore one map with a team of robots; write the trial log, figures and an animation.
+
+    Cells unknown in the map file are outside the world (not traversable, not counted)."""
+    import dataclasses
+
+    import numpy as np
+
+    from genexplore.config import check_choice, check_int
+    from genexplore.grid import UNKNOWN
+    from genexplore.mapio import load_map
+    from genexplore.mission import MissionConfig, apply_setting, available_settings, run_trial
+    from genexplore.mission.trial import check_predictor_name, check_starts, choose_starts
+
+    # -- every option is checked here, before any work or any file --------------------------
+    check_choice("--reward", reward, available_settings())
+    if entropy is not None:
+        from genexplore.entropy import available_signals
+
+        check_choice("--entropy", entropy, available_signals())
+    starts = [parse_start(s) for s in (start or [])]
+    if robots is None:
+        robots = len(starts) or 3
+    check_int("--robots", robots, 1, MAX_ROBOTS)
+    if starts and len(starts) != robots:
+        raise InputError(f"--robots {robots} but {len(starts)} --start given; give one --start per robot")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a folder")
+    check_predictor_name(predictor)
+    grid = load_map(map_path)
+    overrides = {k: v for k, v in (("speed_mps", speed_mps), ("time_cap_s", time_cap_s), ("dt_s", dt_s),
+                                   ("n_samples", n_samples), ("robot_radius_m", robot_radius_m))
+                 if v is not None}
+    base = MissionConfig(predictor=predictor, n_robots=robots, start="region", frame_period_s=FRAME_PERIOD_S)
+    config = dataclasses.replace(base, **overrides)
+    if entropy is not None:
+        config = dataclasses.replace(config, entropy=dataclasses.replace(config.entropy, signal=entropy))
+    config = apply_setting(config, reward)
+    rng = np.random.default_rng(seed)
+    if starts:
+        starts_m = check_starts(grid, starts, robots)
+    else:
+        # drawn as run_trial draws them (its first spawned stream), so the log's starts are these
+        starts_m = choose_starts(grid, config, np.random.default_rng(seed).spawn(4)[0])
+    n_outside = int((grid.cells == UNKNOWN).sum())
+    res = grid.resolution_m
+    (ox, oy), (w, h) = grid.origin_m, grid.size_m
+    typer.echo(f"map {map_path}: {grid.shape[1]} x {grid.shape[0]} cells of {res:g} m "
+               f"({w:g} m x {h:g} m, origin {ox:g}, {oy:g})")
+    if n_outside:
+        typer.echo(f"{n_outside} cells unknown in the map are outside the world: not traversable, not counted")
+    from genexplore.mission.resampled import TRAINING_RESOLUTION_M, ResampledPredictor
+    from genexplore.predictors import load_predictor
+
+    model = ResampledPredictor(load_predictor(predictor), res)
+    if not model.passthrough(grid.shape):
+        typer.echo(f"predictor {model.name}: run at its training resolution {TRAINING_RESOLUTION_M:g} m "
+                   f"(x{model.factor} by area), on tiles of {model.tile_cells} cells where the map is larger")
+    typer.echo("starts: " + "; ".join(f"({x:.2f}, {y:.2f})" for x, y in starts_m))
+
+    # -- the mission ------------------------------------------------------------------------
+    log = run_trial(grid, config, rng, predictor=model, progress=progress, starts_m=starts_m)
+
+    # -- outputs ----------------------------------------------------------------------------
+    from genexplore import experiment_figures as figs
+
+    out.mkdir(parents=True, exist_ok=True)
+    written = [log.save(out / "trial")]
+    written.append(figs.results_figure({reward: [log]}, out / "results.png"))
+    written.append(final_map_figure(log, out / "final_map.png"))
+    if log.snapshots:
+        written.append(figs.entropy_figure(log, out / "figure_entropy.png"))
+    else:
+        typer.echo(f"no entropy pictures: the team never explored {config.snapshot_coverages[0]:.0%}")
+    if log.frames:
+        written.append(figs.animation(log, out / "animation.gif"))
+    final = log.series.iloc[-1]
+    typer.echo(f"explored {100 * float(final['explored']):.1f} % in {log.duration_s:g} s "
+               f"({log.meta['end_reason']}); predicted-map accuracy "
+               f"{100 * float(final['pred_acc_observable']):.1f} %")
+    typer.echo(f"outputs in {out}:")
+    for path in written:
+        typer.echo(f"  {path}")
+
+
+def final_map_figure(log, path: Path) -> Path:
+    """The team's final map with every robot's path (start circle, end triangle), beside the truth."""
+    from genexplore.grid import OccupancyGrid
+    from genexplore.viz import draw_grid, draw_paths, new_figure, save_figure
+
+    truth = OccupancyGrid(log.truth, log.resolution_m, log.origin_m)
+    team = OccupancyGrid(log.team_map, log.resolution_m, log.origin_m)
+    h, w = truth.shape
+    panel_w = 6.0
+    panel_h = min(max(panel_w * h / w, 1.5), 8.0)
+    fig, axes = new_figure(2, 1, size_in=(panel_w + 0.8, 2 * panel_h + 1.2))
+    paths = [log.trajectory_m[:, i] for i in range(log.trajectory_m.shape[1])]
+    for ax, grid, title in ((axes[0], team, f"team map at t = {log.duration_s:g} s, robots' paths"),
+                            (axes[1], truth, "ground truth (outside the world drawn as wall)")):
+        draw_grid(ax, grid, title=title)
+        draw_paths(ax, paths, grid, linewidth=1.0)
+        ax.title.set_fontsize(9)
+    return save_figure(fig, path)
