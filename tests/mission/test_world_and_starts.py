@@ -131,3 +131,18 @@ def test_given_starts_are_used_and_checked():
     with pytest.raises(InputError, match="inside an obstacle"):
         run_trial(grid, mission_config(n_robots=1), np.random.default_rng(0), predictor=Exploding(),
                   starts_m=[(1000.05, -499.95)])
+
+
+def test_scale_to_resolution_rescales_only_what_counts_cells():
+    from genexplore.mission.trial import scale_to_resolution
+
+    cfg = mission_config()
+    assert scale_to_resolution(cfg, 0.5) is cfg
+    fine = scale_to_resolution(cfg, 0.1)
+    assert fine.tasks.min_frontier_cells == cfg.tasks.min_frontier_cells * 5
+    assert fine.tasks.min_uncertainty_cells == cfg.tasks.min_uncertainty_cells * 25
+    assert fine.lidar.n_rays >= 2 * np.pi * cfg.lidar.range_m / 0.1
+    assert fine.lidar.range_m == cfg.lidar.range_m and fine.robot_radius_m == cfg.robot_radius_m
+    assert fine.tasks.min_task_spacing_m == cfg.tasks.min_task_spacing_m
+    coarse = scale_to_resolution(cfg, 1.0)
+    assert coarse.lidar.n_rays == cfg.lidar.n_rays and coarse.tasks.min_frontier_cells == 4

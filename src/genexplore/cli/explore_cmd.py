@@ -76,7 +76,7 @@ def explore(
     from genexplore.grid import UNKNOWN
     from genexplore.mapio import load_map
     from genexplore.mission import MissionConfig, apply_setting, available_settings, run_trial
-    from genexplore.mission.trial import check_predictor_name, check_starts, choose_starts
+    from genexplore.mission.trial import check_predictor_name, check_starts, choose_starts, scale_to_resolution
 
     # -- every option is checked here, before any work or any file --------------------------
     check_choice("--reward", reward, available_settings())
@@ -101,7 +101,7 @@ def explore(
     config = dataclasses.replace(base, **overrides)
     if entropy is not None:
         config = dataclasses.replace(config, entropy=dataclasses.replace(config.entropy, signal=entropy))
-    config = apply_setting(config, reward)
+    config = scale_to_resolution(apply_setting(config, reward), grid.resolution_m)
     rng = np.random.default_rng(seed)
     if starts:
         starts_m = check_starts(grid, starts, robots)

@@ -187,3 +187,35 @@ def run_trial(
 
         predictor = load_predictor(config.predictor)
     return Simulation(grid, config, predictor, starts, town_meta, streams).run(progress)
+
+
+#: The cell size the mission's cell-counted defaults were chosen at (the towns' 0.5 m).
+REFERENCE_RESOLUTION_M = 0.5
+
+
+def scale_to_resolution(config: MissionConfig, resolution_m: float,
+                        reference_m: float = REFERENCE_RESOLUTION_M) -> MissionConfig:
+    """``config`` for a map of ``resolution_m`` cells that behaves like ``config`` on a map of
+    ``reference_m`` cells of the same size in metres.
+
+    Everything physical is already in metres (lidar range, robot radius, speed, task spacing
+    and reach, the reward box); three settings count cells and are rescaled: the smallest
+    frontier (a length, times ``reference_m / resolution_m``), the smallest uncertain cluster
+    (an area, times its square), and the lidar's rays, raised so that neighbouring rays at full
+    range are at most one cell apart (360 rays at 10 m are 0.17 m apart, more than a 0.1 m
+    cell, which would leave unseen speckles that become tasks).  At ``reference_m`` it returns
+    ``config`` itself."""
+    import dataclasses
+
+    from genexplore.config import check_number
+
+    res = check_number("resolution_m", resolution_m, low=1e-3, high=100.0)
+    if abs(res - reference_m) < 1e-12:
+        return config
+    ratio = reference_m / res
+    tasks = dataclasses.replace(
+        config.tasks,
+        min_frontier_cells=max(1, int(round(config.tasks.min_frontier_cells * ratio))),
+        min_uncertainty_cells=max(1, int(round(config.tasks.min_uncertainty_cells * ratio * ratio))))
+    rays = max(config.lidar.n_rays, int(np.ceil(2.0 * np.pi * config.lidar.range_m / res)))
+    return dataclasses.replace(config, tasks=tasks, lidar=dataclasses.replace(config.lidar, n_rays=rays))
