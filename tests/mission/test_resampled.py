@@ -79,3 +79,20 @@ def test_map_at_training_resolution_goes_through_unchanged():
 def test_refuses_a_non_predictor():
     with pytest.raises(InputError, match="map predictor"):
         ResampledPredictor(object(), 0.1)
+
+
+def test_overlapping_tiles_blend_without_a_step():
+    """Tiles that disagree (each predicts its own constant) meet smoothly: no jump bigger than
+    a small part of the disagreement between neighbouring columns."""
+
+    class PerTile(Recording):
+        def predict_many(self, observed, *, n_samples=1, generator=None):
+            b, (h, w) = len(observed), np.asarray(observed[0]).shape
+            values = np.linspace(0.1, 0.9, b, dtype=np.float32)
+            return np.broadcast_to(values[:, None, None, None], (b, n_samples, h, w)).copy()
+
+    model = ResampledPredictor(PerTile(), 0.5, tile_cells=40)
+    out = model.predict(np.zeros((40, 300), np.uint8))[0]  # wider than the model takes: tiled
+    row = out[20]
+    assert row[0] == pytest.approx(0.1, abs=0.02) and row[-1] == pytest.approx(0.9, abs=0.02)
+    assert np.abs(np.diff(row)).max() < 0.1

@@ -9,7 +9,8 @@ than anything they saw, and a map longer than the model's input limit is refused
    least half of its fine cells are, occupied when any of its known fine cells is (a wall one
    fine cell thick must survive; the walls are what the prediction is for);
 2. predicts on overlapping square tiles of the training town's size when the coarse map is
-   larger than the model takes, averaging the tiles where they overlap;
+   larger than the model takes, blending the tiles where they overlap (weights fall towards a
+   tile's edge, where it knows least of the surroundings);
 3. brings the probabilities back to the fine grid (each coarse value over its fine cells) and
    restores every observed cell exactly (occupied 1.0, free 0.0).
 
@@ -61,6 +62,13 @@ def tile_starts(n: int, tile: int) -> list[int]:
     stride = max(tile // 2, 1)
     starts = list(range(0, n - tile, stride))
     return starts + [n - tile]
+
+
+def _tent(n: int) -> np.ndarray:
+    """Blending weights along a tile side: highest at the centre, small but positive at the
+    ends, so overlapping tiles fade into each other instead of leaving a seam where one ends."""
+    i = np.arange(n, dtype=np.float64)
+    return np.minimum(i + 1.0, n - i) / ((n + 1) / 2.0) + 1e-3
 
 
 class ResampledPredictor:
@@ -115,13 +123,14 @@ class ResampledPredictor:
         probs = np.asarray(self.inner.predict_many(batch, n_samples=n_samples, generator=generator),
                            dtype=np.float32).reshape(len(coarse), len(windows), n_samples, th, tw)
         h, w = shape
+        weight = np.outer(_tent(th), _tent(tw)).astype(np.float32)
         out = np.empty((len(cells), n_samples, h, w), dtype=np.float32)
         for b, fine in enumerate(cells):
             total = np.zeros((n_samples, ch, cw), dtype=np.float32)
             count = np.zeros((ch, cw), dtype=np.float32)
             for k, (r, c) in enumerate(windows):
-                total[:, r:r + th, c:c + tw] += probs[b, k]
-                count[r:r + th, c:c + tw] += 1.0
+                total[:, r:r + th, c:c + tw] += probs[b, k] * weight
+                count[r:r + th, c:c + tw] += weight
             mean = total / count
             up = np.repeat(np.repeat(mean, self.factor, axis=1), self.factor, axis=2)[:, :h, :w]
             up = np.clip(up, 0.0, 1.0)
