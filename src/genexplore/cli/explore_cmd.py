@@ -139,7 +139,7 @@ def explore(
     else:
         typer.echo(f"no entropy pictures: the team never explored {config.snapshot_coverages[0]:.0%}")
     if log.frames:
-        written.append(figs.animation(log, out / "animation.gif"))
+        written.append(animation(log, out / "animation.gif"))
     final = log.series.iloc[-1]
     typer.echo(f"explored {100 * float(final['explored']):.1f} % in {log.duration_s:g} s "
                f"({log.meta['end_reason']}); predicted-map accuracy "
@@ -167,3 +167,26 @@ def final_map_figure(log, path: Path) -> Path:
         draw_paths(ax, paths, grid, linewidth=1.0)
         ax.title.set_fontsize(9)
     return save_figure(fig, path)
+
+
+#: The longest side of an animation frame in pixels: a 2,000-cell plan drawn at 2 pixels a
+#: cell would give frames of 4,000 pixels and a GIF that takes minutes to write.
+MAX_FRAME_PIXELS = 800
+
+
+def animation(log, path: Path, fps: float = 8.0) -> Path:
+    """:func:`genexplore.experiment_figures.animation`, with frames of a large map taken at
+    every k-th cell so that a frame's longest side stays within :data:`MAX_FRAME_PIXELS`."""
+    import math
+
+    from genexplore.experiment_figures import frame_rgb
+    from genexplore.viz import save_gif
+
+    f = log.frames
+    side = max(f["cells"].shape[1:])
+    step = max(1, math.ceil(side / MAX_FRAME_PIXELS))
+    scale = 2 if 2 * side <= MAX_FRAME_PIXELS else 1
+    frames = [frame_rgb(f["cells"][k][::step, ::step], f["entropy"][k][::step, ::step], f["positions_m"][k],
+                        log.resolution_m * step, log.origin_m, scale=scale)
+              for k in range(len(f["cells"]))]
+    return save_gif(frames, path, fps=fps)
