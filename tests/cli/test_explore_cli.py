@@ -118,3 +118,21 @@ def test_missing_map_is_one_line(tmp_path, capsys):
     code, _, err = run(capsys, "explore", "--map", tmp_path / "none.yaml", "--out", tmp_path / "o", *FAST)
     assert code == 2 and err.count("\n") == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_animation_of_a_large_map_keeps_frames_small(tmp_path):
+    from types import SimpleNamespace
+
+    from PIL import Image
+
+    from genexplore.cli.explore_cmd import MAX_FRAME_PIXELS, animation
+
+    cells = np.ones((3, 300, 2100), dtype=np.uint8)
+    for k in range(3):  # frames that differ (identical ones may be merged in the GIF)
+        cells[k, :, : 500 * (k + 1)] = 0
+    log = SimpleNamespace(resolution_m=0.1, origin_m=(0.0, 0.0), frames={
+        "cells": cells, "entropy": np.zeros_like(cells), "positions_m": np.full((3, 2, 2), 5.0)})
+    path = animation(log, tmp_path / "a.gif")
+    with Image.open(path) as img:
+        assert max(img.size) <= MAX_FRAME_PIXELS and img.n_frames == 3
+        assert img.size[0] > img.size[1]  # the map's aspect kept
