@@ -146,3 +146,40 @@ def test_scale_to_resolution_rescales_only_what_counts_cells():
     assert fine.tasks.min_task_spacing_m == cfg.tasks.min_task_spacing_m
     coarse = scale_to_resolution(cfg, 1.0)
     assert coarse.lidar.n_rays == cfg.lidar.n_rays and coarse.tasks.min_frontier_cells == 4
+
+
+def _plan_in_metres(res: float) -> OccupancyGrid:
+    """A 40 m x 25 m floor (0.5 m walls, 1.5 m doors) rasterised at ``res``."""
+    n = lambda m: int(round(m / res))  # noqa: E731
+    c = np.full((n(25), n(40)), FREE, np.uint8)
+    t = n(0.5)
+    c[:t], c[-t:], c[:, :t], c[:, -t:] = OCCUPIED, OCCUPIED, OCCUPIED, OCCUPIED
+    c[n(8):n(8.5), :] = OCCUPIED
+    for x in (10, 20, 30):
+        c[n(8):, n(x):n(x + 0.5)] = OCCUPIED
+    for d in (4, 14, 24, 34):
+        c[n(8):n(8.5), n(d):n(d + 1.5)] = FREE
+    c[n(16):n(16.5), n(20):] = OCCUPIED
+    for d in (24, 34):
+        c[n(16):n(16.5), n(d):n(d + 1.5)] = FREE
+    return OccupancyGrid(c, res)
+
+
+@pytest.mark.slow
+def test_a_fine_map_explores_like_a_coarse_map_of_the_same_metres():
+    """The same floor at 0.1 m and 0.5 m, the same starts in metres: 90 % explored at about
+    the same time (measured: 42.5 s at 0.5 m, 52.5 s at 0.1 m, prior predictor, 3 robots)."""
+    from genexplore.mission import MissionConfig
+    from genexplore.mission.resampled import ResampledPredictor
+    from genexplore.mission.trial import scale_to_resolution
+    from genexplore.predictors import load_predictor
+
+    times = {}
+    for res in (0.5, 0.1):
+        cfg = scale_to_resolution(MissionConfig(predictor="prior", time_cap_s=90.0, snapshot_coverages=(0.5,)), res)
+        log = run_trial(_plan_in_metres(res), cfg, np.random.default_rng(0),
+                        predictor=ResampledPredictor(load_predictor("prior"), res),
+                        starts_m=[(5.25, 4.25), (7.25, 4.25), (5.25, 2.25)])
+        times[res] = log.time_to_reach("explored", 0.9)
+    assert np.isfinite(times[0.5]) and np.isfinite(times[0.1])
+    assert abs(times[0.1] - times[0.5]) <= 0.35 * times[0.5]
