@@ -10,6 +10,13 @@ from genexplore.predictors.evaluate import evaluate, markdown_tables
 from conftest import TINY_LAMA
 
 
+def block_means(x):
+    """A tiny stand-in for the Inception: means of 4 x 4 blocks of channel 0 (16 features)."""
+    import torch.nn.functional as F
+
+    return F.adaptive_avg_pool2d(x[:, :1], 4).flatten(1)
+
+
 @pytest.fixture(scope="module")
 def lama_ckpt(tmp_path_factory):
     from genexplore.predictors import make_predictor
@@ -21,7 +28,7 @@ def lama_ckpt(tmp_path_factory):
 
 def test_tables_csv_and_figure(tiny_store, lama_ckpt, tmp_path):
     res = evaluate(tiny_store, ["prior", str(lama_ckpt)], tmp_path / "eval", max_per_level=3,
-                   n_threads=1, progress=False)
+                   n_threads=1, progress=False, fid_model=block_means)
     rows = list(csv.DictReader(res.csv_path.open()))
     levels = ["0.2", "0.35", "0.5", "0.65", "0.8", "all"]
     assert [(r["model"], r["level"]) for r in rows] == (
@@ -40,7 +47,10 @@ def test_tables_csv_and_figure(tiny_store, lama_ckpt, tmp_path):
     # known cells are restored, so accuracy over all cells is at least the known fraction
     assert all(float(r["accuracy_all"]) >= float(r["accuracy_unknown"]) for r in prior)
     md = res.markdown_path.read_text()
-    assert "IoU of the occupied class among unknown cells" in md and "LPIPS and FID" in md
+    assert "IoU of the occupied class among unknown cells" in md and "LPIPS" in md
+    for r in rows:  # FID beside the other columns, with its N; N < 500 flagged as biased
+        assert float(r["fid"]) >= 0.0 and int(r["fid_n"]) == int(r["n_snapshots"])
+    assert "### FID of the predicted maps" in md and "(N=3*)" in md and "(N=15*)" in md
     assert "| prior | 0.000 |" in md
     assert res.figure_path.is_file() and res.figure_path.stat().st_size > 1000
     assert (tmp_path / "eval" / "eval_config.json").is_file()
@@ -55,7 +65,7 @@ def test_prior_accuracy_matches_free_fraction(tiny_store, tmp_path):
     from genexplore.grid import FREE, UNKNOWN
 
     res = evaluate(tiny_store, ["prior"], tmp_path / "e", levels=(0.5,), n_threads=1,
-                   figure=False, progress=False)
+                   figure=False, progress=False, fid=False)
     store = SnapshotStore.open(tiny_store)
     snaps, truths = store.read("test", store.index("test", levels=[0.5]))
     unknown = snaps == UNKNOWN
@@ -110,3 +120,43 @@ def test_plugin_name_is_labelled_as_a_name(monkeypatch):
     assert _label("myprior", prior, taken) == "myprior"
     assert _label("myprior", prior, taken) == "myprior#2"
     assert _label("some/run/final", prior, taken) == "prior:run"
+
+
+def test_fid_matches_a_hand_computation(tiny_store, tmp_path):
+    """FID of the prior's maps = FID of (observation, unknown -> free) against the truths."""
+    from genexplore import fid
+    from genexplore.datagen.dataset import SnapshotStore
+    from genexplore.grid import FREE, UNKNOWN
+
+    res = evaluate(tiny_store, ["prior"], tmp_path / "e", levels=(0.35, 0.8), n_threads=1,
+                   figure=False, progress=False, fid_model=block_means)
+    store = SnapshotStore.open(tiny_store)
+    by_level = {}
+    for lv in (0.35, 0.8):
+        snaps, truths = store.read("test", store.index("test", levels=[lv]))
+        by_level[lv] = (np.where(snaps == UNKNOWN, FREE, snaps).astype(np.uint8), truths)
+        row = next(r for r in res.rows if r["level"] == lv)
+        assert row["fid_n"] == len(snaps)
+        assert row["fid"] == pytest.approx(fid.fid_of_maps(*by_level[lv], block_means), rel=1e-6)
+    pooled = [np.concatenate([by_level[lv][i] for lv in (0.35, 0.8)]) for i in (0, 1)]
+    row = next(r for r in res.rows if r["level"] == "all")
+    assert row["fid"] == pytest.approx(fid.fid_of_maps(*pooled, block_means), rel=1e-6)
+    # more of the map seen -> the prior's maps are closer to the truth
+    lo, hi = (next(r["fid"] for r in res.rows if r["level"] == lv) for lv in (0.35, 0.8))
+    assert hi < lo
+
+
+def test_fid_without_the_extra_says_not_installed(tiny_store, tmp_path, monkeypatch):
+    from genexplore import fid
+
+    monkeypatch.setattr(fid, "inception_available", lambda: False)
+    res = evaluate(tiny_store, ["prior"], tmp_path / "e", levels=(0.5,), n_threads=1,
+                   figure=False, progress=False)
+    rows = list(csv.DictReader(res.csv_path.open()))
+    assert {r["fid"] for r in rows} == {"not installed"}
+    assert "| prior | not installed | not installed |" in res.markdown_path.read_text()
+    off = evaluate(tiny_store, ["prior"], tmp_path / "f", levels=(0.5,), n_threads=1,
+                   figure=False, progress=False, fid=False)
+    assert {r["fid"] for r in off.rows} == {"not computed"}
+    with pytest.raises(ValueError, match="fid must be true or false"):
+        evaluate(tiny_store, ["prior"], tmp_path / "g", fid="yes", progress=False)
