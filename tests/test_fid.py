@@ -97,6 +97,18 @@ def test_fid_of_sampled_gaussians_approaches_closed_form():
     assert fid.fid_from_features(a, b) == pytest.approx(10.0, abs=0.15)
 
 
+def test_low_rank_path_agrees_with_sqrtm():
+    """Fewer images than dimensions: the singular-value trace equals scipy's sqrtm answer."""
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(12, 20))
+    b = rng.normal(1.0, 2.0, size=(9, 20)) @ rng.normal(size=(20, 20))
+    by_sqrtm = fid.frechet_distance(*fid.feature_statistics(a), *fid.feature_statistics(b))
+    assert fid.fid_from_features(a, b) == pytest.approx(by_sqrtm, rel=1e-6)
+    big_a, big_b = rng.normal(size=(40, 20)), rng.normal(0.5, 1.0, size=(30, 20))
+    assert fid.fid_from_features(big_a, big_b) == pytest.approx(  # N > D: sqrtm itself
+        fid.frechet_distance(*fid.feature_statistics(big_a), *fid.feature_statistics(big_b)))
+
+
 def test_identical_sets_give_zero_even_when_singular():
     rng = np.random.default_rng(3)
     f = rng.normal(size=(10, 50))  # N < D: singular covariance, handled by the eps offset

@@ -220,8 +220,30 @@ def frechet_distance(mu1: np.ndarray, sigma1: np.ndarray, mu2: np.ndarray, sigma
 
 
 def fid_from_features(features_a: np.ndarray, features_b: np.ndarray) -> float:
-    """FID of two feature sets [N_a, D] and [N_b, D]."""
-    return frechet_distance(*feature_statistics(features_a), *feature_statistics(features_b))
+    """FID of two feature sets [N_a, D] and [N_b, D].
+
+    With fewer images than feature dimensions (the usual case per coverage level: 2048
+    Inception features) the covariances are singular and ``sqrtm`` of a 2048 x 2048 product
+    takes minutes; then the trace term is computed exactly from the features instead: with
+    centred features A [N_a, D], B [N_b, D], S_a = A'A / (N_a - 1), S_b = B'B / (N_b - 1), the
+    nonzero eigenvalues of S_a S_b are those of M M' with M = A B' / sqrt((N_a-1)(N_b-1)), so
+    tr (S_a S_b)^(1/2) is the sum of the singular values of M (an N_a x N_b matrix). With
+    more images than dimensions :func:`frechet_distance` (scipy ``sqrtm``) is used.
+    """
+    fa = np.asarray(features_a, dtype=np.float64)
+    fb = np.asarray(features_b, dtype=np.float64)
+    mu_a, s_a = feature_statistics(fa)
+    mu_b, s_b = feature_statistics(fb)
+    if fa.shape[1] != fb.shape[1]:
+        raise InputError(f"FID feature sets differ in dimension: {fa.shape[1]} and {fb.shape[1]}")
+    if min(len(fa), len(fb)) > fa.shape[1]:
+        return frechet_distance(mu_a, s_a, mu_b, s_b)
+    a, b = fa - mu_a, fb - mu_b
+    cross = (a @ b.T) / np.sqrt((len(fa) - 1) * (len(fb) - 1))
+    trace_sqrt = float(np.linalg.svd(cross, compute_uv=False).sum())
+    diff = mu_a - mu_b
+    value = diff @ diff + np.trace(s_a) + np.trace(s_b) - 2.0 * trace_sqrt
+    return max(float(value), 0.0)
 
 
 def fid_of_maps(maps_a: Iterable[np.ndarray], maps_b: Iterable[np.ndarray], model: FeatureFn,
