@@ -65,14 +65,10 @@ def read_json_file(path: str | Path, what: str = "file", *, max_bytes: int | Non
     """
     import json
 
-    from genexplore.mapio import MAX_YAML_BYTES, _open_regular
+    from genexplore.mapio import read_bounded
 
     path = Path(path)
-    limit = MAX_YAML_BYTES if max_bytes is None else max_bytes
-    with _open_regular(path, what) as fh:
-        raw = fh.read(limit + 1)
-    if len(raw) > limit:
-        raise error(f"{what} {path} is larger than {limit} bytes; is it the right file?")
+    raw = read_bounded(path, what, max_bytes, error=error)
     try:
         return json.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:

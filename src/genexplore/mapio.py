@@ -344,6 +344,20 @@ def _yaml_problem(exc: Exception) -> str:
     return _short(exc)
 
 
+def read_bounded(path: str | Path, what: str, max_bytes: int | None = None, *,
+                 error: type[InputError] = InputError) -> bytes:
+    """The bytes of a small user file: a regular file only (a fifo or ``/dev/zero`` would be
+    read forever) of at most ``max_bytes`` (default :data:`MAX_YAML_BYTES`); one ``error`` line
+    otherwise.  The YAML and JSON readers share it."""
+    path = Path(path)
+    limit = MAX_YAML_BYTES if max_bytes is None else max_bytes
+    with _open_regular(path, what) as fh:
+        raw = fh.read(limit + 1)
+    if len(raw) > limit:
+        raise error(f"{what} {path} is larger than {limit} bytes; is it the right file?")
+    return raw
+
+
 def read_yaml_file(path: str | Path, what: str = "file", *,
                    max_bytes: int | None = None) -> Any:
     """The plain data (dict, list, str, number ...) of a YAML or JSON file, read safely.
@@ -356,11 +370,7 @@ def read_yaml_file(path: str | Path, what: str = "file", *,
     import yaml
 
     path = Path(path)
-    limit = MAX_YAML_BYTES if max_bytes is None else max_bytes
-    with _open_regular(path, what) as fh:
-        raw = fh.read(limit + 1)
-    if len(raw) > limit:
-        raise InputError(f"{what} {path} is larger than {limit} bytes; is it the right file?")
+    raw = read_bounded(path, what, max_bytes)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
