@@ -34,9 +34,11 @@ def test_train_evaluate_list(store, tmp_path, capsys):
     ev = tmp_path / "eval"
     assert main(["predictor", "evaluate", "--data", str(store), "--models",
                  f"prior,{out / 'final'}", "--out", str(ev), "--max-per-level", "2",
-                 "--threads", "1", "--no-progress"]) == 0
+                 "--threads", "1", "--no-progress", "--no-fid"]) == 0
     assert (ev / "results.md").is_file() and (ev / "comparison.png").is_file()
     assert "Accuracy, unknown cells" in capsys.readouterr().out
+    # --no-fid skips the Inception pass: the FID column says so instead of a number
+    assert "not computed" in (ev / "results.csv").read_text()
     assert main(["predictor", "export", "--run", str(out), "--out", str(tmp_path / "exp")]) == 0
     card = (tmp_path / "exp" / "MODEL_CARD.md").read_text()
     assert "steps: 3" in card and (tmp_path / "exp" / "model.safetensors").is_file()

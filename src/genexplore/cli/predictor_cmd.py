@@ -110,6 +110,10 @@ def evaluate_cmd(
     split: str = typer.Option("test", "--split", help="Store split to evaluate on."),
     seed: int = typer.Option(0, "--seed", help="Seed of subsets and sampling."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar."),
+    fid: Optional[bool] = typer.Option(
+        None, "--fid/--no-fid",
+        help="FID per level (default: when the metrics extra is installed, else the columns "
+             "say 'not installed'); --no-fid skips the Inception pass."),
 ) -> None:
     """Evaluate predictors on held-out snapshots; write tables, CSV and the comparison figure."""
     from genexplore.predictors.evaluate import evaluate
@@ -125,7 +129,7 @@ def evaluate_cmd(
         raise FileNotFoundError(f"--data: dataset store {data} does not exist")
     result = evaluate(data, specs, out, levels=level_values, max_per_level=max_per_level,
                       n_threads=threads, n_samples=samples, split=split, seed=seed,
-                      progress=progress)
+                      progress=progress, fid=fid)
     typer.echo(result.markdown_path.read_text())
     typer.echo(f"wrote {result.csv_path}, {result.markdown_path}"
                + (f", {result.figure_path}" if result.figure_path else ""))
