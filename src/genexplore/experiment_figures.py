@@ -379,13 +379,151 @@ def frame_rgb(cells: np.ndarray, entropy_u8: np.ndarray, positions_m: np.ndarray
     return img[::-1].copy()  # row 0 at the bottom of the picture
 
 
+#: The longest side of an animation frame in pixels: a 2,000-cell plan drawn at 2 pixels a
+#: cell would give frames of 4,000 pixels and a GIF that takes minutes to write.
+MAX_FRAME_PIXELS = 800
+
+
 def animation(log: TrialLog, path: str | Path, fps: float = 8.0) -> Path:
-    """GIF of the trial's recorded frames (``MissionConfig.frame_period_s`` > 0)."""
+    """GIF of the trial's recorded frames (``MissionConfig.frame_period_s`` > 0).
+
+    A map up to :data:`MAX_FRAME_PIXELS` / 2 cells a side is drawn at 2 pixels a cell (a
+    100 m town: 400 pixels); a larger one at 1 pixel a cell, taking every k-th cell so that a
+    frame's longest side stays within :data:`MAX_FRAME_PIXELS`."""
     from genexplore.viz import save_gif
 
     if not log.frames:
         raise InputError("trial log has no animation frames (run it with frame_period_s > 0)")
     f = log.frames
-    frames = [frame_rgb(f["cells"][k], f["entropy"][k], f["positions_m"][k], log.resolution_m, log.origin_m)
+    side = max(f["cells"].shape[1:])
+    step = max(1, math.ceil(side / MAX_FRAME_PIXELS))
+    scale = 2 if 2 * side <= MAX_FRAME_PIXELS else 1
+    frames = [frame_rgb(f["cells"][k][::step, ::step], f["entropy"][k][::step, ::step], f["positions_m"][k],
+                        log.resolution_m * step, log.origin_m, scale=scale)
               for k in range(len(f["cells"]))]
     return save_gif(frames, path, fps=fps)
+
+
+# -- team-size sweep ----------------------------------------------------------------------------
+TEAM_SIZE_COLUMNS = ("robots", "reward", "quantity", "threshold_pct", "trials", "reached",
+                     "median_s", "q25_s", "q75_s", "min_s", "max_s")
+
+
+def _censored_quantile(times: np.ndarray, q: float) -> float:
+    """The ``q`` quantile of times where NaN (never reached) counts as later than any time:
+    an actual sample (``inverted_cdf``), +inf when it falls among the trials that never
+    reached; so a median is 'not reached' rather than the median of the lucky trials."""
+    t = np.where(np.isfinite(times), times, np.inf)
+    return float(np.quantile(t, q, method="inverted_cdf"))
+
+
+def team_size_rows(logs: dict[int, dict[str, list[TrialLog]]]) -> list[dict]:
+    """One row per (team size, reward, quantity, threshold): the time to reach it over the
+    trials (median and IQR with never-reached trials counted as later than all, see
+    :func:`_censored_quantile`; inf: not reached by that share of trials)."""
+    rows = []
+    for n in sorted(logs):
+        for reward, runs in logs[n].items():
+            if not runs:
+                continue
+            for column, label, thresholds in (PREDICTED, PREDICTED_ALL, OBSERVED):
+                for th in thresholds:
+                    t = np.array([log.time_to_reach(column, th) for log in runs], dtype=np.float64)
+                    reached = t[np.isfinite(t)]
+                    rows.append({
+                        "robots": int(n), "reward": reward, "quantity": label,
+                        "threshold_pct": round(100 * th, 3), "trials": int(t.size),
+                        "reached": int(reached.size),
+                        "median_s": _censored_quantile(t, 0.5),
+                        "q25_s": _censored_quantile(t, 0.25), "q75_s": _censored_quantile(t, 0.75),
+                        "min_s": float(reached.min()) if reached.size else math.inf,
+                        "max_s": float(reached.max()) if reached.size else math.nan,
+                    })
+    return rows
+
+
+def team_size_table(logs: dict[int, dict[str, list[TrialLog]]], csv_path: str | Path,
+                    md_path: str | Path) -> list[Path]:
+    """:func:`team_size_rows` as CSV and Markdown (one table per quantity; returns both paths)."""
+    import pandas as pd
+
+    rows = team_size_rows(logs)
+    with atomic_path(csv_path) as tmp:
+        pd.DataFrame(rows, columns=list(TEAM_SIZE_COLUMNS)).to_csv(tmp, index=False)
+
+    def fmt(v: float) -> str:
+        return "not reached" if v == math.inf else ("-" if not math.isfinite(v) else f"{v:.1f}")
+
+    lines = ["# Time to reach each accuracy threshold against team size (s)", "",
+             "The same towns (or maps) and seeds for every team size: trial i of each size starts "
+             "from the same cell. Median and interquartile range over the trials, a trial that "
+             "never reached the threshold counted as later than every other (\"not reached\": "
+             "that share of the trials did not reach it).", ""]
+    for _, label, _ in (PREDICTED, PREDICTED_ALL, OBSERVED):
+        part = [r for r in rows if r["quantity"] == label]
+        if not part:
+            continue
+        lines += [f"## {label}", "", "| robots | reward | threshold | reached | median | IQR |",
+                  "| --- | --- | --- | --- | --- | --- |"]
+        for r in part:
+            lines.append(f"| {r['robots']} | {r['reward']} | {r['threshold_pct']:g} % | {r['reached']}/{r['trials']} "
+                         f"| {fmt(r['median_s'])} | {fmt(r['q25_s'])} - {fmt(r['q75_s'])} |")
+        lines.append("")
+    atomic_write_text(md_path, "\n".join(lines))
+    return [Path(csv_path), Path(md_path)]
+
+
+def team_size_figure(logs: dict[int, dict[str, list[TrialLog]]], path: str | Path) -> Path:
+    """Time to reach each threshold against team size: one panel per threshold (top row: the
+    predicted map over the observable cells, 95/99/99.8 %; bottom row: explored, 90/98/99.6 %),
+    one line per reward with the median over trials and the IQR as error bars (never-reached
+    trials count as later than all; a median not reached is left out and the trials that
+    reached are noted)."""
+    from genexplore.viz import new_figure, save_figure
+
+    rows = team_size_rows(logs)
+    rewards = list(dict.fromkeys(r["reward"] for r in rows))
+    colours = reward_colours(rewards)
+    quantities = (PREDICTED, OBSERVED)
+    fig, axes = new_figure(len(quantities), 3, size_in=(11.0, 6.5))
+    axes = np.asarray(axes).reshape(len(quantities), 3)
+    sizes = sorted(logs)
+    for i, (_, label, thresholds) in enumerate(quantities):
+        for j, th in enumerate(thresholds):
+            ax = axes[i, j]
+            for k, reward in enumerate(rewards):
+                part = {r["robots"]: r for r in rows if r["reward"] == reward and r["quantity"] == label
+                        and r["threshold_pct"] == round(100 * th, 3)}
+                xs = [n for n in sizes if n in part and math.isfinite(part[n]["median_s"])]
+                if not xs:
+                    continue
+                med = np.array([part[n]["median_s"] for n in xs])
+                hi = np.array([part[n]["q75_s"] for n in xs])
+                lo = np.array([part[n]["q25_s"] for n in xs])
+                top = np.where(np.isfinite(hi), hi, med)  # an IQR end not reached: bar to the median
+                offset = (k - (len(rewards) - 1) / 2) * 0.08  # side by side, not on top of each other
+                x = np.array(xs, dtype=np.float64) * (1 + offset / max(len(rewards), 1))
+                ax.errorbar(x, med, yerr=[med - lo, top - med], color=colours[reward], marker="o",
+                            capsize=3, label=reward_label(reward))
+                for n, xv, m in zip(xs, x, med):
+                    r = part[n]
+                    if r["reached"] < r["trials"]:
+                        ax.annotate(f"{r['reached']}/{r['trials']}", (xv, m), fontsize=6,
+                                    xytext=(3, 3), textcoords="offset points")
+            ax.set_xscale("log")
+            ax.set_xticks(sizes)
+            ax.set_xticklabels([str(n) for n in sizes])
+            ax.minorticks_off()
+            ax.set_title(f"{label}: {100 * th:g} %", fontsize=8)
+            ax.grid(alpha=0.3)
+            if j == 0:
+                ax.set_ylabel("time to reach [s]")
+            if i == len(quantities) - 1:
+                ax.set_xlabel("robots")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    if handles:
+        axes[0, 0].legend(handles, labels, fontsize=7, loc="upper right")
+    n_trials = max((r["trials"] for r in rows), default=0)
+    fig.suptitle(f"time to each threshold against team size: median and IQR over {n_trials} paired trials "
+                 "(n/m: trials that reached)", fontsize=9)
+    return save_figure(fig, path)

@@ -3,6 +3,9 @@
 Runs every reward setting on the same towns and robot starts, in parallel, resumable (a rerun
 into the same ``--out`` skips finished trials and refuses a different config), and writes the
 results figure, the threshold table, the entropy figure and an animation into ``--out``.
+``--maps`` runs it on the user's map files instead of towns (one trial per map),
+``--robots 1,3,5,10`` sweeps the team size (one sub-experiment per size, paired trials) and
+``--comm-range-m`` limits who hears whom.
 """
 
 from __future__ import annotations
@@ -29,6 +32,44 @@ def parse_rewards(text: str) -> tuple[str, ...]:
     return names
 
 
+#: Largest ``--comm-range-m``: beyond the diagonal of the largest map (2,000 cells of 1 m)
+#: every robot hears every other anyway, so a larger value is a unit mistake.
+MAX_COMM_RANGE_M = 10_000.0
+
+
+def parse_robots(text: str) -> tuple[int, ...]:
+    """``--robots``: one team size, or a comma-separated list of them (a sweep), each 1-30."""
+    from genexplore.experiment import MAX_ROBOTS, check_team_sizes
+
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        sizes = tuple(int(p) for p in parts)
+    except ValueError:
+        raise InputError(f"--robots must be a team size or a comma-separated list of them, each 1-{MAX_ROBOTS} "
+                         f"(for example 3 or 1,3,5,10), got {text!r}") from None
+    if any(not 1 <= n <= MAX_ROBOTS for n in sizes) or len(set(sizes)) != len(sizes):
+        raise InputError(f"--robots must be distinct team sizes, each 1-{MAX_ROBOTS}, got {text!r}")
+    return check_team_sizes(sizes)
+
+
+def comm_network(network, range_m: float | None):
+    """``network`` (a :class:`genexplore.acbba.NetworkConfig`) with ``range_m`` set from
+    ``--comm-range-m`` (metres, > 0); ``None`` keeps it as it is (everyone hears everyone)."""
+    import dataclasses
+
+    from genexplore.config import check_number, check_positive
+
+    if range_m is None:
+        return network
+    check_positive("--comm-range-m", range_m)
+    check_number("--comm-range-m", range_m, high=MAX_COMM_RANGE_M)
+    return dataclasses.replace(network, range_m=float(range_m))
+
+
+COMM_RANGE_HELP = ("Robots exchange task-allocation (ACBBA) messages only within this many metres, "
+                   "relayed through teammates in range (default: everyone hears everyone).")
+
+
 def experiment(
     out: Path = typer.Option(..., "--out", help="Output folder (trials, figures, tables)."),
     rewards: str = typer.Option("constant,visible,generative", "--rewards",
@@ -38,7 +79,17 @@ def experiment(
     entropy: Optional[str] = typer.Option(None, "--entropy",
                                           help="Uncertainty signal of the generative setting: paper, predictive, "
                                                "stream (default), samples, oracle (a ground-truth upper bound)."),
-    trials: int = typer.Option(10, "--trials", help="Trials per reward (the same towns for every reward)."),
+    trials: Optional[int] = typer.Option(None, "--trials",
+                                         help="Trials per reward (the same towns for every reward; default 10). "
+                                              "With --maps: one trial per map."),
+    maps: Optional[str] = typer.Option(None, "--maps",
+                                       help="Run on these map files instead of towns: a folder (its .yaml, .yml, "
+                                            ".npy, .npz files), one map file or a glob; each map is one trial."),
+    robots: Optional[str] = typer.Option(None, "--robots",
+                                         help="Team size 1-30 (default 3), or a comma-separated sweep such as "
+                                              "1,3,5,10: one sub-experiment per size in OUT/robots-N on the same "
+                                              "towns and seeds, and team_size.png/.csv/.md."),
+    comm_range_m: Optional[float] = typer.Option(None, "--comm-range-m", help=COMM_RANGE_HELP),
     predictor: str = typer.Option("default", "--predictor",
                                   help="Predictor name (prior, lama, repaint, ldm, sd, default) or checkpoint folder."),
     seed: int = typer.Option(0, "--seed", help="Base seed: trial i uses town seed (seed, i)."),
@@ -60,13 +111,27 @@ def experiment(
     outputs it wrote."""
     import dataclasses
 
-    from genexplore.experiment import ExperimentConfig, run_experiment
+    from genexplore.experiment import ExperimentConfig, grid_digest, load_maps, resolve_maps, run_experiment, run_sweep
     from genexplore.parallel import check_backend
     from genexplore.mission import MissionConfig
     from genexplore.town import TownConfig
 
     check_backend(backend, workers, address)
     names = parse_rewards(rewards)
+    sizes = parse_robots(robots) if robots is not None else None
+    map_paths: list = []
+    digests: tuple[str, ...] = ()
+    if maps is not None:
+        if size_m is not None:
+            raise InputError("--size-m sets the generated towns' size; it does not go with --maps")
+        map_paths = resolve_maps(maps)
+        if trials is not None and trials != len(map_paths):
+            raise InputError(f"--trials {trials} but --maps {maps} gives {len(map_paths)} map(s); each trial is "
+                             f"one map (leave --trials out)")
+        digests = tuple(grid_digest(g) for g in load_maps(map_paths))
+        trials = len(map_paths)
+    elif trials is None:
+        trials = 10
     overrides = {k: v for k, v in (("speed_mps", speed_mps), ("time_cap_s", time_cap_s), ("dt_s", dt_s),
                                    ("n_samples", n_samples)) if v is not None}
     if entropy is not None:
@@ -75,24 +140,50 @@ def experiment(
 
         check_choice("--entropy", entropy, available_signals())
         overrides["entropy"] = dataclasses.replace(MissionConfig().entropy, signal=entropy)
-    mission = dataclasses.replace(MissionConfig(predictor=predictor), **overrides)
+    if sizes is not None and len(sizes) == 1:
+        overrides["n_robots"] = sizes[0]
+    if maps is not None:
+        overrides["start"] = "region"  # a floor plan walled all round has no free edge cell
+    base = MissionConfig(predictor=predictor)
+    if comm_range_m is not None:
+        overrides["network"] = comm_network(base.network, comm_range_m)
+    mission = dataclasses.replace(base, **overrides)
     town = TownConfig() if size_m is None else TownConfig(size_m=(size_m, size_m))
     config = ExperimentConfig(
-        rewards=names, trials=trials, seed=seed, mission=mission, town=town)
-    result = run_experiment(config, out, workers=workers, backend=backend, address=address, progress=progress)
+        rewards=names, trials=trials, seed=seed, mission=mission, town=town,
+        maps=tuple(str(p) for p in map_paths), map_digests=digests)
+    kwargs = dict(workers=workers, backend=backend, address=address, progress=progress)
+    if sizes is not None and len(sizes) > 1:
+        sweep = run_sweep(config, sizes, out, **kwargs)
+        for n, result in sweep.experiments.items():
+            typer.echo(f"robots {n}: trials {len(result.computed)} run, {len(result.skipped)} already finished "
+                       f"(in {result.out})")
+        if mcap:
+            for result in sweep.experiments.values():
+                _write_mcap(result.out, names, trials)
+        typer.echo(f"outputs in {sweep.out}:")
+        for path in sweep.outputs:
+            typer.echo(f"  {path}")
+        return
+    result = run_experiment(config, out, **kwargs)
     typer.echo(f"trials: {len(result.computed)} run, {len(result.skipped)} already finished")
     if mcap:
-        from genexplore.experiment import trial_dir
-        from genexplore.mcap_export import export_mcap
-
-        written = 0
-        for name in names:
-            for i in range(trials):
-                folder = trial_dir(result.out, name, i)
-                if (folder / "log.json").is_file() and not (folder / "trial.mcap").is_file():
-                    export_mcap(folder, folder / "trial.mcap")
-                    written += 1
-        typer.echo(f"trial.mcap: {written} written")
+        _write_mcap(result.out, names, trials)
     typer.echo(f"outputs in {result.out}:")
     for path in result.outputs:
         typer.echo(f"  {path}")
+
+
+def _write_mcap(out: Path, names: tuple[str, ...], trials: int) -> None:
+    """``trial.mcap`` into each finished trial folder of ``out`` that lacks one."""
+    from genexplore.experiment import trial_dir
+    from genexplore.mcap_export import export_mcap
+
+    written = 0
+    for name in names:
+        for i in range(trials):
+            folder = trial_dir(out, name, i)
+            if (folder / "log.json").is_file() and not (folder / "trial.mcap").is_file():
+                export_mcap(folder, folder / "trial.mcap")
+                written += 1
+    typer.echo(f"trial.mcap: {written} written")

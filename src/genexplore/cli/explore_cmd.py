@@ -15,6 +15,7 @@ from typing import List, Optional
 
 import typer
 
+from genexplore.cli.experiment_cmd import COMM_RANGE_HELP
 from genexplore.errors import InputError
 
 #: The team sizes ``--robots`` accepts (the issue's range; ACBBA is benchmarked up to 30).
@@ -63,6 +64,7 @@ def explore(
     time_cap_s: Optional[float] = typer.Option(None, "--time-cap-s", help="Simulated seconds (default 400)."),
     dt_s: Optional[float] = typer.Option(None, "--dt-s", help="Simulation time step (s)."),
     n_samples: Optional[int] = typer.Option(None, "--n-samples", help="Predicted samples per prediction step."),
+    comm_range_m: Optional[float] = typer.Option(None, "--comm-range-m", help=COMM_RANGE_HELP),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
     """Explore one map with a team of robots; write the trial log, figures and an animation.
@@ -98,6 +100,10 @@ def explore(
                                    ("n_samples", n_samples), ("robot_radius_m", robot_radius_m))
                  if v is not None}
     base = MissionConfig(predictor=predictor, n_robots=robots, start="region", frame_period_s=FRAME_PERIOD_S)
+    if comm_range_m is not None:
+        from genexplore.cli.experiment_cmd import comm_network
+
+        overrides["network"] = comm_network(base.network, comm_range_m)
     config = dataclasses.replace(base, **overrides)
     if entropy is not None:
         config = dataclasses.replace(config, entropy=dataclasses.replace(config.entropy, signal=entropy))
@@ -122,6 +128,9 @@ def explore(
     if not model.passthrough(grid.shape):
         typer.echo(f"predictor {model.name}: run at its training resolution {TRAINING_RESOLUTION_M:g} m "
                    f"(x{model.factor} by area), on tiles of {model.tile_cells} cells where the map is larger")
+    if config.network.range_m is not None:
+        typer.echo(f"communication range {config.network.range_m:g} m: task-allocation messages reach only "
+                   f"teammates within it, relayed through the team")
     typer.echo("starts: " + "; ".join(f"({x:.2f}, {y:.2f})" for x, y in starts_m))
 
     # -- the mission ------------------------------------------------------------------------
@@ -169,24 +178,12 @@ def final_map_figure(log, path: Path) -> Path:
     return save_figure(fig, path)
 
 
-#: The longest side of an animation frame in pixels: a 2,000-cell plan drawn at 2 pixels a
-#: cell would give frames of 4,000 pixels and a GIF that takes minutes to write.
-MAX_FRAME_PIXELS = 800
+from genexplore.experiment_figures import MAX_FRAME_PIXELS  # noqa: E402  (kept importable here)
 
 
 def animation(log, path: Path, fps: float = 8.0) -> Path:
-    """:func:`genexplore.experiment_figures.animation`, with frames of a large map taken at
-    every k-th cell so that a frame's longest side stays within :data:`MAX_FRAME_PIXELS`."""
-    import math
+    """:func:`genexplore.experiment_figures.animation` (frames of a large map taken at every
+    k-th cell, a frame's longest side within :data:`MAX_FRAME_PIXELS`)."""
+    from genexplore.experiment_figures import animation as draw
 
-    from genexplore.experiment_figures import frame_rgb
-    from genexplore.viz import save_gif
-
-    f = log.frames
-    side = max(f["cells"].shape[1:])
-    step = max(1, math.ceil(side / MAX_FRAME_PIXELS))
-    scale = 2 if 2 * side <= MAX_FRAME_PIXELS else 1
-    frames = [frame_rgb(f["cells"][k][::step, ::step], f["entropy"][k][::step, ::step], f["positions_m"][k],
-                        log.resolution_m * step, log.origin_m, scale=scale)
-              for k in range(len(f["cells"]))]
-    return save_gif(frames, path, fps=fps)
+    return draw(log, path, fps=fps)
