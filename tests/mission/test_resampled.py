@@ -96,3 +96,37 @@ def test_overlapping_tiles_blend_without_a_step():
     row = out[20]
     assert row[0] == pytest.approx(0.1, abs=0.02) and row[-1] == pytest.approx(0.9, abs=0.02)
     assert np.abs(np.diff(row)).max() < 0.1
+
+
+class Quadrants(Recording):
+    """Probability by position: 0.9 in the left half of what it is given, 0.1 in the right."""
+
+    def predict_many(self, observed, *, n_samples=1, generator=None):
+        self.calls.append([np.asarray(o).copy() for o in observed])
+        b, (h, w) = len(observed), np.asarray(observed[0]).shape
+        out = np.full((b, n_samples, h, w), 0.1, dtype=np.float32)
+        out[..., : w // 2] = 0.9
+        return out
+
+
+def test_downscale_predicts_the_whole_map_in_one_piece_within_the_limit():
+    cells = np.full((300, 1300), UNKNOWN, dtype=np.uint8)
+    cells[:, :5] = FREE
+    cells[0, :5] = OCCUPIED
+    inner = Quadrants()
+    model = ResampledPredictor(inner, 0.1, large="downscale")
+    out = model.predict(cells)
+    assert len(inner.calls) == 1 and len(inner.calls[0]) == 1  # one piece, not tiles
+    # coarse 60 x 260 at 0.5 m, larger than the limit 256: brought down by 2 to 30 x 130
+    assert inner.calls[0][0].shape == (30, 130)
+    assert out.shape == (1, 300, 1300)
+    # the left half of the whole map (where the stand-in says 0.9), not the left of each tile
+    assert np.allclose(out[0, 100, 10:640], 0.9) and np.allclose(out[0, 100, 660:], 0.1)
+    assert (out[:, cells == OCCUPIED] == 1.0).all() and (out[:, cells == FREE] == 0.0).all()
+    tiled = ResampledPredictor(Quadrants(), 0.1).predict(cells)
+    assert not np.allclose(tiled[0, 100, 660:], 0.1)  # tiles each have their own left half
+
+
+def test_large_mode_is_checked():
+    with pytest.raises(InputError, match="large"):
+        ResampledPredictor(Recording(), 0.1, large="shrink")

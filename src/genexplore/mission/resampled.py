@@ -10,7 +10,12 @@ than anything they saw, and a map longer than the model's input limit is refused
    fine cell thick must survive; the walls are what the prediction is for);
 2. predicts on overlapping square tiles of the training town's size when the coarse map is
    larger than the model takes, blending the tiles where they overlap (weights fall towards a
-   tile's edge, where it knows least of the surroundings);
+   tile's edge, where it knows least of the surroundings); or, with ``large="downscale"``,
+   brings the whole coarse map down further by area (an integer factor, walls kept as in 1.)
+   until it fits the model's input and predicts it in one piece.  Tiling is the default: on
+   held-out 200 m and 300 m towns it was the more accurate (docs/predictors.md, "Maps larger
+   than the model's input"), since a downscaled town's streets and walls are thinner than
+   anything the model saw in training;
 3. brings the probabilities back to the fine grid (each coarse value over its fine cells) and
    restores every observed cell exactly (occupied 1.0, free 0.0).
 
@@ -24,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_int, check_number
+from genexplore.config import check_choice, check_int, check_number
 from genexplore.errors import InputError
 from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
@@ -32,6 +37,8 @@ from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 TRAINING_RESOLUTION_M = 0.5
 #: The side of a training town in cells (100 m at 0.5 m): the tile side for large maps.
 TRAINING_TILE_CELLS = 200
+#: How a map larger than the model's input is predicted: overlapping tiles, or downscaled whole.
+LARGE_MODES = ("tile", "downscale")
 
 
 def downsample_cells(cells: np.ndarray, factor: int) -> np.ndarray:
@@ -73,12 +80,12 @@ def _tent(n: int) -> np.ndarray:
 
 class ResampledPredictor:
     """``inner`` (a :class:`~genexplore.predictors.base.MapPredictor`) at its training
-    resolution on a map of cells of ``resolution_m``, tiled when the map is larger than the
-    model takes (see the module doc)."""
+    resolution on a map of cells of ``resolution_m``, tiled (``large="tile"``) or downscaled
+    (``large="downscale"``) when the map is larger than the model takes (see the module doc)."""
 
     def __init__(self, inner: Any, resolution_m: float, *,
                  training_resolution_m: float = TRAINING_RESOLUTION_M,
-                 tile_cells: int = TRAINING_TILE_CELLS) -> None:
+                 tile_cells: int = TRAINING_TILE_CELLS, large: str = "tile") -> None:
         if not hasattr(inner, "predict_many"):
             raise InputError(f"ResampledPredictor needs a map predictor, got {type(inner).__name__}")
         self.inner = inner
@@ -86,6 +93,8 @@ class ResampledPredictor:
         check_number("training_resolution_m", training_resolution_m, low=1e-3, high=100.0)
         self.factor = max(int(round(training_resolution_m / self.resolution_m)), 1)
         self.tile_cells = check_int("tile_cells", tile_cells, 8, 100_000)
+        check_choice("large", large, LARGE_MODES)
+        self.large = large
         self.name = getattr(inner, "name", type(inner).__name__)
         self.stochastic = getattr(inner, "stochastic", False)
 
@@ -115,6 +124,8 @@ class ResampledPredictor:
         if self.passthrough(shape):
             return self.inner.predict_many(cells, n_samples=n_samples, generator=generator)
         coarse = [downsample_cells(c, self.factor) for c in cells]
+        if self.large == "downscale":
+            return self._predict_downscaled(cells, coarse, n_samples, generator)
         ch, cw = coarse[0].shape
         tile = min(self.tile_cells, self._limit())
         th, tw = min(tile, ch), min(tile, cw)
@@ -131,10 +142,26 @@ class ResampledPredictor:
             for k, (r, c) in enumerate(windows):
                 total[:, r:r + th, c:c + tw] += probs[b, k] * weight
                 count[r:r + th, c:c + tw] += weight
-            mean = total / count
-            up = np.repeat(np.repeat(mean, self.factor, axis=1), self.factor, axis=2)[:, :h, :w]
-            up = np.clip(up, 0.0, 1.0)
-            up[:, fine == OCCUPIED] = 1.0
-            up[:, fine == FREE] = 0.0
-            out[b] = up
+            out[b] = self._back_to_fine(total / count, fine, self.factor)
         return out
+
+    def _predict_downscaled(self, cells: list, coarse: list, n_samples: int, generator: Any) -> np.ndarray:
+        """The whole coarse map brought down by the smallest integer factor that fits the
+        model's limit, predicted in one piece, brought back to the fine grid."""
+        limit = self._limit()
+        extra = max(1, -(-max(coarse[0].shape) // limit))
+        small = [downsample_cells(c, extra) for c in coarse]
+        probs = np.asarray(self.inner.predict_many(small, n_samples=n_samples, generator=generator),
+                           dtype=np.float32)
+        return np.stack([self._back_to_fine(p, fine, self.factor * extra) for p, fine in zip(probs, cells)])
+
+    @staticmethod
+    def _back_to_fine(probs: np.ndarray, fine: np.ndarray, factor: int) -> np.ndarray:
+        """``probs [n_samples, h, w]`` of coarse cells of ``factor`` fine cells a side over the
+        fine grid ``fine``, with its observed cells restored exactly."""
+        h, w = fine.shape
+        up = np.repeat(np.repeat(probs, factor, axis=1), factor, axis=2)[:, :h, :w]
+        up = np.clip(up, 0.0, 1.0)
+        up[:, fine == OCCUPIED] = 1.0
+        up[:, fine == FREE] = 0.0
+        return up
