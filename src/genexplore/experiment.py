@@ -67,6 +67,10 @@ class ExperimentConfig:
     so ``mission.reward`` is ignored.  ``animate_reward`` and
     ``animate_trial`` name the trial whose animation frames are recorded (every
     ``frame_period_s``); the default reward is ``generative`` when it is run, else the first.
+    ``maps`` (with one ``map_digests`` entry each, :func:`grid_digest`) replaces the towns by
+    map files, trial ``i`` exploring ``maps[i]`` (``trials`` must equal their number), with
+    the predictor at its training resolution (:class:`~genexplore.mission.resampled.ResampledPredictor`,
+    ``large_maps``: how a map larger than the model's input is predicted).
     """
 
     rewards: tuple[str, ...] = ("constant", "visible", "generative")
@@ -79,6 +83,7 @@ class ExperimentConfig:
     frame_period_s: float = 2.5
     maps: tuple[str, ...] = ()
     map_digests: tuple[str, ...] = ()
+    large_maps: str = "tile"
 
     def __post_init__(self) -> None:
         rewards = tuple(self.rewards)
@@ -109,6 +114,9 @@ class ExperimentConfig:
                              f"got trials={self.trials}")
         if len(digests) != len(maps):
             raise InputError(f"map_digests must give one digest per map ({len(maps)}), got {len(digests)}")
+        from genexplore.mission.resampled import LARGE_MODES
+
+        check_choice("large_maps", self.large_maps, LARGE_MODES)
 
     def jobs(self) -> list[Job]:
         """Every (reward, trial) pair, trial-major so partial results cover all rewards."""
@@ -120,13 +128,13 @@ class ExperimentConfig:
                                    frame_period_s=self.frame_period_s if animate else 0.0)
 
     def to_dict(self) -> dict[str, Any]:
-        """The config as a dict; ``maps`` and ``map_digests`` only when maps are given, so that a
-        town experiment's ``experiment.json`` is the one written before maps existed (and an
-        older folder still resumes)."""
+        """The config as a dict; ``maps``, ``map_digests`` and ``large_maps`` only when maps are
+        given, so that a town experiment's ``experiment.json`` is the one written before maps
+        existed (and an older folder still resumes)."""
         out = to_dict(self)
         if not self.maps:
-            out.pop("maps")
-            out.pop("map_digests")
+            for key in ("maps", "map_digests", "large_maps"):
+                out.pop(key)
         return out
 
     @classmethod
@@ -243,7 +251,8 @@ def _run_map_trial(config: ExperimentConfig, reward: str, trial: int, rng: np.ra
 
         predictor = load_predictor(config.mission.predictor)
     mission = map_mission(config, reward, trial, grid)
-    log = run_trial(grid, mission, rng, predictor=ResampledPredictor(predictor, grid.resolution_m))
+    log = run_trial(grid, mission, rng, predictor=ResampledPredictor(predictor, grid.resolution_m,
+                                                                      large=config.large_maps))
     # The trial's world under the key a town's metadata uses: its seed (seed, trial) is what
     # pairs the trials of the rewards (genexplore.uncertainty.trial_index), whatever the map.
     log.meta["town"] = {"map_file": str(path), "sha256": config.map_digests[trial],

@@ -158,16 +158,28 @@ def test_comm_range_reaches_the_explore_mission(tmp_path, capsys, monkeypatch):
 
     def capture(grid, config, rng, **kwargs):
         seen["config"] = config
+        seen["predictor"] = kwargs["predictor"]
         raise _Stop
 
     path = save_map(tmp_path / "m.npz", OccupancyGrid(walled(40, 60), 0.5))
     monkeypatch.setattr(mission, "run_trial", capture)
     with pytest.raises(_Stop):
         main(["explore", "--map", str(path), "--out", str(tmp_path / "o"), "--comm-range-m", "12.5",
-              "--robots", "4", "--predictor", "prior", "--no-progress"])
+              "--robots", "4", "--predictor", "prior", "--large-maps", "downscale", "--no-progress"])
     stdout = capsys.readouterr().out
     assert seen["config"].network.range_m == 12.5 and seen["config"].n_robots == 4
     assert "communication range 12.5 m" in stdout
+    assert seen["predictor"].large == "downscale"
+
+
+def test_large_maps_mode_reaches_the_map_experiment(tmp_path, capsys, monkeypatch, maps_dir):
+    seen = _config_written(monkeypatch, capsys, tmp_path, "--maps", maps_dir, "--large-maps", "downscale", *FAST)
+    assert seen["config"].large_maps == "downscale" and seen["config"].to_dict()["large_maps"] == "downscale"
+    assert _config_written(monkeypatch, capsys, tmp_path, "--maps", maps_dir, *FAST)["config"].large_maps == "tile"
+    for extra, message in ((("--large-maps", "downscale"), "applies to --maps"),
+                           (("--maps", maps_dir, "--large-maps", "shrink"), "--large-maps")):
+        code, _, err = run(capsys, "experiment", "--out", tmp_path / "o2", *extra, *FAST)
+        assert code == 2 and message in err and err.count("\n") == 1, err
 
 
 @pytest.mark.parametrize("command", ["experiment", "explore"])

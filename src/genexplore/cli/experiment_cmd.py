@@ -70,6 +70,11 @@ COMM_RANGE_HELP = ("Robots exchange task-allocation (ACBBA) messages only within
                    "relayed through teammates in range (default: everyone hears everyone).")
 
 
+LARGE_MAPS_HELP = ("How the predictor handles a map larger than its input: tile (overlapping tiles of "
+                   "the training town's size; the more accurate, docs/predictors.md) or downscale (the "
+                   "whole map brought down to the input; faster).")
+
+
 def experiment(
     out: Path = typer.Option(..., "--out", help="Output folder (trials, figures, tables)."),
     rewards: str = typer.Option("constant,visible,generative", "--rewards",
@@ -90,6 +95,7 @@ def experiment(
                                               "1,3,5,10: one sub-experiment per size in OUT/robots-N on the same "
                                               "towns and seeds, and team_size.png/.csv/.md."),
     comm_range_m: Optional[float] = typer.Option(None, "--comm-range-m", help=COMM_RANGE_HELP),
+    large_maps: str = typer.Option("tile", "--large-maps", help=LARGE_MAPS_HELP),
     predictor: str = typer.Option("default", "--predictor",
                                   help="Predictor name (prior, lama, repaint, ldm, sd, default) or checkpoint folder."),
     seed: int = typer.Option(0, "--seed", help="Base seed: trial i uses town seed (seed, i)."),
@@ -119,6 +125,12 @@ def experiment(
     check_backend(backend, workers, address)
     names = parse_rewards(rewards)
     sizes = parse_robots(robots) if robots is not None else None
+    from genexplore.config import check_choice
+    from genexplore.mission.resampled import LARGE_MODES
+
+    check_choice("--large-maps", large_maps, LARGE_MODES)
+    if maps is None and large_maps != "tile":
+        raise InputError("--large-maps applies to --maps (the generated towns fit the predictor's input)")
     map_paths: list = []
     digests: tuple[str, ...] = ()
     if maps is not None:
@@ -151,7 +163,7 @@ def experiment(
     town = TownConfig() if size_m is None else TownConfig(size_m=(size_m, size_m))
     config = ExperimentConfig(
         rewards=names, trials=trials, seed=seed, mission=mission, town=town,
-        maps=tuple(str(p) for p in map_paths), map_digests=digests)
+        maps=tuple(str(p) for p in map_paths), map_digests=digests, large_maps=large_maps)
     kwargs = dict(workers=workers, backend=backend, address=address, progress=progress)
     if sizes is not None and len(sizes) > 1:
         sweep = run_sweep(config, sizes, out, **kwargs)

@@ -15,7 +15,7 @@ from typing import List, Optional
 
 import typer
 
-from genexplore.cli.experiment_cmd import COMM_RANGE_HELP
+from genexplore.cli.experiment_cmd import COMM_RANGE_HELP, LARGE_MAPS_HELP
 from genexplore.errors import InputError
 
 #: The team sizes ``--robots`` accepts (the issue's range; ACBBA is benchmarked up to 30).
@@ -65,6 +65,7 @@ def explore(
     dt_s: Optional[float] = typer.Option(None, "--dt-s", help="Simulation time step (s)."),
     n_samples: Optional[int] = typer.Option(None, "--n-samples", help="Predicted samples per prediction step."),
     comm_range_m: Optional[float] = typer.Option(None, "--comm-range-m", help=COMM_RANGE_HELP),
+    large_maps: str = typer.Option("tile", "--large-maps", help=LARGE_MAPS_HELP),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
     """Explore one map with a team of robots; write the trial log, figures and an animation.
@@ -81,7 +82,10 @@ def explore(
     from genexplore.mission.trial import check_predictor_name, check_starts, choose_starts, scale_to_resolution
 
     # -- every option is checked here, before any work or any file --------------------------
+    from genexplore.mission.resampled import LARGE_MODES
+
     check_choice("--reward", reward, available_settings())
+    check_choice("--large-maps", large_maps, LARGE_MODES)
     if entropy is not None:
         from genexplore.entropy import available_signals
 
@@ -124,10 +128,12 @@ def explore(
     from genexplore.mission.resampled import TRAINING_RESOLUTION_M, ResampledPredictor
     from genexplore.predictors import load_predictor
 
-    model = ResampledPredictor(load_predictor(predictor), res)
+    model = ResampledPredictor(load_predictor(predictor), res, large=large_maps)
     if not model.passthrough(grid.shape):
+        how = (f"on tiles of {model.tile_cells} cells where the map is larger" if large_maps == "tile"
+               else "downscaled whole where the map is larger than its input")
         typer.echo(f"predictor {model.name}: run at its training resolution {TRAINING_RESOLUTION_M:g} m "
-                   f"(x{model.factor} by area), on tiles of {model.tile_cells} cells where the map is larger")
+                   f"(x{model.factor} by area), {how}")
     if config.network.range_m is not None:
         typer.echo(f"communication range {config.network.range_m:g} m: task-allocation messages reach only "
                    f"teammates within it, relayed through the team")
