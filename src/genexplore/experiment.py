@@ -167,16 +167,24 @@ def run_one_trial(config: ExperimentConfig, reward: str, trial: int, predictor: 
 MAP_SUFFIXES = (".yaml", ".yml", ".npy", ".npz")
 
 
+def _is_map_file(path: Path) -> bool:
+    """A file with a map suffix that is not a YAML map's building-label sidecar
+    (``<stem>.labels.npz``, :func:`genexplore.mapio.labels_path`), which holds no grid."""
+    name = path.name.lower()
+    return path.is_file() and path.suffix.lower() in MAP_SUFFIXES and not name.endswith(".labels.npz")
+
+
 def resolve_maps(spec: str | Path) -> list[Path]:
     """The map files of ``--maps``: a folder (its ``.yaml``/``.yml``/``.npy``/``.npz`` files, by
-    name), one map file, or a glob pattern (the map files it matches, by name).  Raises
+    name, without the label sidecars of YAML maps), one map file, or a glob pattern (the map
+    files it matches, by name).  Raises
     :class:`InputError` naming ``spec`` when it gives no map file."""
     import glob
 
     text = str(spec)
     path = Path(text).expanduser()
     if path.is_dir():
-        found = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in MAP_SUFFIXES)
+        found = sorted(p for p in path.iterdir() if _is_map_file(p))
         if not found:
             raise InputError(f"--maps folder {text} holds no map file ({', '.join(MAP_SUFFIXES)})")
         return [p.resolve() for p in found]
@@ -185,7 +193,7 @@ def resolve_maps(spec: str | Path) -> list[Path]:
     if not glob.has_magic(text):
         raise InputError(f"--maps {text}: no such folder or map file (give a folder, a map file or a glob)")
     matched = sorted(Path(m) for m in glob.glob(str(path), recursive=True))
-    found = [p for p in matched if p.is_file() and p.suffix.lower() in MAP_SUFFIXES]
+    found = [p for p in matched if _is_map_file(p)]
     if not found:
         raise InputError(f"--maps {text}: the glob matches no map file ({', '.join(MAP_SUFFIXES)})")
     return [p.resolve() for p in found]
@@ -479,8 +487,10 @@ def run_sweep(config: ExperimentConfig, robots: Any, out: str | Path, **kwargs: 
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"--out {out} exists and is not a folder")
-    if config.maps:
-        check_maps(config)
+    if config.maps:  # every team size must fit every map before the first trial of any
+        grids = load_maps(config.maps)
+        for c in configs.values():
+            check_maps(c, grids)
     from genexplore.predictors import load_predictor
 
     _WORKER["predictor"] = load_predictor(config.mission.predictor)  # fails before sweep.json

@@ -106,6 +106,10 @@ def test_glob_selects_maps_and_trials_must_match(tmp_path, capsys, maps_dir):
 
     assert [p.name for p in resolve_maps(str(maps_dir / "*.npz"))] == ["b_far.npz"]
     assert [p.name for p in resolve_maps(maps_dir)] == ["a_floor.yaml", "b_far.npz"]  # not the PGM
+    save_map(maps_dir / "c_town.yaml", OccupancyGrid(walled(30, 30), 0.5), labels=np.zeros((30, 30), np.int32))
+    assert (maps_dir / "c_town.labels.npz").is_file()
+    assert [p.name for p in resolve_maps(maps_dir)] == ["a_floor.yaml", "b_far.npz", "c_town.yaml"]
+    (maps_dir / "c_town.yaml").unlink()
     code, _, err = run(capsys, "experiment", "--maps", maps_dir, "--trials", "3", "--out", tmp_path / "o", *FAST)
     assert code == 2 and "--trials 3" in err and "2 map(s)" in err
     code, _, err = run(capsys, "experiment", "--maps", maps_dir, "--size-m", "30", "--out", tmp_path / "o", *FAST)
@@ -235,3 +239,13 @@ def test_team_size_sweep_pairs_trials_writes_its_figure_and_resumes(tmp_path, ca
     code, _, err = run(capsys, *argv[:2], "1,3", *argv[3:])
     assert code == 2 and "different config" in err and err.count("\n") == 1
     assert not (out / "robots-3").exists()
+
+
+def test_sweep_over_maps_checks_every_team_size_before_writing(tmp_path, capsys):
+    folder = tmp_path / "small"
+    folder.mkdir()
+    save_map(folder / "room.npz", OccupancyGrid(walled(14, 14), 0.5))  # room for a few robots only
+    out = tmp_path / "sweep"
+    code, _, err = run(capsys, "experiment", "--maps", folder, "--robots", "1,10", "--out", out, *FAST)
+    assert code == 2 and err.count("\n") == 1 and "room.npz" in err, err
+    assert not out.exists()
