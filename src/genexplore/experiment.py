@@ -497,19 +497,19 @@ def run_sweep(config: ExperimentConfig, robots: Any, out: str | Path, **kwargs: 
     _WORKER["name"] = config.mission.predictor
     wanted = {"format": SWEEP_FORMAT, "robots": list(configs), "config": config.to_dict()}
     path = out / "sweep.json"
-    if path.is_file():
-        from genexplore.fileio import read_json_file
-
-        stored = read_json_file(path, "sweep config (remove it or use another --out)")
-        if stored != wanted:
-            diffs = _differences(stored if isinstance(stored, dict) else {}, wanted)
-            raise InputError(f"{out} holds a sweep with a different config ({'; '.join(diffs[:4]) or 'format differs'}); "
-                             f"use another --out or the same options")
-    elif out.is_dir() and any(out.iterdir()):
-        raise InputError(f"{out} is not empty and holds no sweep.json; use another --out")
     out.mkdir(parents=True, exist_ok=True)
     with exclusive_lock(out / ".lock", f"sweep folder {out}"):
-        if not path.is_file():
+        if path.is_file():
+            from genexplore.fileio import read_json_file
+
+            stored = read_json_file(path, "sweep config (remove it or use another --out)")
+            if stored != wanted:
+                diffs = _differences(stored if isinstance(stored, dict) else {}, wanted)
+                raise InputError(f"{out} holds a sweep with a different config "
+                                 f"({'; '.join(diffs[:4]) or 'format differs'}); use another --out or the same options")
+        elif any(p.name != ".lock" for p in out.iterdir()):
+            raise InputError(f"{out} is not empty and holds no sweep.json; use another --out")
+        else:
             atomic_write_text(path, json.dumps(wanted, indent=2, sort_keys=True) + "\n")
         results = {n: run_experiment(c, sweep_dir(out, n), **kwargs) for n, c in configs.items()}
         outputs = write_sweep_outputs(out, configs)
