@@ -510,6 +510,10 @@ def team_size_figure(logs: dict[int, dict[str, list[TrialLog]]], path: str | Pat
                     if r["reached"] < r["trials"]:
                         ax.annotate(f"{r['reached']}/{r['trials']}", (xv, m), fontsize=6,
                                     xytext=(3, 3), textcoords="offset points")
+            if not ax.lines:
+                ax.text(0.5, 0.5, "median not reached\nby any team size", transform=ax.transAxes,
+                        ha="center", va="center", fontsize=8, color="0.4")
+                ax.set_yticks([])
             ax.set_xscale("log")
             ax.set_xticks(sizes)
             ax.set_xticklabels([str(n) for n in sizes])
@@ -525,5 +529,5 @@ def team_size_figure(logs: dict[int, dict[str, list[TrialLog]]], path: str | Pat
         axes[0, 0].legend(handles, labels, fontsize=7, loc="upper right")
     n_trials = max((r["trials"] for r in rows), default=0)
     fig.suptitle(f"time to each threshold against team size: median and IQR over {n_trials} paired trials "
-                 "(n/m: trials that reached)", fontsize=9)
+                 "(n/m: trials that reached; a size left out: fewer than half reached)", fontsize=9)
     return save_figure(fig, path)
