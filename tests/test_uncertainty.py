@@ -161,3 +161,14 @@ def test_no_snapshot_gives_an_empty_table(tmp_path):
     assert frame.empty and not cal.pooled
     assert "nothing to score" in unc.uncertainty_markdown(frame, cal)
     assert unc.write_uncertainty({"a": [log]}, tmp_path)[2].is_file()
+
+
+def test_trial_index_reads_the_town_seed_and_survives_a_map_trial():
+    from types import SimpleNamespace
+
+    from genexplore.uncertainty import trial_index
+
+    assert trial_index(SimpleNamespace(meta={"town": {"seed": [0, 7]}}), 2) == 7
+    # a trial on a user map has no town: the position is the index
+    assert trial_index(SimpleNamespace(meta={"town": None}), 3) == 3
+    assert trial_index(SimpleNamespace(meta={}), 4) == 4

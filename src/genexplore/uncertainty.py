@@ -66,7 +66,7 @@ def trial_index(log: Any, position: int) -> int:
     """The experiment's trial index of ``log``: the last part of its town seed ``(seed, i)``
     (so trials pair across settings even when one of them is missing a trial), else
     ``position``."""
-    seed = (getattr(log, "meta", None) or {}).get("town", {}).get("seed")
+    seed = ((getattr(log, "meta", None) or {}).get("town") or {}).get("seed")
     if isinstance(seed, (list, tuple)) and len(seed) == 2 and isinstance(seed[-1], int):
         return int(seed[-1])
     return int(position)
