@@ -65,6 +65,11 @@ class Agent:
         self.gains: list[float] = []  # marginal score of each bundle task when it was added
         self.path: list[int] = []  # the same tasks in driving order
         self.departed: set[int] = set()
+        # False for the register rows of agents out of reach (no chain of links to them now):
+        # their bids are kept, so they count again on reconnection, but win nothing meanwhile
+        self.live = np.ones(_INITIAL_ROWS, dtype=bool)
+        self.out_of_reach: set[int] = set()
+        self._lookup: tuple[np.ndarray, np.ndarray] | None = None  # sorted task ids, columns
         self._last_stamp = -np.inf
 
     def stamp(self, now: float) -> float:
@@ -85,10 +90,12 @@ class Agent:
             if r == len(self.owners):
                 n = len(self.ids)
                 self.owners = np.concatenate([self.owners, np.full(r, _NO_ID, dtype=np.int64)])
+                self.live = np.concatenate([self.live, np.ones(r, dtype=bool)])
                 self.bids = np.vstack([self.bids, np.zeros((r, n))])
                 self.stamps = np.vstack([self.stamps, np.full((r, n), -np.inf)])
             self.row[agent_id] = r
             self.owners[r] = agent_id
+            self.live[r] = agent_id not in self.out_of_reach
         return r
 
     def _write_own(self, j: int, bid: float, now: float) -> None:
@@ -97,12 +104,13 @@ class Agent:
 
     def _derive(self, cols: list[int] | np.ndarray) -> None:
         """Winner, winning bid and its stamp of tasks ``cols`` recomputed from their registers
-        (nobody bidding: winner ``NONE``, bid 0).  :meth:`receive` updates the common cases
-        in place and calls this only when a winner lowered or withdrew its bid."""
+        (nobody bidding: winner ``NONE``, bid 0; agents out of reach bid nothing).""" 
         cols = np.asarray(cols, dtype=np.intp)
         if cols.size == 0:
             return
         b = self.bids[:, cols]
+        if not self.live.all():
+            b = np.where(self.live[:, None], b, 0.0)
         best = b.max(axis=0)
         win_row = np.where(b == best, self.owners[:, None], _NO_ID).argmin(axis=0)
         self.y[cols] = best  # bids are >= 0; 0 means nobody bids
@@ -129,6 +137,7 @@ class Agent:
         self.z = np.concatenate([self.z, np.full(n, NONE, dtype=np.int64)])
         self.t = np.concatenate([self.t, np.full(n, -np.inf)])
         self.cache.extend(new_xy)
+        self._lookup = None
 
     def remove_tasks(self, task_ids: Iterable[int]) -> bool:
         """Forget tasks; returns whether the bundle lost one (then the agent must replan)."""
@@ -147,6 +156,7 @@ class Agent:
         self.bids, self.stamps = self.bids[:, keep], self.stamps[:, keep]
         self.y, self.z, self.t = self.y[keep], self.z[keep], self.t[keep]
         self.index = {int(j): n for n, j in enumerate(self.ids)}
+        self._lookup = None
         return hit
 
     def set_rewards(self, rewards: Mapping[int, float]) -> None:
@@ -227,44 +237,104 @@ class Agent:
         return dropped
 
     # ------------------------------------------------------------------ consensus
+    def _columns(self, task_ids: np.ndarray) -> np.ndarray:
+        """Column of each task id (``-1``: a task this agent does not know)."""
+        if self._lookup is None:
+            order = np.argsort(self.ids, kind="stable")
+            self._lookup = (self.ids[order], order)
+        keys, order = self._lookup
+        if len(keys) == 0:
+            return np.full(len(task_ids), -1, dtype=np.intp)
+        at = np.minimum(np.searchsorted(keys, task_ids), len(keys) - 1)
+        return np.where(keys[at] == task_ids, order[at], -1)
+
+    def merge(self, *messages: Message) -> tuple[np.ndarray, np.ndarray]:
+        """Take every register the ``messages`` carry whose stamp is later than the one held
+        (by more than ``time_eps_s``; of several copies of one register the latest counts),
+        skipping unknown tasks, this agent's own registers and departed agents' bids, and
+        derive the winners of the tasks touched.  Returns the registers taken as ``(task
+        indices, owner rows)``, in message order.  Vectorised over all the entries at once:
+        a full-state message carries every register its sender knows, and the team hands an
+        agent every copy due at one instant together."""
+        none = (np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp))
+        messages = tuple(m for m in messages if len(m))
+        if not messages:
+            return none
+        if len(messages) == 1:
+            (msg,) = messages
+            task_ids, owners, bids, stamps = msg.task_ids, msg.winners, msg.bids, msg.stamps
+        else:
+            task_ids = np.concatenate([m.task_ids for m in messages])
+            owners = np.concatenate([m.winners for m in messages])
+            bids = np.concatenate([m.bids for m in messages])
+            stamps = np.concatenate([m.stamps for m in messages])
+        cols = self._columns(task_ids)
+        keep = (cols >= 0) & (owners != self.agent_id)
+        if self.departed:
+            keep &= ~np.isin(owners, list(self.departed))
+        if not keep.all():
+            if not keep.any():
+                return none
+            cols, owners, bids, stamps = cols[keep], owners[keep], bids[keep], stamps[keep]
+        if owners[0] == owners[-1] and (owners == owners[0]).all():  # an update: one owner
+            rows = np.full(len(owners), self._owner_row(int(owners[0])), dtype=np.intp)
+        else:
+            heard, inverse = np.unique(owners, return_inverse=True)
+            rows = np.array([self._owner_row(o) for o in heard.tolist()], dtype=np.intp)[inverse]
+        if len(messages) > 1:
+            # copies of one register from several messages: keep the latest (first in order)
+            key = rows.astype(np.int64) * max(len(self.ids), 1) + cols
+            order = np.lexsort((-stamps, key))
+            first = np.ones(len(order), dtype=bool)
+            first[1:] = key[order[1:]] != key[order[:-1]]
+            pick = np.sort(order[first])
+            if len(pick) < len(key):
+                cols, rows, bids, stamps = cols[pick], rows[pick], bids[pick], stamps[pick]
+        newer = stamps > self.stamps[rows, cols] + self.config.time_eps_s
+        if not newer.all():
+            if not newer.any():
+                return none
+            cols, rows, bids, stamps = cols[newer], rows[newer], bids[newer], stamps[newer]
+        # each register now appears once, so these writes never collide
+        self.bids[rows, cols] = bids
+        self.stamps[rows, cols] = stamps
+        self._derive(np.unique(cols))
+        return cols, rows
+
+    def repair(self, now: float) -> list[int]:
+        """Release the first bundle task this agent no longer wins and every task after it,
+        then grow the bundle again.  Returns the task indices whose own register changed."""
+        me = self.agent_id
+        lost = next((n for n, j in enumerate(self.bundle) if self.z[j] != me), None)
+        released = self._release_from(lost, now) if lost is not None else []
+        return _merge(released, self.build_bundle(now))
+
     def receive(self, msg: Message, now: float) -> list[tuple[int, int]]:
-        """Merge the registers a message carries (a copy counts only if its stamp is later
-        than the one held for that register), repair the bundle, and return the registers
-        ``(task index, owner row)`` to rebroadcast (empty: nothing new)."""
-        me, eps = self.agent_id, self.config.time_eps_s
-        index, row, departed = self.index, self.row, self.departed
-        y, z, t = self.y, self.z, self.t
-        out: dict[tuple[int, int], None] = {}
-        redo: dict[int, None] = {}
-        changed = False
-        for task_id, bid, owner, stamp in zip(
-            msg.task_ids.tolist(), msg.bids.tolist(), msg.winners.tolist(), msg.stamps.tolist()
-        ):
-            j = index.get(task_id)
-            if j is None or owner == me or owner in departed:
-                continue  # unknown or removed task; my own register; a departed agent's bid
-            r = row.get(owner)
-            if r is None:
-                r = self._owner_row(owner)
-            if stamp > self.stamps[r, j] + eps:
-                self.bids[r, j] = bid
-                self.stamps[r, j] = stamp
-                out[(j, r)] = None
-                changed = True
-                yj, zj = y[j], z[j]
-                if bid > yj or (bid == yj and bid > 0 and owner < zj):
-                    y[j], z[j], t[j] = bid, owner, stamp  # the new best bid
-                elif owner == zj:
-                    redo[j] = None  # the winner lowered or withdrew its bid
-        if changed:
-            self._derive(list(redo))
-            lost = next((n for n, j in enumerate(self.bundle) if self.z[j] != me), None)
-            if lost is not None:
-                for j in self._release_from(lost, now):
-                    out[(j, 0)] = None
-            for j in self.build_bundle(now):
-                out[(j, 0)] = None
+        """Merge the registers a message carries (:meth:`merge`), repair the bundle
+        (:meth:`repair`), and return the registers ``(task index, owner row)`` that changed
+        (empty: nothing new): those taken from the message, then this agent's own."""
+        cols, rows = self.merge(msg)
+        if cols.size == 0:
+            return []
+        out = dict.fromkeys(zip(cols.tolist(), rows.tolist()))
+        for j in self.repair(now):
+            out[(j, 0)] = None
         return list(out)
+
+    def set_out_of_reach(self, agent_ids: Iterable[int]) -> bool:
+        """Agents ``agent_ids`` cannot be reached now (no chain of links to them): their bids
+        are kept, so they count again once back in reach, but win nothing meanwhile, as a
+        heartbeat timeout would decide; so a team that splits re-allocates among each part
+        what the other part held.  Returns whether that changed any winner (then the agent
+        must replan)."""
+        away = set(int(a) for a in agent_ids) - {self.agent_id}
+        if away == self.out_of_reach:
+            return False
+        self.out_of_reach = away
+        self.live = np.array([o not in away for o in self.owners.tolist()], dtype=bool)
+        z = self.z.copy()
+        self._derive(np.arange(len(self.ids)))
+        return not np.array_equal(z, self.z)
 
     def message(
         self, registers: list[tuple[int, int]], now: float, kind: str = "update"

@@ -1,10 +1,12 @@
 """A simulated broadcast network: latency, jitter (hence reordering), loss and topology.
 
 Agents talk only through :class:`Message` values.  :class:`Network` decides who hears a
-broadcast (the topology, optionally cut by a communication range) and when each copy arrives
-(``latency_s`` plus a uniform draw in ``[0, latency_jitter_s)``, so copies overtake each other
-when the jitter exceeds the gap between sends), and drops each copy independently with
-``loss_prob``.  Every draw comes from the ``numpy.random.Generator`` passed in, in event order,
+broadcast and when each copy arrives.  The links are the topology, optionally cut by a
+communication range; a broadcast is relayed hop by hop through teammates, so it reaches every
+agent joined to the sender by a chain of links (its connected group, :meth:`Network.reach`),
+after ``latency_s`` per hop plus one uniform draw in ``[0, latency_jitter_s)`` (so copies
+overtake each other when the jitter exceeds the gap between sends).  Each copy is dropped
+independently with ``loss_prob`` (end to end).  Every draw comes from the ``numpy.random.Generator`` passed in, in event order,
 so one seed gives one message trace.
 """
 
@@ -26,7 +28,8 @@ class NetworkConfig:
     """``topology``: ``"all"`` (everyone hears everyone), ``"line"`` (agents in increasing id
     order, each hears its two neighbours) or an adjacency mapping ``{agent_id: [neighbour ids]}``
     (links are made symmetric).  ``range_m``: if set, a link also needs the two agents within
-    this distance (positions as last set)."""
+    this distance (positions as last set).  Messages are relayed along links, ``latency_s``
+    per hop."""
 
     latency_s: float = 0.01
     latency_jitter_s: float = 0.0
@@ -123,10 +126,38 @@ class Network:
             out = [a for a in out if float(np.sum((positions[a] - here) ** 2)) <= r2]
         return out
 
-    def transmit(self, n_receivers: int) -> tuple[np.ndarray, np.ndarray]:
-        """Delays (s) of ``n_receivers`` copies and whether each one arrives."""
+    def reach(
+        self, sender: int, agent_ids: list[int], positions: Mapping[int, np.ndarray]
+    ) -> tuple[list[int], list[int]]:
+        """Agents a broadcast of ``sender`` reaches, relayed through teammates along the links
+        (``agent_ids`` order), and the number of hops to each (breadth first: the shortest
+        chain of links)."""
+        if self.config.topology == "all" and self.config.range_m is None:
+            others = [a for a in agent_ids if a != sender]
+            return others, [1] * len(others)
+        hops = {sender: 0}
+        frontier = [sender]
+        while frontier:
+            nxt = []
+            for node in frontier:
+                for nb in self.neighbours(node, agent_ids, positions):
+                    if nb not in hops:
+                        hops[nb] = hops[node] + 1
+                        nxt.append(nb)
+            frontier = nxt
+        out = [a for a in agent_ids if a in hops and a != sender]
+        return out, [hops[a] for a in out]
+
+    def transmit(
+        self, n_receivers: int, hops: list[int] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Delays (s) of ``n_receivers`` copies, relayed over ``hops[k]`` links each (default
+        one), and whether each one arrives."""
         cfg = self.config
-        delays = np.full(n_receivers, cfg.latency_s)
+        if hops is None:
+            delays = np.full(n_receivers, cfg.latency_s)
+        else:
+            delays = np.asarray(hops, dtype=float) * cfg.latency_s
         if cfg.latency_jitter_s > 0:
             delays += self.rng.uniform(0.0, cfg.latency_jitter_s, n_receivers)
         if cfg.loss_prob > 0:
@@ -144,14 +175,7 @@ class Network:
         for a in agent_ids:
             if a in seen:
                 continue
-            stack, group = [a], []
-            seen.add(a)
-            while stack:
-                node = stack.pop()
-                group.append(node)
-                for nb in self.neighbours(node, agent_ids, positions):
-                    if nb not in seen:
-                        seen.add(nb)
-                        stack.append(nb)
-            groups.append(sorted(group))
+            group = sorted([a, *self.reach(a, agent_ids, positions)[0]])
+            seen.update(group)
+            groups.append(group)
         return groups

@@ -24,7 +24,7 @@ from genexplore.errors import InputError
 
 __all__ = ["Allocation", "Team"]
 
-_DELIVER, _HEARTBEAT = 0, 1
+_DELIVER, _HEARTBEAT, _FLUSH = 0, 1, 2
 
 
 @dataclasses.dataclass
@@ -92,6 +92,10 @@ class Team:
         self._in_flight = 0
         self._dirty: dict[int, str] = {}  # agent -> "build" | "replan"
         self._send_state: set[int] = set()
+        # agents that took news during the current instant: each repairs its bundle and
+        # broadcasts what it rewrote once, after every copy due at that instant (see run)
+        self._pending: dict[int, list[Message]] = {}
+        self._reach: dict[int, tuple[list[int], list[int]]] = {}  # per run: who hears whom
         self._trace: list[tuple[float, int, int, bool, int]] = []
         for agent_id, pos in agent_positions.items():
             self._new_agent(int(agent_id), pos)
@@ -214,6 +218,7 @@ class Team:
         del self.agents[int(agent_id)]
         self._dirty.pop(int(agent_id), None)
         self._send_state.discard(int(agent_id))
+        self._reach = {}
         for other_id, other in self.agents.items():
             other.forget_agent(int(agent_id), self.time_s)
             self._mark(other_id, "replan")
@@ -229,23 +234,42 @@ class Team:
         return {a: agent.position for a, agent in self.agents.items()}
 
     def _broadcast(self, sender: int, msg: Message, counters: dict[str, int]) -> None:
-        ids = sorted(self.agents)
-        receivers = self.network.neighbours(sender, ids, self._positions())
+        """Send ``msg`` to every agent the network relays it to (one copy each)."""
+        reach = self._reach.get(sender)
+        if reach is None:
+            reach = self._reach[sender] = self.network.reach(
+                sender, sorted(self.agents), self._positions()
+            )
+        receivers, hops = reach
         counters["broadcasts"] += 1
         if not receivers:
             return
-        delays, arrives = self.network.transmit(len(receivers))
+        delays, arrives = self.network.transmit(len(receivers), hops)
         counters["messages"] += len(receivers)
-        for receiver, delay, ok in zip(receivers, delays.tolist(), arrives.tolist()):
-            if self.record_trace:
+        if self.record_trace:
+            for receiver, ok in zip(receivers, arrives.tolist()):
                 self._trace.append((self.time_s, sender, receiver, bool(ok), len(msg)))
+        counters["lost"] += int(len(receivers) - np.count_nonzero(arrives))
+        # copies due at the same instant travel as one event, in receiver order (the order
+        # separate events with consecutive sequence numbers would have)
+        batches: dict[float, list[int]] = {}
+        for receiver, delay, ok in zip(receivers, delays.tolist(), arrives.tolist()):
             if ok:
-                heapq.heappush(
-                    self._events, (self.time_s + delay, next(self._seq), _DELIVER, (receiver, msg))
-                )
-                self._in_flight += 1
-            else:
-                counters["lost"] += 1
+                batches.setdefault(delay, []).append(receiver)
+        for delay, group in batches.items():
+            heapq.heappush(self._events, (self.time_s + delay, next(self._seq), _DELIVER, (group, msg)))
+            self._in_flight += len(group)
+
+    def _update_reach(self) -> None:
+        """Tell every agent who is out of its reach now (positions are fixed during a run);
+        an agent whose view of the winners changed replans."""
+        ids = sorted(self.agents)
+        groups = self.network.components(ids, self._positions())
+        for group in groups:
+            away = [a for a in ids if a not in set(group)]
+            for agent_id in group:
+                if self.agents[agent_id].set_out_of_reach(away):
+                    self._mark(agent_id, "replan")
 
     def run(self, max_time_s: float = 60.0, max_messages: int = 10_000_000) -> Allocation:
         """Run the asynchronous protocol until the network is quiet (or a limit is hit)."""
@@ -255,6 +279,10 @@ class Team:
         counters = {"broadcasts": 0, "messages": 0, "lost": 0}
         t0 = self.time_s
         t_end = t0 + max_time_s
+        self._reach = {}
+        net = self.network_config
+        if net.range_m is not None or net.topology != "all":
+            self._update_reach()
         # agents act on what changed since the last run, in id order (deterministic)
         for agent_id in sorted(self._send_state):
             agent = self.agents[agent_id]
@@ -290,15 +318,36 @@ class Team:
             heapq.heappop(self._events)
             self.time_s = when
             if kind == _DELIVER:
+                receivers, msg = payload  # type: ignore[misc]
+                self._in_flight -= len(receivers)
+                if msg.sender not in self.agents:
+                    continue  # copies from an agent that has left
+                for receiver in receivers:
+                    inbox = self._pending.get(receiver)
+                    if inbox is None:
+                        if receiver not in self.agents:
+                            continue  # a copy to an agent that has left
+                        # the flush sorts after every copy already due now (lower sequence
+                        # numbers): one merge, one repair and one broadcast per instant
+                        self._pending[receiver] = [msg]
+                        heapq.heappush(self._events, (when, next(self._seq), _FLUSH, receiver))
+                        self._in_flight += 1
+                    else:
+                        inbox.append(msg)
+            elif kind == _FLUSH:
                 self._in_flight -= 1
-                receiver, msg = payload  # type: ignore[misc]
-                agent = self.agents.get(receiver)
-                if agent is None or msg.sender not in self.agents:
-                    continue  # a copy to or from an agent that has left
-                out = agent.receive(msg, when)
-                if out:
+                agent_id = payload  # type: ignore[assignment]
+                inbox = self._pending.pop(agent_id)
+                agent = self.agents.get(agent_id)
+                if agent is None:
+                    continue
+                inbox = [m for m in inbox if m.sender in self.agents]
+                if agent.merge(*inbox)[0].size:
                     last_activity = when
-                    self._broadcast(receiver, agent.message(out, when), counters)
+                    changed = agent.repair(when)
+                    if changed:
+                        msg = agent.message(agent.own_registers(changed), when)
+                        self._broadcast(agent_id, msg, counters)
             else:
                 agent_id = payload  # type: ignore[assignment]
                 if agent_id not in self.agents:
