@@ -4,6 +4,8 @@ Run: ``python benchmarks/run.py acbba``.  Instances: agents and tasks uniform on
 rewards in [0.5, 2], speed 1 m/s, bundle 3, discount 0.95, all-to-all network with 10 ms
 latency.  Wall time is one cold ``Team.run`` (best of a few for the small cases) on one core;
 "warm" is a re-allocation after the first task of agent 0 is removed and agent 0 moves onto it.
+Messages are copies (one per receiver) beside broadcasts.  Targets (issue 13): 30 x 50 within
+0.5 s and 100 x 1000 within 5 s, cold, one core (``OMP_NUM_THREADS=1``).
 """
 
 from __future__ import annotations
@@ -16,7 +18,9 @@ import numpy as np
 
 from genexplore.acbba import ACBBAConfig, NetworkConfig, Task, Team, path_score
 
-SIZES = [(3, 50), (3, 200), (3, 1000), (10, 50), (10, 200), (10, 1000), (30, 50), (30, 200), (30, 1000)]
+SIZES = [(3, 50), (3, 200), (3, 1000), (10, 50), (10, 200), (10, 1000), (30, 50), (30, 200), (30, 1000),
+         (100, 1000)]
+TARGETS_MS = {(3, 200): 50.0, (30, 50): 500.0, (100, 1000): 5000.0}  # cold wall time, one core
 
 
 def _instance(seed: int, n_agents: int, n_tasks: int, size_m: float = 100.0):
@@ -98,15 +102,24 @@ def convergence_sweep(jitter_s: float) -> tuple[int, int, int]:
     return done, total, most
 
 
+def _target(op: str, value: float, unit: str = "") -> dict:
+    text = f"{op} {value:g}{' ' + unit if unit else ''}"
+    return {"target": text, "target_op": op, "target_value": value}
+
+
 def run() -> list[dict]:
     rows: list[dict] = []
     for n_agents, n_tasks in SIZES:
         repeats = 5 if n_agents * n_tasks <= 2000 else 1
         wall, alloc, warm_wall, warm = _timed_run(n_agents, n_tasks, repeats)
         name = f"{n_agents} agents x {n_tasks} tasks"
-        target = "<= 50 ms" if (n_agents, n_tasks) == (3, 200) else ""
-        rows.append({"name": f"{name}: wall", "value": wall * 1e3, "unit": "ms", "target": target,
-                     "note": f"converged={alloc.converged}, sim {alloc.sim_time_s * 1e3:.0f} ms"})
+        target_ms = TARGETS_MS.get((n_agents, n_tasks))
+        row = {"name": f"{name}: wall", "value": wall * 1e3, "unit": "ms",
+               "note": f"converged={alloc.converged}, sim {alloc.sim_time_s * 1e3:.0f} ms, "
+                       f"{alloc.n_messages} copies"}
+        if target_ms is not None:
+            row.update(_target("<=", target_ms, "ms"))
+        rows.append(row)
         rows.append({"name": f"{name}: messages", "value": alloc.n_messages, "unit": "copies",
                      "note": f"{alloc.n_broadcasts} broadcasts"})
         rows.append({"name": f"{name}: warm re-run", "value": warm_wall * 1e3, "unit": "ms",
@@ -114,10 +127,10 @@ def run() -> list[dict]:
     for jitter_s in (0.0, 0.01):
         done, total, most = convergence_sweep(jitter_s)
         rows.append({"name": f"sweep, jitter {jitter_s * 1e3:.0f} ms: converged", "value": done, "unit": "runs",
-                     "target": f"{total} of {total}", "note": f"most messages in one run: {most}"})
+                     **_target(">=", total, "runs"), "note": f"{total} instances; most messages in one run: {most}"})
     ratios = optimality_ratios()
     rows.append({"name": "score / brute-force optimum: mean", "value": float(ratios.mean()), "unit": "",
-                 "target": ">= 0.5 (CBBA bound)", "note": f"{len(ratios)} instances, 2-3 agents, 3-6 tasks"})
+                 **_target(">=", 0.5), "note": f"CBBA bound; {len(ratios)} instances, 2-3 agents, 3-6 tasks"})
     rows.append({"name": "score / brute-force optimum: min", "value": float(ratios.min()), "unit": "",
                  "note": f"optimal in {int(np.sum(ratios > 1 - 1e-9))} of {len(ratios)}"})
     return rows

@@ -258,18 +258,25 @@ class Team:
                 batches.setdefault(delay, []).append(receiver)
         for delay, group in batches.items():
             heapq.heappush(self._events, (self.time_s + delay, next(self._seq), _DELIVER, (group, msg)))
-            self._in_flight += len(group)
+            if msg.kind != "state":  # quiet may fall with periodic rebroadcasts in flight
+                self._in_flight += len(group)
 
     def _update_reach(self) -> None:
-        """Tell every agent who is out of its reach now (positions are fixed during a run);
-        an agent whose view of the winners changed replans."""
+        """Tell every agent who is out of its reach now (positions are fixed during a run).
+        An agent whose view of the winners changed replans; one that has teammates back in
+        reach sends them its whole state, as on a join, so news from the time apart is
+        exchanged without waiting for a periodic rebroadcast."""
         ids = sorted(self.agents)
-        groups = self.network.components(ids, self._positions())
-        for group in groups:
-            away = [a for a in ids if a not in set(group)]
+        for group in self.network.components(ids, self._positions()):
+            members = set(group)
+            away = [a for a in ids if a not in members]
             for agent_id in group:
-                if self.agents[agent_id].set_out_of_reach(away):
+                agent = self.agents[agent_id]
+                before = agent.out_of_reach
+                if agent.set_out_of_reach(away):
                     self._mark(agent_id, "replan")
+                if before - agent.out_of_reach:
+                    self._send_state.add(agent_id)
 
     def run(self, max_time_s: float = 60.0, max_messages: int = 10_000_000) -> Allocation:
         """Run the asynchronous protocol until the network is quiet (or a limit is hit)."""
@@ -319,7 +326,8 @@ class Team:
             self.time_s = when
             if kind == _DELIVER:
                 receivers, msg = payload  # type: ignore[misc]
-                self._in_flight -= len(receivers)
+                if msg.kind != "state":
+                    self._in_flight -= len(receivers)
                 if msg.sender not in self.agents:
                     continue  # copies from an agent that has left
                 for receiver in receivers:

@@ -1,0 +1,134 @@
+"""Relaying through teammates, a communication range that splits the team, and the one
+broadcast per agent per instant."""
+
+import numpy as np
+import pytest
+
+from genexplore.acbba import ACBBAConfig, Agent, Message, Network, NetworkConfig, Task, Team, straight_line_travel
+
+from acbba_testlib import check_allocation, make_team
+
+LINE = {0: (0.0, 0.0), 1: (10.0, 0.0), 2: (20.0, 0.0)}  # ends 20 m apart, each 10 m from the middle
+
+
+def _views_agree(team, group):
+    views = team.agent_views()
+    return all(views[a] == views[group[0]] for a in group)
+
+
+def test_reach_relays_through_the_middle_agent_with_latency_per_hop():
+    net = Network(NetworkConfig(latency_s=0.01, range_m=15.0), np.random.default_rng(0))
+    pos = {a: np.array(xy) for a, xy in LINE.items()}
+    assert net.neighbours(0, [0, 1, 2], pos) == [1]  # agent 2 is out of range of agent 0
+    assert net.reach(0, [0, 1, 2], pos) == ([1, 2], [1, 2])
+    delays, arrives = net.transmit(2, [1, 2])
+    assert np.allclose(delays, [0.01, 0.02]) and arrives.all()
+    # without the middle agent nothing links the ends
+    assert net.reach(0, [0, 2], pos) == ([], [])
+    assert net.components([0, 1, 2], {**pos, 1: np.array([10.0, 50.0])}) == [[0], [1], [2]]
+
+
+def test_end_agents_out_of_range_learn_each_others_bids_via_the_middle():
+    tasks = [Task(0, 21.0, 0.0, 1.0), Task(1, -1.0, 0.0, 1.0), Task(2, 10.0, 1.0, 1.0)]
+    team = Team(LINE, ACBBAConfig(bundle_size=1), NetworkConfig(range_m=15.0), np.random.default_rng(0),
+                record_trace=True)
+    team.set_tasks(tasks)
+    alloc = team.run()
+    assert alloc.converged
+    assert alloc.winners == {0: 2, 1: 0, 2: 1}
+    views = team.agent_views()
+    assert views[0][0] == 2 and views[2][1] == 0  # each end knows what the other end holds
+    # agent 0 never hears agent 2 directly, yet a copy of agent 2's broadcast reached it
+    assert team.network.neighbours(0, [0, 1, 2], team._positions()) == [1]
+    assert (2, 0) in {(s, r) for _, s, r, ok, _ in alloc.trace if ok}
+    check_allocation(team, alloc)
+
+
+def test_a_team_split_by_range_allocates_within_each_group_and_merges_again():
+    pos = {0: (0.0, 0.0), 1: (3.0, 0.0), 2: (6.0, 0.0), 3: (9.0, 0.0)}
+    tasks = [Task(j, float(x), 2.0, 1.0) for j, x in enumerate(np.linspace(-5.0, 14.0, 8))]
+    cfg = ACBBAConfig(bundle_size=4)
+    team = Team(pos, cfg, NetworkConfig(range_m=5.0), np.random.default_rng(1))
+    team.set_tasks(tasks)
+    alloc = team.run()
+    assert alloc.converged
+    check_allocation(team, alloc)  # one group (a chain of 3 m links): one allocation
+    whole = dict(alloc.winners)
+    # pull the pairs 100 m apart: {0, 1} and {2, 3} cannot hear each other
+    team.set_positions({0: (-100.0, 0.0), 1: (-97.0, 0.0), 2: (106.0, 0.0), 3: (109.0, 0.0)})
+    alloc = team.run()
+    assert alloc.converged
+    for group in ([0, 1], [2, 3]):
+        assert _views_agree(team, group)
+        view = team.agent_views()[group[0]]
+        # the group holds every task itself (8 tasks, 2 x 4 slots): nothing is left to the
+        # other group, whose bids it can no longer hear
+        assert sorted(view) == list(range(8)) and set(view.values()) <= set(group)
+        for a in group:
+            agent = team.agents[a]
+            assert sorted(int(agent.ids[j]) for j in agent.bundle) == sorted(j for j, w in view.items() if w == a)
+    # together again: one allocation, no task held twice
+    team.set_positions(pos)
+    alloc = team.run()
+    assert alloc.converged
+    check_allocation(team, alloc)
+    assert set(alloc.winners) == set(whole)
+
+
+def test_one_broadcast_per_agent_per_instant():
+    """On the default network every copy of a round arrives at one instant: each agent merges
+    them all, repairs once and sends what it rewrote once."""
+    team, _, _ = make_team(0, 10, 40, record_trace=True)
+    alloc = team.run()
+    assert alloc.converged
+    sends = [(t, s) for t, s, _, _, _ in alloc.trace]
+    # a broadcast is 9 copies (one per teammate) and no agent broadcasts twice at one instant
+    assert alloc.n_messages == 9 * alloc.n_broadcasts
+    assert len({(t, s) for t, s in sends}) == alloc.n_broadcasts
+    check_allocation(team, alloc)
+
+
+def _msg(sender, ids, bids, winners, stamps):
+    return Message(sender, 0.0, np.array(ids, dtype=np.int64), np.array(bids, float),
+                   np.array(winners, dtype=np.int64), np.array(stamps, float))
+
+
+def test_merging_several_messages_keeps_the_latest_copy_of_each_register():
+    agent = Agent(0, (0.0, 0.0), ACBBAConfig(), straight_line_travel(1.0))
+    agent.add_tasks([Task(5, 1.0, 0.0, 1.0), Task(9, 2.0, 0.0, 1.0)])
+    old = _msg(1, [5, 9], [0.7, 0.4], [2, 2], [1.0, 1.0])
+    new = _msg(3, [9, 5, 77], [0.0, 0.2, 0.9], [2, 2, 2], [2.0, 0.5, 3.0])  # task 77: unknown
+    cols, rows = agent.merge(new, old)
+    r = agent.row[2]
+    j5, j9 = agent.index[5], agent.index[9]
+    # task 9: the withdrawal (stamp 2.0) beats the bid (1.0) whatever the order; task 5: the
+    # bid stamped 1.0 beats the one stamped 0.5
+    assert agent.bids[r, j9] == 0.0 and agent.stamps[r, j9] == 2.0
+    assert agent.bids[r, j5] == 0.7 and agent.stamps[r, j5] == 1.0
+    assert sorted(zip(cols.tolist(), rows.tolist())) == sorted([(j9, r), (j5, r)])
+    assert (agent.z[j5], agent.y[j5]) == (2, 0.7) and agent.z[j9] == -1
+    # the same registers again change nothing
+    assert agent.merge(old, new)[0].size == 0
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_merge_matches_one_copy_at_a_time(seed):
+    """Merging a batch equals merging its messages one by one (registers and winners)."""
+    rng = np.random.default_rng(seed)
+    tasks = [Task(j, float(j), 0.0, 1.0) for j in range(12)]
+    batch = [
+        _msg(int(rng.integers(1, 5)), rng.choice(14, 6, replace=False).tolist(),
+             rng.uniform(0, 2, 6).round(1).tolist(), rng.integers(1, 6, 6).tolist(), rng.uniform(0, 5, 6).tolist())
+        for _ in range(5)
+    ]
+    one, many = (Agent(0, (0.0, 0.0), ACBBAConfig(), straight_line_travel(1.0)) for _ in range(2))
+    for agent in (one, many):
+        agent.add_tasks(tasks)
+    for m in batch:
+        one.merge(m)
+    many.merge(*batch)
+    for a in (1, 2, 3, 4, 5):
+        if a in one.row:
+            assert np.array_equal(one.bids[one.row[a]], many.bids[many.row[a]])
+            assert np.array_equal(one.stamps[one.row[a]], many.stamps[many.row[a]])
+    assert np.array_equal(one.z, many.z) and np.array_equal(one.y, many.y)
