@@ -98,17 +98,17 @@ def test_merging_several_messages_keeps_the_latest_copy_of_each_register():
     agent.add_tasks([Task(5, 1.0, 0.0, 1.0), Task(9, 2.0, 0.0, 1.0)])
     old = _msg(1, [5, 9], [0.7, 0.4], [2, 2], [1.0, 1.0])
     new = _msg(3, [9, 5, 77], [0.0, 0.2, 0.9], [2, 2, 2], [2.0, 0.5, 3.0])  # task 77: unknown
-    cols, rows = agent.merge(new, old)
+    taken = agent.merge(new, old)
     r = agent.row[2]
     j5, j9 = agent.index[5], agent.index[9]
     # task 9: the withdrawal (stamp 2.0) beats the bid (1.0) whatever the order; task 5: the
     # bid stamped 1.0 beats the one stamped 0.5
     assert agent.bids[r, j9] == 0.0 and agent.stamps[r, j9] == 2.0
     assert agent.bids[r, j5] == 0.7 and agent.stamps[r, j5] == 1.0
-    assert sorted(zip(cols.tolist(), rows.tolist())) == sorted([(j9, r), (j5, r)])
+    assert sorted(taken) == sorted([(j9, r), (j5, r)])
     assert (agent.z[j5], agent.y[j5]) == (2, 0.7) and agent.z[j9] == -1
     # the same registers again change nothing
-    assert agent.merge(old, new)[0].size == 0
+    assert agent.merge(old, new) == [] and agent.merge(old) == []
 
 
 @pytest.mark.parametrize("seed", range(3))

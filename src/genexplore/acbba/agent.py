@@ -28,6 +28,7 @@ __all__ = ["Agent", "NONE"]
 NONE = -1
 _NO_ID = np.iinfo(np.int64).max  # owner of a spare register row
 _INITIAL_ROWS = 4  # register rows allocated up front (doubled when more agents are heard of)
+_FEW = 32  # messages up to this many entries are merged entry by entry (cheaper than numpy)
 
 
 class Agent:
@@ -70,6 +71,7 @@ class Agent:
         self.live = np.ones(_INITIAL_ROWS, dtype=bool)
         self.out_of_reach: set[int] = set()
         self._lookup: tuple[np.ndarray, np.ndarray] | None = None  # sorted task ids, columns
+        self._gains_memo: tuple | None = None  # see _insertion_gains
         self._last_stamp = -np.inf
 
     def stamp(self, now: float) -> float:
@@ -138,6 +140,7 @@ class Agent:
         self.t = np.concatenate([self.t, np.full(n, -np.inf)])
         self.cache.extend(new_xy)
         self._lookup = None
+        self._gains_memo = None
 
     def remove_tasks(self, task_ids: Iterable[int]) -> bool:
         """Forget tasks; returns whether the bundle lost one (then the agent must replan)."""
@@ -157,11 +160,13 @@ class Agent:
         self.y, self.z, self.t = self.y[keep], self.z[keep], self.t[keep]
         self.index = {int(j): n for n, j in enumerate(self.ids)}
         self._lookup = None
+        self._gains_memo = None
         return hit
 
     def set_rewards(self, rewards: Mapping[int, float]) -> None:
         for task_id, reward in rewards.items():
             self.rewards[self.index[int(task_id)]] = float(reward)
+        self._gains_memo = None
 
     def set_position(self, xy: tuple[float, float]) -> None:
         self.position = np.asarray(xy, dtype=float).reshape(2)
@@ -198,7 +203,7 @@ class Agent:
         start, rows = self._rows()
         cap = self.y[self.bundle[-1]] if self.bundle else np.inf
         while len(self.bundle) < size:
-            gains, where = insertion_gains(start, rows, self.path, self.rewards, self._log_discount)
+            gains, where = self._insertion_gains(start, rows)
             bids = np.minimum(gains, cap)
             ok = (bids > 0) & ((bids > self.y) | ((bids == self.y) & (me < self.z)))
             if not ok.any():
@@ -215,6 +220,26 @@ class Agent:
             cap = bid
             added.append(j)
         return added
+
+    def _insertion_gains(self, start: np.ndarray, rows: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`insertion_gains` of the current path, remembered while the path, its travel
+        rows, the rewards and the task set stay the same: they depend on nothing else (not
+        on the others' bids), and after most messages the bundle is rebuilt on an unchanged
+        path."""
+        memo = self._gains_memo
+        if (
+            memo is not None
+            and memo[0] == self.path
+            and memo[1] is start
+            and len(memo[2]) == len(rows)
+            and all(a is b for a, b in zip(memo[2], rows))
+        ):
+            return memo[3], memo[4]
+        gains, where = insertion_gains(start, rows, self.path, self.rewards, self._log_discount)
+        gains.flags.writeable = False
+        where.flags.writeable = False
+        self._gains_memo = (list(self.path), start, list(rows), gains, where)
+        return gains, where
 
     def replan(self, now: float) -> list[int]:
         """Release the whole bundle and build it again (after a move or a change of rewards)."""
@@ -248,18 +273,21 @@ class Agent:
         at = np.minimum(np.searchsorted(keys, task_ids), len(keys) - 1)
         return np.where(keys[at] == task_ids, order[at], -1)
 
-    def merge(self, *messages: Message) -> tuple[np.ndarray, np.ndarray]:
+    def merge(self, *messages: Message) -> list[tuple[int, int]]:
         """Take every register the ``messages`` carry whose stamp is later than the one held
         (by more than ``time_eps_s``; of several copies of one register the latest counts),
         skipping unknown tasks, this agent's own registers and departed agents' bids, and
-        derive the winners of the tasks touched.  Returns the registers taken as ``(task
-        indices, owner rows)``, in message order.  Vectorised over all the entries at once:
-        a full-state message carries every register its sender knows, and the team hands an
-        agent every copy due at one instant together."""
-        none = (np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp))
+        derive the winners of the tasks touched.  Returns the registers taken, ``(task index,
+        owner row)``, in message order.  A short message (an update: a few registers) is
+        merged entry by entry, updating the winners in place; a long one or several together
+        (a full-state message carries every register its sender knows) in one vectorised
+        pass."""
+        none: list[tuple[int, int]] = []
         messages = tuple(m for m in messages if len(m))
         if not messages:
             return none
+        if len(messages) == 1 and len(messages[0]) <= _FEW:
+            return self._merge_few(messages[0])
         if len(messages) == 1:
             (msg,) = messages
             task_ids, owners, bids, stamps = msg.task_ids, msg.winners, msg.bids, msg.stamps
@@ -299,7 +327,40 @@ class Agent:
         self.bids[rows, cols] = bids
         self.stamps[rows, cols] = stamps
         self._derive(np.unique(cols))
-        return cols, rows
+        return list(zip(cols.tolist(), rows.tolist()))
+
+    def _merge_few(self, msg: Message) -> list[tuple[int, int]]:
+        """:meth:`merge` of one short message, entry by entry (a message holds each register
+        at most once)."""
+        me, eps = self.agent_id, self.config.time_eps_s
+        index, row, departed, live = self.index, self.row, self.departed, self.live
+        y, z, t = self.y, self.z, self.t
+        out: list[tuple[int, int]] = []
+        redo: dict[int, None] = {}
+        for task_id, bid, owner, stamp in zip(
+            msg.task_ids.tolist(), msg.bids.tolist(), msg.winners.tolist(), msg.stamps.tolist()
+        ):
+            j = index.get(task_id)
+            if j is None or owner == me or owner in departed:
+                continue  # unknown or removed task; my own register; a departed agent's bid
+            r = row.get(owner)
+            if r is None:
+                r = self._owner_row(owner)
+                live = self.live
+            if stamp > self.stamps[r, j] + eps:
+                self.bids[r, j] = bid
+                self.stamps[r, j] = stamp
+                out.append((j, r))
+                if not live[r]:
+                    continue  # out of reach: kept, but it wins nothing
+                yj, zj = y[j], z[j]
+                if bid > yj or (bid == yj and bid > 0 and owner < zj):
+                    y[j], z[j], t[j] = bid, owner, stamp  # the new best bid
+                elif owner == zj:
+                    redo[j] = None  # the winner lowered or withdrew its bid
+        if redo:
+            self._derive(list(redo))
+        return out
 
     def repair(self, now: float) -> list[int]:
         """Release the first bundle task this agent no longer wins and every task after it,
@@ -313,10 +374,10 @@ class Agent:
         """Merge the registers a message carries (:meth:`merge`), repair the bundle
         (:meth:`repair`), and return the registers ``(task index, owner row)`` that changed
         (empty: nothing new): those taken from the message, then this agent's own."""
-        cols, rows = self.merge(msg)
-        if cols.size == 0:
+        taken = self.merge(msg)
+        if not taken:
             return []
-        out = dict.fromkeys(zip(cols.tolist(), rows.tolist()))
+        out = dict.fromkeys(taken)
         for j in self.repair(now):
             out[(j, 0)] = None
         return list(out)

@@ -3,7 +3,10 @@
 :class:`Team` owns the simulated clock and a priority queue of events (message deliveries and
 periodic rebroadcasts, ordered by time then by a sequence number, so runs are deterministic).
 It plays the environment: it hands every agent the same task list, moves agents, tells them
-when a team-mate drops out; everything else the agents learn from messages.  State persists
+when a team-mate drops out or goes out of reach; everything else the agents learn from
+messages.  An agent handles each copy as it arrives (merge, repair its bundle) but broadcasts
+once per instant: a flush event, sorting after every delivery due at that instant, sends the
+registers it rewrote, with their values at that moment.  State persists
 between :meth:`Team.run` calls, so a re-allocation after a small change starts warm.
 """
 
@@ -35,7 +38,7 @@ class Allocation:
     holds are absent); ``bids``: task id -> winning bid; ``scores``: agent -> path score;
     ``converged``: the network went quiet with every connected group of agents agreeing on
     every winner and every agent's bundle matching what the others think it wins;
-    ``n_messages``: message copies sent (one per receiver, lost ones included);
+    ``n_messages``: message copies sent (one per receiver, a relayed copy once, lost ones included);
     ``n_broadcasts``: broadcasts; ``n_lost``: copies lost; ``sim_time_s``: simulated seconds
     this run took; ``trace``: ``(time_s, sender, receiver, delivered, n_entries)`` per copy
     when the team records traces.
@@ -92,9 +95,9 @@ class Team:
         self._in_flight = 0
         self._dirty: dict[int, str] = {}  # agent -> "build" | "replan"
         self._send_state: set[int] = set()
-        # agents that took news during the current instant: each repairs its bundle and
-        # broadcasts what it rewrote once, after every copy due at that instant (see run)
-        self._pending: dict[int, list[Message]] = {}
+        # agents that took news during the current instant -> the task indices of their own
+        # registers they rewrote: broadcast once, after every copy due at that instant
+        self._pending: dict[int, dict[int, None]] = {}
         self._reach: dict[int, tuple[list[int], list[int]]] = {}  # per run: who hears whom
         self._trace: list[tuple[float, int, int, bool, int]] = []
         for agent_id, pos in agent_positions.items():
@@ -331,31 +334,28 @@ class Team:
                 if msg.sender not in self.agents:
                     continue  # copies from an agent that has left
                 for receiver in receivers:
-                    inbox = self._pending.get(receiver)
-                    if inbox is None:
-                        if receiver not in self.agents:
-                            continue  # a copy to an agent that has left
-                        # the flush sorts after every copy already due now (lower sequence
-                        # numbers): one merge, one repair and one broadcast per instant
-                        self._pending[receiver] = [msg]
+                    agent = self.agents.get(receiver)
+                    if agent is None:
+                        continue
+                    if not agent.merge(msg):
+                        continue
+                    last_activity = when
+                    changed = agent.repair(when)
+                    box = self._pending.get(receiver)
+                    if box is None:
+                        self._pending[receiver] = box = {}
                         heapq.heappush(self._events, (when, next(self._seq), _FLUSH, receiver))
                         self._in_flight += 1
-                    else:
-                        inbox.append(msg)
+                    box.update(dict.fromkeys(changed))
             elif kind == _FLUSH:
                 self._in_flight -= 1
                 agent_id = payload  # type: ignore[assignment]
-                inbox = self._pending.pop(agent_id)
+                box = self._pending.pop(agent_id)
                 agent = self.agents.get(agent_id)
-                if agent is None:
+                if agent is None or not box:
                     continue
-                inbox = [m for m in inbox if m.sender in self.agents]
-                if agent.merge(*inbox)[0].size:
-                    last_activity = when
-                    changed = agent.repair(when)
-                    if changed:
-                        msg = agent.message(agent.own_registers(changed), when)
-                        self._broadcast(agent_id, msg, counters)
+                msg = agent.message(agent.own_registers(box), when)
+                self._broadcast(agent_id, msg, counters)
             else:
                 agent_id = payload  # type: ignore[assignment]
                 if agent_id not in self.agents:
