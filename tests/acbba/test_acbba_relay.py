@@ -93,42 +93,32 @@ def _msg(sender, ids, bids, winners, stamps):
                    np.array(winners, dtype=np.int64), np.array(stamps, float))
 
 
-def test_merging_several_messages_keeps_the_latest_copy_of_each_register():
-    agent = Agent(0, (0.0, 0.0), ACBBAConfig(), straight_line_travel(1.0))
-    agent.add_tasks([Task(5, 1.0, 0.0, 1.0), Task(9, 2.0, 0.0, 1.0)])
-    old = _msg(1, [5, 9], [0.7, 0.4], [2, 2], [1.0, 1.0])
-    new = _msg(3, [9, 5, 77], [0.0, 0.2, 0.9], [2, 2, 2], [2.0, 0.5, 3.0])  # task 77: unknown
-    taken = agent.merge(new, old)
-    r = agent.row[2]
-    j5, j9 = agent.index[5], agent.index[9]
-    # task 9: the withdrawal (stamp 2.0) beats the bid (1.0) whatever the order; task 5: the
-    # bid stamped 1.0 beats the one stamped 0.5
-    assert agent.bids[r, j9] == 0.0 and agent.stamps[r, j9] == 2.0
-    assert agent.bids[r, j5] == 0.7 and agent.stamps[r, j5] == 1.0
-    assert sorted(taken) == sorted([(j9, r), (j5, r)])
-    assert (agent.z[j5], agent.y[j5]) == (2, 0.7) and agent.z[j9] == -1
-    # the same registers again change nothing
-    assert agent.merge(old, new) == [] and agent.merge(old) == []
+def _random_message(rng, n, sender):
+    """``n`` distinct registers (task ids 0..29, a few unknown; owners 1..5)."""
+    keys = rng.choice(30 * 5, n, replace=False)
+    return _msg(sender, (keys % 30).tolist(), rng.uniform(0, 2, n).round(1).tolist(),
+                (1 + keys // 30).tolist(), rng.uniform(0, 5, n).tolist())
 
 
-@pytest.mark.parametrize("seed", range(3))
-def test_merge_matches_one_copy_at_a_time(seed):
-    """Merging a batch equals merging its messages one by one (registers and winners)."""
+@pytest.mark.parametrize("seed", range(4))
+def test_vectorised_merge_matches_entry_by_entry(seed):
+    """Long messages (full state) are merged in one vectorised pass, short ones entry by entry:
+    the same registers, winners and returned registers either way."""
     rng = np.random.default_rng(seed)
-    tasks = [Task(j, float(j), 0.0, 1.0) for j in range(12)]
-    batch = [
-        _msg(int(rng.integers(1, 5)), rng.choice(14, 6, replace=False).tolist(),
-             rng.uniform(0, 2, 6).round(1).tolist(), rng.integers(1, 6, 6).tolist(), rng.uniform(0, 5, 6).tolist())
-        for _ in range(5)
-    ]
-    one, many = (Agent(0, (0.0, 0.0), ACBBAConfig(), straight_line_travel(1.0)) for _ in range(2))
-    for agent in (one, many):
+    tasks = [Task(j, float(j), 0.0, 1.0) for j in range(26)]
+    batch = [_random_message(rng, int(rng.integers(1, 80)), 9) for _ in range(6)]
+    few, many = (Agent(0, (0.0, 0.0), ACBBAConfig(), straight_line_travel(1.0)) for _ in range(2))
+    for agent in (few, many):
         agent.add_tasks(tasks)
+        agent.build_bundle(0.0)
+        agent.set_out_of_reach([4])  # agent 4's bids are kept but win nothing
     for m in batch:
-        one.merge(m)
-    many.merge(*batch)
-    for a in (1, 2, 3, 4, 5):
-        if a in one.row:
-            assert np.array_equal(one.bids[one.row[a]], many.bids[many.row[a]])
-            assert np.array_equal(one.stamps[one.row[a]], many.stamps[many.row[a]])
-    assert np.array_equal(one.z, many.z) and np.array_equal(one.y, many.y)
+        a, b = few._merge_few(m), many._merge_many(m)
+        # register rows are numbered as owners are first heard of: compare by owner
+        assert [(j, int(few.owners[r])) for j, r in a] == [(j, int(many.owners[r])) for j, r in b]
+        assert np.array_equal(few.z, many.z) and np.array_equal(few.y, many.y)
+    assert set(few.row) == set(many.row)
+    for owner in few.row:
+        assert np.array_equal(few.bids[few.row[owner]], many.bids[many.row[owner]])
+        assert np.array_equal(few.stamps[few.row[owner]], many.stamps[many.row[owner]])
+    assert 4 not in few.z.tolist() and np.any(few.bids[few.row[4]] > 0)

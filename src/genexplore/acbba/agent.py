@@ -273,57 +273,37 @@ class Agent:
         at = np.minimum(np.searchsorted(keys, task_ids), len(keys) - 1)
         return np.where(keys[at] == task_ids, order[at], -1)
 
-    def merge(self, *messages: Message) -> list[tuple[int, int]]:
-        """Take every register the ``messages`` carry whose stamp is later than the one held
-        (by more than ``time_eps_s``; of several copies of one register the latest counts),
-        skipping unknown tasks, this agent's own registers and departed agents' bids, and
-        derive the winners of the tasks touched.  Returns the registers taken, ``(task index,
-        owner row)``, in message order.  A short message (an update: a few registers) is
-        merged entry by entry, updating the winners in place; a long one or several together
-        (a full-state message carries every register its sender knows) in one vectorised
-        pass."""
-        none: list[tuple[int, int]] = []
-        messages = tuple(m for m in messages if len(m))
-        if not messages:
-            return none
-        if len(messages) == 1 and len(messages[0]) <= _FEW:
-            return self._merge_few(messages[0])
-        if len(messages) == 1:
-            (msg,) = messages
-            task_ids, owners, bids, stamps = msg.task_ids, msg.winners, msg.bids, msg.stamps
-        else:
-            task_ids = np.concatenate([m.task_ids for m in messages])
-            owners = np.concatenate([m.winners for m in messages])
-            bids = np.concatenate([m.bids for m in messages])
-            stamps = np.concatenate([m.stamps for m in messages])
-        cols = self._columns(task_ids)
+    def merge(self, msg: Message) -> list[tuple[int, int]]:
+        """Take every register ``msg`` carries whose stamp is later than the one held (by more
+        than ``time_eps_s``), skipping unknown tasks, this agent's own registers and departed
+        agents' bids, and bring the winners of the tasks touched up to date.  Returns the
+        registers taken, ``(task index, owner row)``, in message order.  A short message (an
+        update: a few registers) is merged entry by entry, a long one (a full-state message
+        carries every register its sender knows) in one vectorised pass; both give the same
+        registers and winners."""
+        if len(msg) <= _FEW:
+            return self._merge_few(msg)
+        return self._merge_many(msg)
+
+    def _merge_many(self, msg: Message) -> list[tuple[int, int]]:
+        """:meth:`merge`, vectorised (a message holds each register at most once, so the
+        writes never collide)."""
+        cols = self._columns(msg.task_ids)
+        owners, bids, stamps = msg.winners, msg.bids, msg.stamps
         keep = (cols >= 0) & (owners != self.agent_id)
         if self.departed:
             keep &= ~np.isin(owners, list(self.departed))
         if not keep.all():
             if not keep.any():
-                return none
+                return []
             cols, owners, bids, stamps = cols[keep], owners[keep], bids[keep], stamps[keep]
-        if owners[0] == owners[-1] and (owners == owners[0]).all():  # an update: one owner
-            rows = np.full(len(owners), self._owner_row(int(owners[0])), dtype=np.intp)
-        else:
-            heard, inverse = np.unique(owners, return_inverse=True)
-            rows = np.array([self._owner_row(o) for o in heard.tolist()], dtype=np.intp)[inverse]
-        if len(messages) > 1:
-            # copies of one register from several messages: keep the latest (first in order)
-            key = rows.astype(np.int64) * max(len(self.ids), 1) + cols
-            order = np.lexsort((-stamps, key))
-            first = np.ones(len(order), dtype=bool)
-            first[1:] = key[order[1:]] != key[order[:-1]]
-            pick = np.sort(order[first])
-            if len(pick) < len(key):
-                cols, rows, bids, stamps = cols[pick], rows[pick], bids[pick], stamps[pick]
+        heard, inverse = np.unique(owners, return_inverse=True)
+        rows = np.array([self._owner_row(o) for o in heard.tolist()], dtype=np.intp)[inverse]
         newer = stamps > self.stamps[rows, cols] + self.config.time_eps_s
         if not newer.all():
             if not newer.any():
-                return none
+                return []
             cols, rows, bids, stamps = cols[newer], rows[newer], bids[newer], stamps[newer]
-        # each register now appears once, so these writes never collide
         self.bids[rows, cols] = bids
         self.stamps[rows, cols] = stamps
         self._derive(np.unique(cols))

@@ -341,8 +341,12 @@ class Team:
                         continue
                     last_activity = when
                     changed = agent.repair(when)
+                    if not changed:
+                        continue
                     box = self._pending.get(receiver)
                     if box is None:
+                        # the flush sorts after every copy already due now (they have lower
+                        # sequence numbers): one broadcast per agent per instant
                         self._pending[receiver] = box = {}
                         heapq.heappush(self._events, (when, next(self._seq), _FLUSH, receiver))
                         self._in_flight += 1
@@ -352,7 +356,7 @@ class Team:
                 agent_id = payload  # type: ignore[assignment]
                 box = self._pending.pop(agent_id)
                 agent = self.agents.get(agent_id)
-                if agent is None or not box:
+                if agent is None:
                     continue
                 msg = agent.message(agent.own_registers(box), when)
                 self._broadcast(agent_id, msg, counters)

@@ -213,7 +213,14 @@ class Simulation:
                 signal.update(self.predictions, self.map.cells)
 
     def allocate(self) -> None:
-        """Update the task pool, price the tasks under the reward, and run ACBBA."""
+        """Update the task pool, price the tasks under the reward, and run ACBBA.
+
+        One team serves the whole mission (warm start): its agents keep what they know of each
+        other's bids and their cached travel times, and an allocation whose inputs did not
+        change sends nothing and gives the same paths.  The robots' current positions go to
+        the team before each run: with ``network.range_m`` they decide who can hear whom
+        (messages are relayed through teammates), so a team that splits allocates within each
+        group."""
         from genexplore.acbba import Task
 
         with self._timed("tasks"):
