@@ -83,6 +83,17 @@ class Agent:
         return t
 
     # ------------------------------------------------------------------ registers
+    def reserve_rows(self, n_agents: int) -> None:
+        """Room for the registers of ``n_agents`` agents (this one included), so a team of
+        known size does not grow the register arrays one doubling at a time."""
+        extra = n_agents - len(self.owners)
+        if extra > 0:
+            n = len(self.ids)
+            self.owners = np.concatenate([self.owners, np.full(extra, _NO_ID, dtype=np.int64)])
+            self.live = np.concatenate([self.live, np.ones(extra, dtype=bool)])
+            self.bids = np.vstack([self.bids, np.zeros((extra, n))])
+            self.stamps = np.vstack([self.stamps, np.full((extra, n), -np.inf)])
+
     def _owner_row(self, agent_id: int) -> int:
         """The register row of ``agent_id``, added when first heard of.  Rows grow by
         doubling; spare rows hold no bid and never win."""
@@ -90,11 +101,7 @@ class Agent:
         if r is None:
             r = len(self.row)
             if r == len(self.owners):
-                n = len(self.ids)
-                self.owners = np.concatenate([self.owners, np.full(r, _NO_ID, dtype=np.int64)])
-                self.live = np.concatenate([self.live, np.ones(r, dtype=bool)])
-                self.bids = np.vstack([self.bids, np.zeros((r, n))])
-                self.stamps = np.vstack([self.stamps, np.full((r, n), -np.inf)])
+                self.reserve_rows(2 * r)
             self.row[agent_id] = r
             self.owners[r] = agent_id
             self.live[r] = agent_id not in self.out_of_reach

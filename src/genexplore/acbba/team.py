@@ -104,6 +104,8 @@ class Team:
             self._new_agent(int(agent_id), pos)
         if not self.agents:
             raise InputError("agent_positions: need at least one agent")
+        for agent in self.agents.values():
+            agent.reserve_rows(len(self.agents))
         period = self.config.rebroadcast_period_s
         if period is None:
             net = self.network_config
@@ -340,24 +342,22 @@ class Team:
                     if not agent.merge(msg):
                         continue
                     last_activity = when
-                    changed = agent.repair(when)
-                    if not changed:
-                        continue
                     box = self._pending.get(receiver)
                     if box is None:
                         # the flush sorts after every copy already due now (they have lower
-                        # sequence numbers): one broadcast per agent per instant
+                        # sequence numbers), and the flushes of one instant in the order the
+                        # agents first took news: one broadcast per agent per instant
                         self._pending[receiver] = box = {}
                         heapq.heappush(self._events, (when, next(self._seq), _FLUSH, receiver))
                         self._in_flight += 1
-                    box.update(dict.fromkeys(changed))
+                    box.update(dict.fromkeys(agent.repair(when)))
             elif kind == _FLUSH:
                 self._in_flight -= 1
                 agent_id = payload  # type: ignore[assignment]
                 box = self._pending.pop(agent_id)
                 agent = self.agents.get(agent_id)
-                if agent is None:
-                    continue
+                if agent is None or not box:
+                    continue  # gone, or took news but rewrote none of its own registers
                 msg = agent.message(agent.own_registers(box), when)
                 self._broadcast(agent_id, msg, counters)
             else:
