@@ -3,6 +3,8 @@ broadcast per agent per instant."""
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from genexplore.acbba import ACBBAConfig, Agent, Message, Network, NetworkConfig, Task, Team, straight_line_travel
 
@@ -122,3 +124,36 @@ def test_vectorised_merge_matches_entry_by_entry(seed):
         assert np.array_equal(few.bids[few.row[owner]], many.bids[many.row[owner]])
         assert np.array_equal(few.stamps[few.row[owner]], many.stamps[many.row[owner]])
     assert 4 not in few.z.tolist() and np.any(few.bids[few.row[4]] > 0)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), n_agents=st.integers(2, 6), n_tasks=st.integers(1, 12),
+       range_m=st.floats(5.0, 40.0), moves=st.integers(0, 2))
+def test_every_group_settles_on_its_own_allocation(seed, n_agents, n_tasks, range_m, moves):
+    """Random agents in a 50 m square under a range, moved up to twice: each connected group
+    agrees on every winner, winners are group members, no member's task is held twice and
+    every member's bundle is what the group thinks it wins."""
+    rng = np.random.default_rng(seed)
+    pos = {a: tuple(rng.uniform(0, 50, 2)) for a in range(n_agents)}
+    tasks = [Task(j, *map(float, rng.uniform(0, 50, 2)), float(rng.uniform(0.1, 3))) for j in range(n_tasks)]
+    team = Team(pos, ACBBAConfig(bundle_size=2, speed_mps=5.0), NetworkConfig(range_m=range_m), rng)
+    team.set_tasks(tasks)
+    for step in range(moves + 1):
+        if step:
+            team.set_positions({a: tuple(rng.uniform(0, 50, 2)) for a in range(n_agents)})
+        alloc = team.run(max_time_s=30.0)
+        assert alloc.converged
+        views = team.agent_views()
+        for group in team.network.components(sorted(team.agents), team._positions()):
+            view = views[group[0]]
+            assert all(views[a] == view for a in group)
+            held = {}
+            for a in group:
+                for j in team.agents[a].bundle:
+                    task_id = int(team.agents[a].ids[j])
+                    assert task_id not in held
+                    held[task_id] = a
+            assert {j: w for j, w in view.items() if w >= 0} == held
+            room = sum(2 - len(team.agents[a].bundle) for a in group)
+            if room:
+                assert len(held) == n_tasks  # every task taken while the group has room

@@ -41,13 +41,13 @@ same clock (no global clock, no synchronisation), and a withdrawn bid cannot com
 its stale copies are delayed, reordered or relayed.  The winner ``z[j]``, winning bid ``y[j]``
 and its stamp ``t[j]`` an agent believes in are derived: the highest bid among ``j``'s
 registers, ties to the lower agent id (every agent applies the same order).  There are no
-rounds and no common clock, but an agent acts once per instant: it merges every copy due at
-that instant, repairs its bundle once and broadcasts once, carrying only the registers it
-rewrote (the ACBBA papers' "send the changed state once per time step", rather than one
-message per change; on the all-to-all network this cut 30 agents x 50 tasks from 164 k message
-copies to 3 k).  The network relays a broadcast through teammates to every agent joined to the
-sender by a chain of links (latency per hop), so an agent never needs to forward what it
-heard.  Messages carry ``(task, bid, bidder, bidder's stamp)`` entries.
+rounds and no common clock.  An agent handles each copy when it arrives (merges it, repairs
+its bundle) but broadcasts once per instant, after every copy due at that instant: the
+registers it rewrote, with their values then (the ACBBA papers' "send the changed state once
+per time step" rather than one message per change; on the all-to-all network this cut 30
+agents x 50 tasks from 164 k message copies to 3 k, with the same allocation).  The network
+relays a broadcast through teammates to every agent joined to the sender by a chain of links
+(latency per hop), so an agent never needs to forward what it heard.  Messages carry ``(task, bid, bidder, bidder's stamp)`` entries.
 
 Why not the published ACBBA decision table: its cells let a receiver re-stamp information that
 is not its own ("update time & rebroadcast", and taking a rival's bid stamped now when outbid).
@@ -59,7 +59,7 @@ owner writes it, each owner's writes strictly increase in stamp, and the CBBA ar
 the highest capped bid is never outbid, so its owner keeps it and everyone learns it; then the
 next, and so on.
 
-After the messages of an instant the agent releases the first bundle task it no longer wins and every task after
+After a message the agent releases the first bundle task it no longer wins and every task after
 it (those bids assumed a path that no longer exists), withdraws those bids (register ``0``,
 stamped now), and grows its bundle again.  Identical views produce no traffic, so a reliable
 network falls quiet.  With lossy links or a range limit, each agent also rebroadcasts every
