@@ -62,8 +62,8 @@ next, and so on.
 After a message the agent releases the first bundle task it no longer wins and every task after
 it (those bids assumed a path that no longer exists), withdraws those bids (register ``0``,
 stamped now), and grows its bundle again.  Identical views produce no traffic, so a reliable
-network falls quiet.  With lossy links or a range limit, each agent also rebroadcasts every
-register it knows every ``rebroadcast_period_s``; a run is quiet when no update is in flight
+network falls quiet.  With lossy links each agent also rebroadcasts every register it knows
+every ``rebroadcast_period_s``; a run is quiet when no update is in flight
 (periodic rebroadcasts may be), nothing has changed for ``quiet_time_s`` and the observer sees
 every connected group agreeing.  Under a range limit the team may split: bids of agents out of
 reach (no chain of links to them) are kept but win nothing, as a heartbeat timeout would decide,

@@ -73,9 +73,10 @@ class ACBBAConfig:
     ``bundle_size``: most tasks one agent holds (``L_t`` in CBBA).  ``discount``: the
     ``lambda`` of the score, in (0, 1].  ``speed_mps``: speed of the default straight-line
     travel time.  ``rebroadcast_period_s``: period of each agent's full-state rebroadcast,
-    which repairs lost messages and healed partitions; ``None`` picks
-    ``5 * latency_s + latency_jitter_s`` of the network when it loses messages or limits range,
-    and no periodic rebroadcast otherwise; ``0`` turns it off.  ``quiet_time_s``: how long
+    which repairs lost messages; ``None`` picks ``5 * latency_s + latency_jitter_s`` of the
+    network when it loses messages, and no periodic rebroadcast otherwise (a range limit needs
+    none: agents back in reach exchange their whole state when the next run starts); ``0``
+    turns it off.  ``quiet_time_s``: how long
     nothing may change (with only periodic rebroadcasts in flight) before a run counts as quiet;
     ``None`` means two rebroadcast periods.  ``time_eps_s``: timestamps closer than this are
     the same piece of information (0: exact comparison; agents' stamps are strictly

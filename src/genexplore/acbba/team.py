@@ -109,7 +109,9 @@ class Team:
         period = self.config.rebroadcast_period_s
         if period is None:
             net = self.network_config
-            lossy = net.loss_prob > 0 or net.range_m is not None
+            # a range alone needs no repair: positions only change between runs, and teammates
+            # coming back into reach exchange their whole state when the next run starts
+            lossy = net.loss_prob > 0
             period = 5 * net.latency_s + net.latency_jitter_s if lossy else 0.0
             if lossy and period <= 0:
                 period = 0.05
