@@ -157,3 +157,20 @@ def test_every_group_settles_on_its_own_allocation(seed, n_agents, n_tasks, rang
             room = sum(2 - len(team.agents[a].bundle) for a in group)
             if room:
                 assert len(held) == n_tasks  # every task taken while the group has room
+
+
+def test_a_range_alone_needs_no_periodic_rebroadcast():
+    """Positions change only between runs, and agents back in reach send each other their whole
+    state when the next run starts, so only a lossy network pays for periodic rebroadcasts."""
+    rng = np.random.default_rng(0)
+    assert Team(LINE, ACBBAConfig(), NetworkConfig(range_m=15.0), rng).rebroadcast_period_s == 0.0
+    assert Team(LINE, ACBBAConfig(), NetworkConfig(range_m=15.0, loss_prob=0.1), rng).rebroadcast_period_s > 0
+    # two agents apart, then together: the joined run starts with a state exchange
+    team = Team({0: (0.0, 0.0), 1: (100.0, 0.0)}, ACBBAConfig(bundle_size=1), NetworkConfig(range_m=15.0), rng)
+    team.set_tasks([Task(0, 50.0, 0.0, 1.0)])
+    apart = team.run()
+    assert apart.converged and apart.n_messages == 0 and {a: len(p) for a, p in apart.paths.items()} == {0: 1, 1: 1}
+    team.set_positions({1: (10.0, 0.0)})
+    together = team.run()
+    assert together.converged and together.winners == {0: 1}  # agent 1 is nearer now
+    assert sum(len(p) for p in together.paths.values()) == 1
