@@ -28,6 +28,7 @@ __all__ = ["Agent", "NONE"]
 NONE = -1
 _NO_ID = np.iinfo(np.int64).max  # owner of a spare register row
 _INITIAL_ROWS = 4  # register rows allocated up front (doubled when more agents are heard of)
+_FEW = 32  # messages up to this many entries are merged entry by entry (cheaper than numpy)
 
 
 class Agent:
@@ -65,6 +66,12 @@ class Agent:
         self.gains: list[float] = []  # marginal score of each bundle task when it was added
         self.path: list[int] = []  # the same tasks in driving order
         self.departed: set[int] = set()
+        # False for the register rows of agents out of reach (no chain of links to them now):
+        # their bids are kept, so they count again on reconnection, but win nothing meanwhile
+        self.live = np.ones(_INITIAL_ROWS, dtype=bool)
+        self.out_of_reach: set[int] = set()
+        self._lookup: tuple[np.ndarray, np.ndarray] | None = None  # sorted task ids, columns
+        self._gains_memo: tuple | None = None  # see _insertion_gains
         self._last_stamp = -np.inf
 
     def stamp(self, now: float) -> float:
@@ -76,6 +83,17 @@ class Agent:
         return t
 
     # ------------------------------------------------------------------ registers
+    def reserve_rows(self, n_agents: int) -> None:
+        """Room for the registers of ``n_agents`` agents (this one included), so a team of
+        known size does not grow the register arrays one doubling at a time."""
+        extra = n_agents - len(self.owners)
+        if extra > 0:
+            n = len(self.ids)
+            self.owners = np.concatenate([self.owners, np.full(extra, _NO_ID, dtype=np.int64)])
+            self.live = np.concatenate([self.live, np.ones(extra, dtype=bool)])
+            self.bids = np.vstack([self.bids, np.zeros((extra, n))])
+            self.stamps = np.vstack([self.stamps, np.full((extra, n), -np.inf)])
+
     def _owner_row(self, agent_id: int) -> int:
         """The register row of ``agent_id``, added when first heard of.  Rows grow by
         doubling; spare rows hold no bid and never win."""
@@ -83,12 +101,10 @@ class Agent:
         if r is None:
             r = len(self.row)
             if r == len(self.owners):
-                n = len(self.ids)
-                self.owners = np.concatenate([self.owners, np.full(r, _NO_ID, dtype=np.int64)])
-                self.bids = np.vstack([self.bids, np.zeros((r, n))])
-                self.stamps = np.vstack([self.stamps, np.full((r, n), -np.inf)])
+                self.reserve_rows(2 * r)
             self.row[agent_id] = r
             self.owners[r] = agent_id
+            self.live[r] = agent_id not in self.out_of_reach
         return r
 
     def _write_own(self, j: int, bid: float, now: float) -> None:
@@ -97,12 +113,13 @@ class Agent:
 
     def _derive(self, cols: list[int] | np.ndarray) -> None:
         """Winner, winning bid and its stamp of tasks ``cols`` recomputed from their registers
-        (nobody bidding: winner ``NONE``, bid 0).  :meth:`receive` updates the common cases
-        in place and calls this only when a winner lowered or withdrew its bid."""
+        (nobody bidding: winner ``NONE``, bid 0; agents out of reach bid nothing).""" 
         cols = np.asarray(cols, dtype=np.intp)
         if cols.size == 0:
             return
         b = self.bids[:, cols]
+        if not self.live.all():
+            b = np.where(self.live[:, None], b, 0.0)
         best = b.max(axis=0)
         win_row = np.where(b == best, self.owners[:, None], _NO_ID).argmin(axis=0)
         self.y[cols] = best  # bids are >= 0; 0 means nobody bids
@@ -129,6 +146,8 @@ class Agent:
         self.z = np.concatenate([self.z, np.full(n, NONE, dtype=np.int64)])
         self.t = np.concatenate([self.t, np.full(n, -np.inf)])
         self.cache.extend(new_xy)
+        self._lookup = None
+        self._gains_memo = None
 
     def remove_tasks(self, task_ids: Iterable[int]) -> bool:
         """Forget tasks; returns whether the bundle lost one (then the agent must replan)."""
@@ -147,11 +166,14 @@ class Agent:
         self.bids, self.stamps = self.bids[:, keep], self.stamps[:, keep]
         self.y, self.z, self.t = self.y[keep], self.z[keep], self.t[keep]
         self.index = {int(j): n for n, j in enumerate(self.ids)}
+        self._lookup = None
+        self._gains_memo = None
         return hit
 
     def set_rewards(self, rewards: Mapping[int, float]) -> None:
         for task_id, reward in rewards.items():
             self.rewards[self.index[int(task_id)]] = float(reward)
+        self._gains_memo = None
 
     def set_position(self, xy: tuple[float, float]) -> None:
         self.position = np.asarray(xy, dtype=float).reshape(2)
@@ -188,7 +210,7 @@ class Agent:
         start, rows = self._rows()
         cap = self.y[self.bundle[-1]] if self.bundle else np.inf
         while len(self.bundle) < size:
-            gains, where = insertion_gains(start, rows, self.path, self.rewards, self._log_discount)
+            gains, where = self._insertion_gains(start, rows)
             bids = np.minimum(gains, cap)
             ok = (bids > 0) & ((bids > self.y) | ((bids == self.y) & (me < self.z)))
             if not ok.any():
@@ -205,6 +227,26 @@ class Agent:
             cap = bid
             added.append(j)
         return added
+
+    def _insertion_gains(self, start: np.ndarray, rows: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`insertion_gains` of the current path, remembered while the path, its travel
+        rows, the rewards and the task set stay the same: they depend on nothing else (not
+        on the others' bids), and after most messages the bundle is rebuilt on an unchanged
+        path."""
+        memo = self._gains_memo
+        if (
+            memo is not None
+            and memo[0] == self.path
+            and memo[1] is start
+            and len(memo[2]) == len(rows)
+            and all(a is b for a, b in zip(memo[2], rows))
+        ):
+            return memo[3], memo[4]
+        gains, where = insertion_gains(start, rows, self.path, self.rewards, self._log_discount)
+        gains.flags.writeable = False
+        where.flags.writeable = False
+        self._gains_memo = (list(self.path), start, list(rows), gains, where)
+        return gains, where
 
     def replan(self, now: float) -> list[int]:
         """Release the whole bundle and build it again (after a move or a change of rewards)."""
@@ -227,16 +269,61 @@ class Agent:
         return dropped
 
     # ------------------------------------------------------------------ consensus
-    def receive(self, msg: Message, now: float) -> list[tuple[int, int]]:
-        """Merge the registers a message carries (a copy counts only if its stamp is later
-        than the one held for that register), repair the bundle, and return the registers
-        ``(task index, owner row)`` to rebroadcast (empty: nothing new)."""
+    def _columns(self, task_ids: np.ndarray) -> np.ndarray:
+        """Column of each task id (``-1``: a task this agent does not know)."""
+        if self._lookup is None:
+            order = np.argsort(self.ids, kind="stable")
+            self._lookup = (self.ids[order], order)
+        keys, order = self._lookup
+        if len(keys) == 0:
+            return np.full(len(task_ids), -1, dtype=np.intp)
+        at = np.minimum(np.searchsorted(keys, task_ids), len(keys) - 1)
+        return np.where(keys[at] == task_ids, order[at], -1)
+
+    def merge(self, msg: Message) -> list[tuple[int, int]]:
+        """Take every register ``msg`` carries whose stamp is later than the one held (by more
+        than ``time_eps_s``), skipping unknown tasks, this agent's own registers and departed
+        agents' bids, and bring the winners of the tasks touched up to date.  Returns the
+        registers taken, ``(task index, owner row)``, in message order.  A short message (an
+        update: a few registers) is merged entry by entry, a long one (a full-state message
+        carries every register its sender knows) in one vectorised pass; both give the same
+        registers and winners."""
+        if len(msg) <= _FEW:
+            return self._merge_few(msg)
+        return self._merge_many(msg)
+
+    def _merge_many(self, msg: Message) -> list[tuple[int, int]]:
+        """:meth:`merge`, vectorised (a message holds each register at most once, so the
+        writes never collide)."""
+        cols = self._columns(msg.task_ids)
+        owners, bids, stamps = msg.winners, msg.bids, msg.stamps
+        keep = (cols >= 0) & (owners != self.agent_id)
+        if self.departed:
+            keep &= ~np.isin(owners, list(self.departed))
+        if not keep.all():
+            if not keep.any():
+                return []
+            cols, owners, bids, stamps = cols[keep], owners[keep], bids[keep], stamps[keep]
+        heard, inverse = np.unique(owners, return_inverse=True)
+        rows = np.array([self._owner_row(o) for o in heard.tolist()], dtype=np.intp)[inverse]
+        newer = stamps > self.stamps[rows, cols] + self.config.time_eps_s
+        if not newer.all():
+            if not newer.any():
+                return []
+            cols, rows, bids, stamps = cols[newer], rows[newer], bids[newer], stamps[newer]
+        self.bids[rows, cols] = bids
+        self.stamps[rows, cols] = stamps
+        self._derive(np.unique(cols))
+        return list(zip(cols.tolist(), rows.tolist()))
+
+    def _merge_few(self, msg: Message) -> list[tuple[int, int]]:
+        """:meth:`merge` of one short message, entry by entry (a message holds each register
+        at most once)."""
         me, eps = self.agent_id, self.config.time_eps_s
-        index, row, departed = self.index, self.row, self.departed
+        index, row, departed, live = self.index, self.row, self.departed, self.live
         y, z, t = self.y, self.z, self.t
-        out: dict[tuple[int, int], None] = {}
+        out: list[tuple[int, int]] = []
         redo: dict[int, None] = {}
-        changed = False
         for task_id, bid, owner, stamp in zip(
             msg.task_ids.tolist(), msg.bids.tolist(), msg.winners.tolist(), msg.stamps.tolist()
         ):
@@ -246,25 +333,56 @@ class Agent:
             r = row.get(owner)
             if r is None:
                 r = self._owner_row(owner)
+                live = self.live
             if stamp > self.stamps[r, j] + eps:
                 self.bids[r, j] = bid
                 self.stamps[r, j] = stamp
-                out[(j, r)] = None
-                changed = True
+                out.append((j, r))
+                if not live[r]:
+                    continue  # out of reach: kept, but it wins nothing
                 yj, zj = y[j], z[j]
                 if bid > yj or (bid == yj and bid > 0 and owner < zj):
                     y[j], z[j], t[j] = bid, owner, stamp  # the new best bid
                 elif owner == zj:
                     redo[j] = None  # the winner lowered or withdrew its bid
-        if changed:
+        if redo:
             self._derive(list(redo))
-            lost = next((n for n, j in enumerate(self.bundle) if self.z[j] != me), None)
-            if lost is not None:
-                for j in self._release_from(lost, now):
-                    out[(j, 0)] = None
-            for j in self.build_bundle(now):
-                out[(j, 0)] = None
+        return out
+
+    def repair(self, now: float) -> list[int]:
+        """Release the first bundle task this agent no longer wins and every task after it,
+        then grow the bundle again.  Returns the task indices whose own register changed."""
+        me = self.agent_id
+        lost = next((n for n, j in enumerate(self.bundle) if self.z[j] != me), None)
+        released = self._release_from(lost, now) if lost is not None else []
+        return _merge(released, self.build_bundle(now))
+
+    def receive(self, msg: Message, now: float) -> list[tuple[int, int]]:
+        """Merge the registers a message carries (:meth:`merge`), repair the bundle
+        (:meth:`repair`), and return the registers ``(task index, owner row)`` that changed
+        (empty: nothing new): those taken from the message, then this agent's own."""
+        taken = self.merge(msg)
+        if not taken:
+            return []
+        out = dict.fromkeys(taken)
+        for j in self.repair(now):
+            out[(j, 0)] = None
         return list(out)
+
+    def set_out_of_reach(self, agent_ids: Iterable[int]) -> bool:
+        """Agents ``agent_ids`` cannot be reached now (no chain of links to them): their bids
+        are kept, so they count again once back in reach, but win nothing meanwhile, as a
+        heartbeat timeout would decide; so a team that splits re-allocates among each part
+        what the other part held.  Returns whether that changed any winner (then the agent
+        must replan)."""
+        away = set(int(a) for a in agent_ids) - {self.agent_id}
+        if away == self.out_of_reach:
+            return False
+        self.out_of_reach = away
+        self.live = np.array([o not in away for o in self.owners.tolist()], dtype=bool)
+        z = self.z.copy()
+        self._derive(np.arange(len(self.ids)))
+        return not np.array_equal(z, self.z)
 
     def message(
         self, registers: list[tuple[int, int]], now: float, kind: str = "update"

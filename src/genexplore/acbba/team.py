@@ -3,7 +3,10 @@
 :class:`Team` owns the simulated clock and a priority queue of events (message deliveries and
 periodic rebroadcasts, ordered by time then by a sequence number, so runs are deterministic).
 It plays the environment: it hands every agent the same task list, moves agents, tells them
-when a team-mate drops out; everything else the agents learn from messages.  State persists
+when a team-mate drops out or goes out of reach; everything else the agents learn from
+messages.  An agent handles each copy as it arrives (merge, repair its bundle) but broadcasts
+once per instant: a flush event, sorting after every delivery due at that instant, sends the
+registers it rewrote, with their values at that moment.  State persists
 between :meth:`Team.run` calls, so a re-allocation after a small change starts warm.
 """
 
@@ -24,7 +27,7 @@ from genexplore.errors import InputError
 
 __all__ = ["Allocation", "Team"]
 
-_DELIVER, _HEARTBEAT = 0, 1
+_DELIVER, _HEARTBEAT, _FLUSH = 0, 1, 2
 
 
 @dataclasses.dataclass
@@ -35,7 +38,7 @@ class Allocation:
     holds are absent); ``bids``: task id -> winning bid; ``scores``: agent -> path score;
     ``converged``: the network went quiet with every connected group of agents agreeing on
     every winner and every agent's bundle matching what the others think it wins;
-    ``n_messages``: message copies sent (one per receiver, lost ones included);
+    ``n_messages``: message copies sent (one per receiver, a relayed copy once, lost ones included);
     ``n_broadcasts``: broadcasts; ``n_lost``: copies lost; ``sim_time_s``: simulated seconds
     this run took; ``trace``: ``(time_s, sender, receiver, delivered, n_entries)`` per copy
     when the team records traces.
@@ -92,15 +95,23 @@ class Team:
         self._in_flight = 0
         self._dirty: dict[int, str] = {}  # agent -> "build" | "replan"
         self._send_state: set[int] = set()
+        # agents that took news during the current instant -> the task indices of their own
+        # registers they rewrote: broadcast once, after every copy due at that instant
+        self._pending: dict[int, dict[int, None]] = {}
+        self._reach: dict[int, tuple[list[int], list[int]]] = {}  # per run: who hears whom
         self._trace: list[tuple[float, int, int, bool, int]] = []
         for agent_id, pos in agent_positions.items():
             self._new_agent(int(agent_id), pos)
         if not self.agents:
             raise InputError("agent_positions: need at least one agent")
+        for agent in self.agents.values():
+            agent.reserve_rows(len(self.agents))
         period = self.config.rebroadcast_period_s
         if period is None:
             net = self.network_config
-            lossy = net.loss_prob > 0 or net.range_m is not None
+            # a range alone needs no repair: positions only change between runs, and teammates
+            # coming back into reach exchange their whole state when the next run starts
+            lossy = net.loss_prob > 0
             period = 5 * net.latency_s + net.latency_jitter_s if lossy else 0.0
             if lossy and period <= 0:
                 period = 0.05
@@ -214,6 +225,7 @@ class Team:
         del self.agents[int(agent_id)]
         self._dirty.pop(int(agent_id), None)
         self._send_state.discard(int(agent_id))
+        self._reach = {}
         for other_id, other in self.agents.items():
             other.forget_agent(int(agent_id), self.time_s)
             self._mark(other_id, "replan")
@@ -229,23 +241,49 @@ class Team:
         return {a: agent.position for a, agent in self.agents.items()}
 
     def _broadcast(self, sender: int, msg: Message, counters: dict[str, int]) -> None:
-        ids = sorted(self.agents)
-        receivers = self.network.neighbours(sender, ids, self._positions())
+        """Send ``msg`` to every agent the network relays it to (one copy each)."""
+        reach = self._reach.get(sender)
+        if reach is None:
+            reach = self._reach[sender] = self.network.reach(
+                sender, sorted(self.agents), self._positions()
+            )
+        receivers, hops = reach
         counters["broadcasts"] += 1
         if not receivers:
             return
-        delays, arrives = self.network.transmit(len(receivers))
+        delays, arrives = self.network.transmit(len(receivers), hops)
         counters["messages"] += len(receivers)
-        for receiver, delay, ok in zip(receivers, delays.tolist(), arrives.tolist()):
-            if self.record_trace:
+        if self.record_trace:
+            for receiver, ok in zip(receivers, arrives.tolist()):
                 self._trace.append((self.time_s, sender, receiver, bool(ok), len(msg)))
+        counters["lost"] += int(len(receivers) - np.count_nonzero(arrives))
+        # copies due at the same instant travel as one event, in receiver order (the order
+        # separate events with consecutive sequence numbers would have)
+        batches: dict[float, list[int]] = {}
+        for receiver, delay, ok in zip(receivers, delays.tolist(), arrives.tolist()):
             if ok:
-                heapq.heappush(
-                    self._events, (self.time_s + delay, next(self._seq), _DELIVER, (receiver, msg))
-                )
-                self._in_flight += 1
-            else:
-                counters["lost"] += 1
+                batches.setdefault(delay, []).append(receiver)
+        for delay, group in batches.items():
+            heapq.heappush(self._events, (self.time_s + delay, next(self._seq), _DELIVER, (group, msg)))
+            if msg.kind != "state":  # quiet may fall with periodic rebroadcasts in flight
+                self._in_flight += len(group)
+
+    def _update_reach(self) -> None:
+        """Tell every agent who is out of its reach now (positions are fixed during a run).
+        An agent whose view of the winners changed replans; one that has teammates back in
+        reach sends them its whole state, as on a join, so news from the time apart is
+        exchanged without waiting for a periodic rebroadcast."""
+        ids = sorted(self.agents)
+        for group in self.network.components(ids, self._positions()):
+            members = set(group)
+            away = [a for a in ids if a not in members]
+            for agent_id in group:
+                agent = self.agents[agent_id]
+                before = agent.out_of_reach
+                if agent.set_out_of_reach(away):
+                    self._mark(agent_id, "replan")
+                if before - agent.out_of_reach:
+                    self._send_state.add(agent_id)
 
     def run(self, max_time_s: float = 60.0, max_messages: int = 10_000_000) -> Allocation:
         """Run the asynchronous protocol until the network is quiet (or a limit is hit)."""
@@ -255,6 +293,10 @@ class Team:
         counters = {"broadcasts": 0, "messages": 0, "lost": 0}
         t0 = self.time_s
         t_end = t0 + max_time_s
+        self._reach = {}
+        net = self.network_config
+        if net.range_m is not None or net.topology != "all":
+            self._update_reach()
         # agents act on what changed since the last run, in id order (deterministic)
         for agent_id in sorted(self._send_state):
             agent = self.agents[agent_id]
@@ -290,15 +332,36 @@ class Team:
             heapq.heappop(self._events)
             self.time_s = when
             if kind == _DELIVER:
-                self._in_flight -= 1
-                receiver, msg = payload  # type: ignore[misc]
-                agent = self.agents.get(receiver)
-                if agent is None or msg.sender not in self.agents:
-                    continue  # a copy to or from an agent that has left
-                out = agent.receive(msg, when)
-                if out:
+                receivers, msg = payload  # type: ignore[misc]
+                if msg.kind != "state":
+                    self._in_flight -= len(receivers)
+                if msg.sender not in self.agents:
+                    continue  # copies from an agent that has left
+                for receiver in receivers:
+                    agent = self.agents.get(receiver)
+                    if agent is None:
+                        continue
+                    if not agent.merge(msg):
+                        continue
                     last_activity = when
-                    self._broadcast(receiver, agent.message(out, when), counters)
+                    box = self._pending.get(receiver)
+                    if box is None:
+                        # the flush sorts after every copy already due now (they have lower
+                        # sequence numbers), and the flushes of one instant in the order the
+                        # agents first took news: one broadcast per agent per instant
+                        self._pending[receiver] = box = {}
+                        heapq.heappush(self._events, (when, next(self._seq), _FLUSH, receiver))
+                        self._in_flight += 1
+                    box.update(dict.fromkeys(agent.repair(when)))
+            elif kind == _FLUSH:
+                self._in_flight -= 1
+                agent_id = payload  # type: ignore[assignment]
+                box = self._pending.pop(agent_id)
+                agent = self.agents.get(agent_id)
+                if agent is None or not box:
+                    continue  # gone, or took news but rewrote none of its own registers
+                msg = agent.message(agent.own_registers(box), when)
+                self._broadcast(agent_id, msg, counters)
             else:
                 agent_id = payload  # type: ignore[assignment]
                 if agent_id not in self.agents:
