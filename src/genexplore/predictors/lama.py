@@ -230,6 +230,59 @@ def build_network(config: LamaConfig):
     return LamaNet(config)
 
 
+def shift_sum_head(conv):
+    """The network's last convolution (``k x k``, one output channel, reflect padding)
+    computed as a ``1 x 1`` convolution to ``k * k`` channels followed by a sum of the
+    ``k * k`` shifted channel planes.
+
+    The same arithmetic in another order (so equal up to float rounding, about 1e-6 in
+    probability): the direct form is a matrix-vector product over an im2col buffer of
+    ``k * k * channels`` rows at full resolution, which the CPU convolution kernels run
+    several times slower than the ``1 x 1`` form's matrix-matrix product.  The exported
+    backends (:mod:`genexplore.predictors.backends`) run the network with this head.
+    """
+    import torch
+    import torch.nn.functional as F
+    from torch import nn
+
+    class ShiftSumConv(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            k = conv.kernel_size[0]
+            self.k, self.pad = k, conv.padding[0]
+            w = conv.weight.detach()[0]  # [c, k, k]
+            self.register_buffer("weight", w.permute(1, 2, 0).reshape(k * k, -1, 1, 1).clone())
+            bias = conv.bias.detach() if conv.bias is not None else torch.zeros(1)
+            self.register_buffer("bias", bias.reshape(1, 1, 1, 1).clone())
+
+        def extra_repr(self) -> str:
+            return f"kernel={self.k}, padding={self.pad} (reflect)"
+
+        def forward(self, x):
+            h, w, k, p = x.shape[-2], x.shape[-1], self.k, self.pad
+            y = F.conv2d(F.pad(x, (p, p, p, p), mode="reflect"), self.weight)
+            out = self.bias + y[:, 0:1, 0:h, 0:w]
+            for i in range(k):
+                for j in range(k):
+                    if i or j:
+                        out = out + y[:, i * k + j: i * k + j + 1, i: i + h, j: j + w]
+            return out
+
+    if conv.out_channels != 1 or conv.padding_mode != "reflect" or conv.groups != 1:
+        raise InputError("shift_sum_head needs a one-output, reflect-padded, ungrouped conv")
+    return ShiftSumConv()
+
+
+def inference_network(model):
+    """A copy of ``model`` (a :func:`build_network` module) with the head of
+    :func:`shift_sum_head`, for inference only (the copy shares no tensors with ``model``)."""
+    import copy
+
+    fast = copy.deepcopy(model).eval()
+    fast.head = shift_sum_head(model.head)
+    return fast
+
+
 def sobel_gradient_loss(prob, target, weight, scales: tuple[int, ...] = (1, 2, 4)):
     """Multi-scale Sobel-gradient L1 between ``prob`` and ``target`` (all ``[B, 1, S, S]``).
 
@@ -297,11 +350,15 @@ class LamaPredictor(TorchPredictor):
         image = self.to_tensor(images)[:, None]
         mask = self.to_tensor(masks)[:, None]
         self.model.eval()
-        bf16 = self.config.inference_dtype == "bfloat16"
+        bf16 = self.config.inference_dtype == "bfloat16" and self.backend == "torch"
         with torch.inference_mode(), torch.autocast(
             device_type=image.device.type, dtype=torch.bfloat16, enabled=bf16
         ):
-            logits = self.forward_logits(image, mask)
+            if self.backend == "torch":
+                logits = self.forward_logits(image, mask)
+            else:  # the exported graph (float32; inference_dtype applies to torch only)
+                logits = self.run_exported(
+                    "network", lambda: inference_network(self.model), image, mask)
             temperature = getattr(self.config, "temperature", 1.0)  # subclasses' configs
             if temperature != 1.0:
                 logits = logits / temperature

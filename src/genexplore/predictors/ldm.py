@@ -127,6 +127,21 @@ class LatentDiffusionConfig:
         return self.resolution // 2 ** (len(self.vae_block_out_channels) - 1)
 
 
+def _decoder(vae):
+    """A module whose forward is ``vae.decode(z)`` (the part an exported backend converts)."""
+    import torch
+
+    class Decoder(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.vae = vae
+
+        def forward(self, z):
+            return self.vae.decode(z).sample
+
+    return Decoder().eval()
+
+
 class LatentDiffusionPredictor(TorchPredictor):
     """SD-inpainting-style latent diffusion (9-channel UNet input) with a small own VAE."""
 
@@ -286,8 +301,16 @@ class LatentDiffusionPredictor(TorchPredictor):
             z = randn_tensor(shape, generator=g, device=cond.device) * sched.init_noise_sigma
             for t in sched.timesteps:
                 inp = torch.cat([sched.scale_model_input(z, t), cond], dim=1)
-                out = self.model["unet"](inp, t).sample
+                if self.backend == "torch":
+                    out = self.model["unet"](inp, t).sample
+                else:  # the exported UNet takes one float timestep per batch row
+                    steps = t.float().reshape(1).expand(inp.shape[0])
+                    out = self.run_exported("unet", lambda: self.model["unet"], inp, steps)
                 z = sched.step(out, t, z, generator=g).prev_sample
-            x = self.model["vae"].decode(z / self.scale).sample
+            if self.backend == "torch":
+                x = self.model["vae"].decode(z / self.scale).sample
+            else:
+                x = self.run_exported("decoder", lambda: _decoder(self.model["vae"]),
+                                      z / self.scale)
             prob = signed_to_probability(x)
         return prob.reshape(b, n_samples, s, s).cpu().numpy().astype(np.float32)

@@ -57,13 +57,29 @@ def torch_generator(generator: Any, device: str = "cpu"):
 class TorchPredictor(MapPredictor):
     """A predictor backed by one torch module."""
 
-    def __init__(self, config: Any, *, device: str = "cpu", seed: int | None = None) -> None:
+    def __init__(self, config: Any, *, device: str = "cpu", seed: int | None = None,
+                 backend: str = "torch") -> None:
         """``seed`` makes the weight initialisation reproducible without touching torch's
-        global random state (it is drawn inside ``torch.random.fork_rng``)."""
+        global random state (it is drawn inside ``torch.random.fork_rng``).
+
+        ``backend``: ``"torch"`` (default: the module itself), or ``"onnx"`` / ``"openvino"``
+        to run inference through ONNX Runtime or OpenVINO on the CPU
+        (:mod:`genexplore.predictors.backends`; the ``fast`` extra).  The converted graph is
+        built from the loaded weights the first time the predictor runs and rebuilt after
+        :meth:`load_state_dict`; training always uses the torch module."""
         import torch
+
+        from genexplore.predictors.backends import check_backend, require_backend
 
         super().__init__(config)
         self.device = str(device)
+        self.backend = check_backend(backend)
+        if self.backend != "torch":
+            if self.device != "cpu":
+                raise InputError(f"backend {self.backend!r} runs on the CPU; got device "
+                                 f"{self.device!r} (use backend='torch' on an accelerator)")
+            require_backend(self.backend)
+        self._exported: dict[str, Any] = {}
         if seed is None:
             model = self.build_model()
         else:
@@ -134,6 +150,24 @@ class TorchPredictor(MapPredictor):
                 )
             raise InputError(f"{self.name} weights do not match its config: " + "; ".join(parts))
         self.model.load_state_dict(state, strict=True)
+        self._exported.clear()  # graphs converted from the old weights
+
+    def run_exported(self, key: str, build: Any, *inputs: Any):
+        """``build()(*inputs)`` through the chosen non-torch backend, as a float32 tensor.
+
+        ``build`` returns the torch module to convert; it is called (and the module converted
+        from its current weights) once per ``key``, on the first call.  ``inputs`` are CPU
+        tensors, batch first (the batch size may change between calls)."""
+        import torch
+
+        from genexplore.predictors.backends import ExportedModule
+
+        arrays = [t.detach().float().cpu().numpy() for t in inputs]
+        exported = self._exported.get(key)
+        if exported is None:
+            exported = ExportedModule(build(), arrays, self.backend)
+            self._exported[key] = exported
+        return torch.from_numpy(exported(*arrays))
 
     def to_tensor(self, array: np.ndarray):
         import torch

@@ -1,0 +1,142 @@
+"""The optional inference backends (ONNX Runtime, OpenVINO): validation, the missing extra,
+the export cache, and outputs close to torch eager on tiny models."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from genexplore.errors import InputError
+from genexplore.grid import FREE, OCCUPIED, UNKNOWN
+from genexplore.predictors import backends
+from genexplore.predictors.lama import LamaConfig, LamaPredictor, inference_network, shift_sum_head
+from genexplore.predictors.ldm import LatentDiffusionConfig, LatentDiffusionPredictor
+
+from conftest import TINY_LAMA
+
+#: Largest |p_backend - p_torch| accepted (the shipped models measure 1e-6 to 2e-5).
+TOLERANCE = 1e-4
+TINY_LDM = dict(resolution=16, max_scale=2.0, vae_block_out_channels=(8, 16),
+                vae_norm_num_groups=4, unet_block_out_channels=(16, 32), unet_norm_num_groups=8,
+                num_inference_steps=2)
+
+
+def _cells(side: int) -> np.ndarray:
+    cells = np.full((side, side), UNKNOWN, np.uint8)
+    cells[: side // 2] = FREE
+    cells[2:5, 3: side // 2] = OCCUPIED
+    return cells
+
+
+@pytest.mark.parametrize("bad", ["tensorrt", "ONNX", 3, None, ["onnx"]])
+def test_unknown_backend_is_refused_with_the_allowed_names(bad):
+    with pytest.raises(InputError, match="backend.*allowed: torch, onnx, openvino"):
+        LamaPredictor(LamaConfig(**TINY_LAMA), backend=bad)
+
+
+def test_missing_extra_says_how_to_install_it(monkeypatch):
+    real = backends.importlib.import_module
+
+    def no_onnxruntime(name, *args):
+        if name == "onnxruntime":
+            raise ImportError("No module named 'onnxruntime'")
+        return real(name, *args)
+
+    monkeypatch.setattr(backends.importlib, "import_module", no_onnxruntime)
+    with pytest.raises(InputError, match=r"onnxruntime.*genexplore\[fast\]"):
+        LamaPredictor(LamaConfig(**TINY_LAMA), backend="onnx")
+    # the torch backend needs nothing extra
+    assert LamaPredictor(LamaConfig(**TINY_LAMA)).backend == "torch"
+
+
+def test_exported_backends_run_on_the_cpu_only():
+    with pytest.raises(InputError, match="runs on the CPU"):
+        LamaPredictor(LamaConfig(**TINY_LAMA), backend="openvino", device="cuda")
+
+
+def test_shift_sum_head_equals_the_convolution():
+    torch.manual_seed(0)
+    conv = torch.nn.Conv2d(6, 1, 7, padding=3, padding_mode="reflect")
+    x = torch.randn(3, 6, 20, 24)
+    with torch.no_grad():
+        assert torch.allclose(shift_sum_head(conv)(x), conv(x), atol=1e-5)
+    with pytest.raises(InputError):
+        shift_sum_head(torch.nn.Conv2d(6, 2, 7, padding=3, padding_mode="reflect"))
+
+
+def test_inference_network_matches_and_leaves_the_model_alone(tiny_lama):
+    net = tiny_lama.model
+    before = {k: v.clone() for k, v in net.state_dict().items()}
+    fast = inference_network(net)
+    image, mask = torch.rand(2, 1, 32, 32), (torch.rand(2, 1, 32, 32) > 0.5).float()
+    with torch.no_grad():
+        assert torch.allclose(fast(image, mask), net(image, mask), atol=1e-4)
+    assert type(net.head) is torch.nn.Conv2d
+    assert all(torch.equal(before[k], v) for k, v in net.state_dict().items())
+
+
+def test_digest_follows_the_weights_and_the_input_shape(tiny_lama):
+    net = tiny_lama.model
+    d0 = backends.module_digest(net, [(1, 1, 32, 32)])
+    assert d0 == backends.module_digest(net, [(7, 1, 32, 32)])  # the batch axis is free
+    assert d0 != backends.module_digest(net, [(1, 1, 64, 64)])
+    with torch.no_grad():
+        net.head.bias.add_(1e-3)
+    assert d0 != backends.module_digest(net, [(1, 1, 32, 32)])
+
+
+def test_cache_entry_is_used_only_when_its_checksum_matches(tmp_path):
+    path = tmp_path / "onnx" / "abc.onnx"
+    backends._write_cached(path, b"graph bytes")
+    assert backends._read_cached(path) == b"graph bytes"
+    path.write_bytes(b"graph bytez")  # damaged or changed behind our back
+    assert backends._read_cached(path) is None
+    assert backends._read_cached(tmp_path / "missing.onnx") is None
+
+
+def test_loading_weights_drops_converted_graphs(tiny_lama):
+    tiny_lama._exported["network"] = object()
+    tiny_lama.load_state_dict(tiny_lama.state_dict())
+    assert tiny_lama._exported == {}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend", ["onnx", "openvino"])
+def test_lama_backend_outputs_close_to_torch_eager(backend, tmp_path, monkeypatch):
+    pytest.importorskip("onnxruntime" if backend == "onnx" else "openvino")
+    monkeypatch.setenv("GENEXPLORE_CACHE_DIR", str(tmp_path))
+    torch.manual_seed(0)
+    eager = LamaPredictor(LamaConfig(**TINY_LAMA))
+    other = LamaPredictor(LamaConfig(**TINY_LAMA), backend=backend)
+    other.load_state_dict(eager.state_dict())
+    cells = _cells(40)
+    ref = eager.predict_many([cells, cells.T.copy()])
+    out = other.predict_many([cells, cells.T.copy()])
+    assert out.shape == ref.shape
+    assert np.abs(out - ref).max() <= TOLERANCE
+    # another batch size through the same converted graph
+    assert np.abs(other.predict(cells) - ref[0]).max() <= TOLERANCE
+    if backend == "onnx":  # the export was cached, with its checksum
+        cached = sorted((tmp_path / "onnx").glob("*.onnx"))
+        assert len(cached) == 1 and cached[0].with_name(cached[0].name + ".sha256").is_file()
+        # a fresh predictor reuses it instead of exporting again
+        monkeypatch.setattr(backends.ExportedModule, "_onnx_bytes",
+                            lambda *a: pytest.fail("exported again despite the cache"))
+        again = LamaPredictor(LamaConfig(**TINY_LAMA), backend=backend)
+        again.load_state_dict(eager.state_dict())
+        assert np.abs(again.predict(cells) - ref[0]).max() <= TOLERANCE
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend", ["onnx", "openvino"])
+def test_ldm_backend_samples_close_to_torch_eager(backend, tmp_path, monkeypatch):
+    pytest.importorskip("onnxruntime" if backend == "onnx" else "openvino")
+    monkeypatch.setenv("GENEXPLORE_CACHE_DIR", str(tmp_path))
+    eager = LatentDiffusionPredictor(LatentDiffusionConfig(**TINY_LDM), seed=0)
+    other = LatentDiffusionPredictor(LatentDiffusionConfig(**TINY_LDM), backend=backend)
+    other.load_state_dict(eager.state_dict())
+    cells = _cells(16)
+    ref = eager.predict(cells, n_samples=3, generator=5)
+    out = other.predict(cells, n_samples=3, generator=5)
+    assert np.abs(out - ref).max() <= TOLERANCE
