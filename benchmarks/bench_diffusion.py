@@ -4,7 +4,8 @@ Random weights (speed does not depend on training).  On 2 torch threads (``THREA
 
 * ms per UNet forward: RePaint's pixel UNet at 64 x 64 (batch 1 and batch 4), ldm's latent UNet
   at 16 x 16 (batch 4, the K = 4 sampling batch), ldm's VAE encode (1) / decode (4);
-* ``ldm`` K = 4 samples of one 200 x 200 map through ``predict`` (target <= 1 s);
+* ``ldm`` K = 4 samples of one 200 x 200 map through ``predict`` (target <= 0.4 s), with torch
+  and (with the ``fast`` extra) ``backend="openvino"``;
 * ``repaint`` K = 1 and K = 4 samples of one 200 x 200 map as configured (100 steps, jumps 10/10 = 910 UNet
   evaluations; the paper: about 30 s on an A100);
 * training steps per hour at batch 16 (AdamW step included): repaint, ldm stage vae, ldm stage
@@ -26,6 +27,8 @@ import numpy as np
 #: torch threads (the target is stated for 2; GENEXPLORE_BENCH_THREADS overrides, e.g. 1 on a
 #: machine whose second core is busy).
 THREADS = int(os.environ.get("GENEXPLORE_BENCH_THREADS", "2"))
+#: The issue's target for ldm, K = 4 samples of one map (seconds).
+LDM_TARGET_S = 0.4
 
 
 def _median_ms(fn, repeats: int = 5) -> float:
@@ -108,9 +111,23 @@ def run() -> list[dict]:
 
     cells = _town_observation()
     ms = _median_ms(lambda: ldm.predict(cells, n_samples=4, generator=0), repeats=3)
+    target = dict(target=f"<= {LDM_TARGET_S:g}", target_op="<=", target_value=LDM_TARGET_S)
     rows.append(dict(name=f"ldm K=4 per 200x200 map ({lc.sampler}, {lc.num_inference_steps} steps)",
-                     value=ms / 1000.0, unit="s", target="<= 1",
-                     note=f"{THREADS} threads, encode/decode included"))
+                     value=ms / 1000.0, unit="s", **target,
+                     note=f"{THREADS} threads, encode/decode included, random weights, torch"))
+    from genexplore.predictors.backends import require_backend
+
+    try:
+        require_backend("openvino")
+    except ValueError:
+        pass  # the fast extra is not installed
+    else:
+        fast = LatentDiffusionPredictor(LatentDiffusionConfig(), backend="openvino")
+        fast.load_state_dict(ldm.state_dict())
+        ms = _median_ms(lambda: fast.predict(cells, n_samples=4, generator=0), repeats=3)
+        rows.append(dict(name="ldm K=4 per 200x200 map, backend openvino", value=ms / 1000.0,
+                         unit="s", **target,
+                         note=f"{THREADS} threads; UNet and VAE decoder in OpenVINO"))
     for k in (1, 4):  # K chains run as one batch
         t0 = time.perf_counter()
         rp.predict(cells, n_samples=k, generator=0)

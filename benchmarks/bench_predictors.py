@@ -25,6 +25,13 @@ MAP_SHAPE = (200, 200)
 #: Samples per call for families that draw several (the entropy module uses K samples).
 SAMPLES = {"ldm": 4}
 TARGET_MS = 100.0
+#: The issue's target for the default ``lama`` on one core (ms per 200 x 200 map).
+LAMA_TARGET_MS = 10.0
+
+
+def _target(ms: float) -> dict:
+    """The target keys of a row: text, operator and value (in the row's unit, ms)."""
+    return {"target": f"<= {ms:g}", "target_op": "<=", "target_value": ms}
 
 
 def _observed_map(seed: int = 0) -> np.ndarray:
@@ -70,11 +77,11 @@ def run() -> list[dict]:
         note = f"{threads} torch thread(s), {load}"
         rows.append({"name": f"prior ms/map ({threads} thr)",
                      "value": _time_ms(make_predictor("prior"), cells, 1, 20), "unit": "ms",
-                     "target": TARGET_MS, "note": note})
+                     **_target(TARGET_MS), "note": note})
         for dtype in ("float32", "bfloat16"):
             p = make_predictor("lama", LamaConfig(inference_dtype=dtype))
             rows.append({"name": f"lama default size {dtype} ms/map ({threads} thr)",
-                         "value": _time_ms(p, cells, 1, 10), "unit": "ms", "target": TARGET_MS,
+                         "value": _time_ms(p, cells, 1, 10), "unit": "ms", **_target(TARGET_MS),
                          "note": f"{p.n_parameters() / 1e6:.2f} M params, fresh weights, {note}"})
         for folder in sorted(root.glob("*/config.json")):
             name = folder.parent.name
@@ -89,9 +96,13 @@ def run() -> list[dict]:
                 if dtype is not None:
                     p.config = dataclasses.replace(p.config, inference_dtype=dtype)
                 repeats = 10 if name == "lama" else 2
-                rows.append({"name": f"{name} shipped K={k} {dtype or ''} ms/map ({threads} thr)",
-                             "value": _time_ms(p, cells, k, repeats), "unit": "ms",
-                             "target": TARGET_MS if name == "lama" else None, "note": note})
+                row = {"name": f"{name} shipped K={k} {dtype or ''} ms/map ({threads} thr)",
+                       "value": _time_ms(p, cells, k, repeats), "unit": "ms", "note": note}
+                if name == "lama" and threads == 1:
+                    row.update(_target(LAMA_TARGET_MS))
+                elif name == "lama":
+                    row.update(_target(TARGET_MS))
+                rows.append(row)
     return rows
 
 
