@@ -50,6 +50,15 @@ def test_missing_extra_says_how_to_install_it(monkeypatch):
     assert LamaPredictor(LamaConfig(**TINY_LAMA)).backend == "torch"
 
 
+def test_families_that_export_nothing_refuse_other_backends():
+    from genexplore.predictors.repaint import RePaintConfig, RePaintPredictor
+
+    cfg = RePaintConfig(resolution=16, max_scale=4.0, block_out_channels=(8, 16),
+                        norm_num_groups=4, num_inference_steps=4, jump_length=2, jump_n_sample=2)
+    with pytest.raises(InputError, match="not available for predictor 'repaint'"):
+        RePaintPredictor(cfg, backend="onnx")
+
+
 def test_exported_backends_run_on_the_cpu_only():
     with pytest.raises(InputError, match="runs on the CPU"):
         LamaPredictor(LamaConfig(**TINY_LAMA), backend="openvino", device="cuda")

@@ -47,6 +47,7 @@ import numpy as np
 
 from genexplore.config import check_choice, check_int, check_positive, check_range
 from genexplore.errors import InputError
+from genexplore.predictors.backends import BACKENDS
 from genexplore.predictors.common import check_resolution
 from genexplore.predictors.torch_base import TorchPredictor
 
@@ -307,6 +308,7 @@ class LamaPredictor(TorchPredictor):
     """Deterministic LaMa-style inpainting: every sample of one map is the same prediction."""
 
     name = "lama"
+    backends = BACKENDS
     config_class = LamaConfig
     stochastic = False
     requires_checkpoint = True

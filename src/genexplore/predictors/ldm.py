@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from genexplore.config import check_choice, check_int, check_positive, check_range
+from genexplore.predictors.backends import BACKENDS
 from genexplore.predictors.common import (
     BETA_SCHEDULES,
     batch_tensors,
@@ -146,6 +147,7 @@ class LatentDiffusionPredictor(TorchPredictor):
     """SD-inpainting-style latent diffusion (9-channel UNet input) with a small own VAE."""
 
     name = "ldm"
+    backends = BACKENDS
     config_class = LatentDiffusionConfig
     stochastic = True
 

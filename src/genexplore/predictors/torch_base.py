@@ -57,6 +57,10 @@ def torch_generator(generator: Any, device: str = "cpu"):
 class TorchPredictor(MapPredictor):
     """A predictor backed by one torch module."""
 
+    #: Inference backends the family's ``_inpaint`` runs (see
+    #: :mod:`genexplore.predictors.backends`); families that export nothing run torch only.
+    backends: tuple[str, ...] = ("torch",)
+
     def __init__(self, config: Any, *, device: str = "cpu", seed: int | None = None,
                  backend: str = "torch") -> None:
         """``seed`` makes the weight initialisation reproducible without touching torch's
@@ -66,7 +70,8 @@ class TorchPredictor(MapPredictor):
         to run inference through ONNX Runtime or OpenVINO on the CPU
         (:mod:`genexplore.predictors.backends`; the ``fast`` extra).  The converted graph is
         built from the loaded weights the first time the predictor runs and rebuilt after
-        :meth:`load_state_dict`; training always uses the torch module."""
+        :meth:`load_state_dict` (weights changed in place, e.g. by an optimizer, need
+        :meth:`reset_backend`); training always uses the torch module."""
         import torch
 
         from genexplore.predictors.backends import check_backend, require_backend
@@ -74,6 +79,9 @@ class TorchPredictor(MapPredictor):
         super().__init__(config)
         self.device = str(device)
         self.backend = check_backend(backend)
+        if self.backend not in self.backends:
+            raise InputError(f"backend {self.backend!r} is not available for predictor "
+                             f"{self.name!r}; it runs: {', '.join(self.backends)}")
         if self.backend != "torch":
             if self.device != "cpu":
                 raise InputError(f"backend {self.backend!r} runs on the CPU; got device "
@@ -150,7 +158,11 @@ class TorchPredictor(MapPredictor):
                 )
             raise InputError(f"{self.name} weights do not match its config: " + "; ".join(parts))
         self.model.load_state_dict(state, strict=True)
-        self._exported.clear()  # graphs converted from the old weights
+        self.reset_backend()  # graphs converted from the old weights
+
+    def reset_backend(self) -> None:
+        """Drop the converted graphs: the next prediction converts the current weights."""
+        self._exported.clear()
 
     def run_exported(self, key: str, build: Any, *inputs: Any):
         """``build()(*inputs)`` through the chosen non-torch backend, as a float32 tensor.
