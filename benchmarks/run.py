@@ -1,41 +1,92 @@
-"""Run every benchmark (``benchmarks/bench_*.py``) and print one table.
+"""Run every benchmark (``benchmarks/bench_*.py``), print one table and write it as JSON.
 
 Each benchmark module defines ``run() -> list[dict]`` whose rows have the keys ``name``,
-``value``, ``unit`` and optionally ``target`` and ``note``.  Usage::
+``value``, ``unit`` and optionally ``target`` (text), ``target_op`` (``"<="`` or ``">="``),
+``target_value`` (a number in the row's unit) and ``note``.  A row with ``target_op`` and
+``target_value`` is marked ``yes`` or ``NO`` in the ``met`` column.  Usage::
 
-    python benchmarks/run.py            # all
-    python benchmarks/run.py lidar acbba  # the modules whose name contains one of the words
+    python benchmarks/run.py                  # all
+    python benchmarks/run.py lidar acbba      # the modules whose name contains one of the words
+    python benchmarks/run.py --json out.json  # the JSON file where you want it
+    python benchmarks/run.py --profile mission --setting prior   # one trial under cProfile
+
+Every run writes its rows with the date, the git commit and the machine (CPU count, load
+average) to ``benchmarks/results/<UTC timestamp>.json`` (or ``--json PATH``; ``--no-json``
+writes none), so later runs can be compared with ``--compare OLD.json``.  Speed figures on a
+shared machine are noisy: compare runs made at a similar load average.
+
+``--profile mission`` runs one trial of the mission benchmark (:mod:`bench_mission`) under
+cProfile (timed in CPU time of this process) and prints the top functions by cumulative and
+by own time, then the per-part CPU
+time of the trial (the Simulation's own timing of sense, predict, uncertainty update, tasks,
+rewards, allocation, motion, path checks, metrics); ``--setting`` picks the trial (``prior``,
+``lama``, ``default``, ``floor``) and ``--time-cap-s`` its length.
 """
 
 from __future__ import annotations
 
+import argparse
+import datetime as dt
 import importlib.util
+import json
+import os
+import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
 
+HERE = Path(__file__).resolve().parent
+OPS = {"<=": lambda v, t: v <= t, ">=": lambda v, t: v >= t}
 
-def main(argv: list[str]) -> int:
-    here = Path(__file__).parent
-    modules = sorted(here.glob("bench_*.py"))
-    if argv:
-        modules = [m for m in modules if any(word in m.stem for word in argv)]
-    rows: list[dict] = []
-    for path in modules:
-        spec = importlib.util.spec_from_file_location(path.stem, path)
-        mod = importlib.util.module_from_spec(spec)
-        assert spec.loader is not None
-        spec.loader.exec_module(mod)
-        t0 = time.perf_counter()
-        print(f"# running {path.stem} ...", file=sys.stderr, flush=True)
-        for row in mod.run():
-            row.setdefault("bench", path.stem.removeprefix("bench_"))
-            rows.append(row)
-        print(f"# {path.stem} took {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
-    if not rows:
-        print("no benchmarks found")
-        return 1
-    header = ("bench", "name", "value", "unit", "target", "note")
+
+def _load(path: Path):
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    mod = importlib.util.module_from_spec(spec)
+    assert spec.loader is not None
+    sys.modules[path.stem] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def target_met(row: dict) -> bool | None:
+    """Whether the row meets its numeric target; None when it has none (or no number)."""
+    op, target, value = row.get("target_op"), row.get("target_value"), row.get("value")
+    if op is None or target is None or not isinstance(value, (int, float)):
+        return None
+    if op not in OPS:
+        raise ValueError(f"row {row.get('name')!r}: target_op must be '<=' or '>=', got {op!r}")
+    return bool(OPS[op](float(value), float(target)))
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "-C", str(HERE), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=10, check=True)
+        dirty = subprocess.run(["git", "-C", str(HERE), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() + ("+dirty" if dirty else "")
+
+
+def machine() -> dict:
+    """The machine the figures come from: CPU count, load average, Python, platform."""
+    try:
+        load = list(os.getloadavg())
+    except OSError:
+        load = None
+    return {"cpu_count": os.cpu_count(), "load_avg": load, "python": platform.python_version(),
+            "platform": platform.platform(), "omp_num_threads": os.environ.get("OMP_NUM_THREADS")}
+
+
+def print_table(rows: list[dict]) -> None:
+    header = ("bench", "name", "value", "unit", "target", "met", "note")
+
+    def met(r: dict) -> str:
+        m = target_met(r)
+        return "" if m is None else ("yes" if m else "NO")
+
     table = [header] + [
         (
             str(r["bench"]),
@@ -43,6 +94,7 @@ def main(argv: list[str]) -> int:
             f"{r['value']:.4g}" if isinstance(r["value"], (int, float)) else str(r["value"]),
             str(r.get("unit", "")),
             str(r.get("target", "")),
+            met(r),
             str(r.get("note", "")),
         )
         for r in rows
@@ -52,6 +104,104 @@ def main(argv: list[str]) -> int:
         print("| " + " | ".join(c.ljust(w) for c, w in zip(row, widths)) + " |")
         if i == 0:
             print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
+
+
+def write_json(rows: list[dict], path: Path, started: dt.datetime, load_before: list | None) -> Path:
+    info = machine()
+    info["load_avg_before"] = load_before
+    doc = {"date": started.isoformat(timespec="seconds"), "git_commit": _git_commit(), "machine": info,
+           "rows": [{**r, "met": target_met(r)} for r in rows]}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=1, default=float) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def compare(rows: list[dict], old_path: Path) -> None:
+    """Print each row beside the same row of an earlier JSON file."""
+    old = {(r["bench"], r["name"]): r for r in json.loads(old_path.read_text())["rows"]}
+    print(f"\ncompared with {old_path}:")
+    for r in rows:
+        o = old.get((r["bench"], r["name"]))
+        if o is None or not isinstance(o.get("value"), (int, float)) or not isinstance(r["value"], (int, float)):
+            continue
+        ratio = r["value"] / o["value"] if o["value"] else float("nan")
+        print(f"  {r['bench']}: {r['name']}: {o['value']:.4g} -> {r['value']:.4g} {r.get('unit', '')} (x{ratio:.2f})")
+
+
+def run_benchmarks(words: list[str]) -> list[dict]:
+    modules = sorted(HERE.glob("bench_*.py"))
+    if words:
+        modules = [m for m in modules if any(word in m.stem for word in words)]
+    rows: list[dict] = []
+    for path in modules:
+        mod = _load(path)
+        t0 = time.perf_counter()
+        print(f"# running {path.stem} ...", file=sys.stderr, flush=True)
+        for row in mod.run():
+            row.setdefault("bench", path.stem.removeprefix("bench_"))
+            rows.append(row)
+        print(f"# {path.stem} took {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+    return rows
+
+
+def profile_mission(setting: str, time_cap_s: float, top: int) -> int:
+    """One trial of :mod:`bench_mission` under cProfile: top functions and per-part CPU time."""
+    import cProfile
+    import pstats
+
+    bench = _load(HERE / "bench_mission.py")
+    trial = bench.prepare(setting)
+    trial(min(time_cap_s, 5.0))  # imports, numba caches, model warm-up outside the profile
+    prof = cProfile.Profile(time.process_time)  # CPU time: the machine is shared
+    prof.enable()
+    res = trial(time_cap_s)
+    prof.disable()
+    stats = pstats.Stats(prof)
+    stats.strip_dirs()
+    print(f"# {setting} trial: {res['sim_s']:.0f} s simulated in {res['wall_s']:.2f} s wall, {res['cpu_s']:.2f} s CPU "
+          f"(under cProfile); load average {os.getloadavg()[0]:.2f}")
+    for key, label in (("cumulative", "cumulative time"), ("tottime", "own time")):
+        print(f"\n## top {top} functions by {label}")
+        stats.sort_stats(key).print_stats(top)
+    print("## per-part CPU time of the trial (s, the Simulation's own timing)")
+    timing = res["timing"]
+    parts = {k: v for k, v in timing.items() if k not in ("wall", "cpu")}
+    for k, v in sorted(parts.items(), key=lambda kv: -kv[1]):
+        print(f"  {k:<12} {v:8.3f}")
+    print(f"  {'(sum)':<12} {sum(parts.values()):8.3f}   trial CPU {timing['cpu']:.3f}")
+    return 0
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("words", nargs="*", help="run only the modules whose name contains one of these")
+    ap.add_argument("--json", type=Path, default=None, help="where to write the JSON (default benchmarks/results/)")
+    ap.add_argument("--no-json", action="store_true", help="write no JSON file")
+    ap.add_argument("--compare", type=Path, default=None, help="an earlier JSON file to compare with")
+    ap.add_argument("--profile", choices=("mission",), default=None, help="profile one trial instead")
+    ap.add_argument("--setting", default="prior", help="the trial to profile: prior, lama, default, floor")
+    ap.add_argument("--time-cap-s", type=float, default=400.0, help="simulated seconds of the profiled trial")
+    ap.add_argument("--top", type=int, default=25, help="functions listed per profile table")
+    args = ap.parse_args(argv)
+    if args.profile == "mission":
+        return profile_mission(args.setting, args.time_cap_s, args.top)
+    started = dt.datetime.now(dt.timezone.utc)
+    try:
+        load_before = list(os.getloadavg())
+    except OSError:
+        load_before = None
+    rows = run_benchmarks(args.words)
+    if not rows:
+        print("no benchmarks found")
+        return 1
+    print_table(rows)
+    if not args.no_json:
+        path = args.json or HERE / "results" / f"{started.strftime('%Y%m%dT%H%M%SZ')}.json"
+        print(f"\nwrote {write_json(rows, path, started, load_before)}")
+    if args.compare is not None:
+        compare(rows, args.compare)
     return 0
 
 
