@@ -257,3 +257,31 @@ def test_registered_reward_accepted_by_cli_and_drawn_by_figures(monkeypatch, tmp
     assert to_rgba(lines["tworeward (n=2)"], 0.25) in drawn["bands"]  # the band has its line's colour
     assert figs.reward_colours(["a", "generative", "b"]) == {"generative": "tab:red", "a": "tab:green",
                                                             "b": "tab:orange"}
+
+
+def test_visible_counts_kept_between_calls_equal_a_fresh_count():
+    """The cached counts (kept where the map near a task did not change) equal the counts a
+    fresh reward casts from every task, over a map revealed scan by scan."""
+    from genexplore.lidar import Lidar, LidarConfig
+    from genexplore.town import TownConfig, generate_town
+
+    rng = np.random.default_rng(3)
+    truth = generate_town(TownConfig(), rng).grid.cells
+    lidar = Lidar(LidarConfig(range_m=10.0, n_rays=180), resolution_m=0.5)
+    observed = np.zeros_like(truth)
+    tasks = np.column_stack([rng.uniform(0, 100, 60), rng.uniform(0, 100, 60)])
+    kept = VisibleEntropyReward(range_m=10.0, n_rays=180)
+    for step in range(6):
+        x, y = 10.0 + 15.0 * step, 10.0 + 14.0 * step
+        lidar.scan(truth, x, y, observed)
+        grid = OccupancyGrid(observed, 0.5)
+        some = tasks[step % 3:: 1 + step % 2]  # tasks come and go between calls
+        fresh = VisibleEntropyReward(range_m=10.0, n_rays=180)(grid, None, some)
+        assert np.array_equal(kept(grid, None, some), fresh)
+    weighted = make_reward("generative", fallback_weight=1e-3)
+    ent = rng.random(truth.shape)
+    first = weighted(OccupancyGrid(observed, 0.5), ent, tasks)
+    observed[:40, :40] = CellState.FREE  # a change near some tasks only
+    again = weighted(OccupancyGrid(observed, 0.5), ent, tasks)
+    assert np.array_equal(again, make_reward("generative", fallback_weight=1e-3)(OccupancyGrid(observed, 0.5), ent, tasks))
+    assert not np.array_equal(first, again)

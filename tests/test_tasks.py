@@ -488,3 +488,13 @@ def test_presets():
     assert set(TASK_PRESETS) >= {"paper", "covering"}
     with pytest.raises(InputError, match="allowed: paper, covering"):
         TaskConfig.preset("dense")
+
+
+def test_dilate_cross_is_binary_dilation():
+    from genexplore.tasks import dilate_cross
+
+    rng = np.random.default_rng(0)
+    for shape in ((1, 1), (1, 7), (6, 1), (13, 17), (40, 40)):
+        mask = rng.random(shape) < 0.2
+        want = ndimage.binary_dilation(mask, ndimage.generate_binary_structure(2, 1))
+        assert np.array_equal(dilate_cross(mask), want)

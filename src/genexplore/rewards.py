@@ -45,7 +45,7 @@ import functools
 import inspect
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
@@ -100,6 +100,7 @@ class VisibleEntropyReward:
 
     range_m: float = 10.0
     n_rays: int = 360
+    _visible: "VisibleCounts" = field(default_factory=lambda: VisibleCounts(), init=False, repr=False, compare=False)
 
     name = "visible"
     needs_entropy = False
@@ -110,10 +111,63 @@ class VisibleEntropyReward:
 
     def __call__(self, observed: OccupancyGrid, entropy: np.ndarray | None, task_positions_m) -> np.ndarray:
         grid = _check_observed(observed)
-        return _visible_fraction(grid, _positions(task_positions_m), self.range_m, int(self.n_rays))
+        return _visible_fraction(grid, _positions(task_positions_m), self.range_m, int(self.n_rays), self._visible)
 
 
-def _visible_fraction(grid: OccupancyGrid, pos: np.ndarray, range_m: float, n_rays: int) -> np.ndarray:
+class VisibleCounts:
+    """Visible-unknown counts per task point, kept between calls where the map did not change.
+
+    A scan from a point reads only the cells within its range (plus the cell its last ray
+    step ends in), so its count stays valid while no cell within ``ceil(range) + 2`` cells of
+    the point changes.  Each call compares the map with the one of the previous call, drops the
+    counts of the points near a changed cell (one summed-area table of the changed cells) and
+    casts rays only from the points without a count: the same counts as casting from every
+    point (:func:`genexplore.lidar.count_visible_unknown` treats every point on its own), at
+    the cost of the points near the robots.  Counts of points not asked for are forgotten.
+    """
+
+    def __init__(self) -> None:
+        self._frame: tuple | None = None
+        self._cells: np.ndarray | None = None
+        self._counts: dict[tuple[float, float], int] = {}
+
+    def __call__(self, grid: OccupancyGrid, rows_f: np.ndarray, cols_f: np.ndarray, range_cells: float,
+                 n_rays: int, pos: np.ndarray) -> np.ndarray:
+        from genexplore.lidar import count_visible_unknown
+
+        cells = grid.cells
+        frame = (cells.shape, float(range_cells), int(n_rays))
+        keys = [(float(x), float(y)) for x, y in pos]
+        if frame != self._frame or self._cells is None:
+            self._counts = {}
+        else:
+            changed = cells != self._cells
+            if changed.any():
+                h, w = cells.shape
+                sat = np.zeros((h + 1, w + 1), dtype=np.int64)
+                np.cumsum(np.cumsum(changed, axis=0), axis=1, out=sat[1:, 1:])
+                k = int(math.ceil(range_cells)) + 2
+                r = np.floor(rows_f).astype(np.int64)
+                c = np.floor(cols_f).astype(np.int64)
+                r0, r1 = np.clip(r - k, 0, h), np.clip(r + k + 1, 0, h)
+                c0, c1 = np.clip(c - k, 0, w), np.clip(c + k + 1, 0, w)
+                hit = (sat[r1, c1] - sat[r0, c1] - sat[r1, c0] + sat[r0, c0]) > 0
+                self._counts = {key: self._counts[key] for key, h_ in zip(keys, hit)
+                                if not h_ and key in self._counts}
+            else:
+                self._counts = {key: self._counts[key] for key in keys if key in self._counts}
+        todo = np.array([key not in self._counts for key in keys], dtype=bool)
+        if todo.any():
+            fresh = count_visible_unknown(cells, rows_f[todo], cols_f[todo], range_cells, n_rays)
+            for i, n in zip(np.flatnonzero(todo), fresh):
+                self._counts[keys[i]] = int(n)
+        self._frame = frame
+        self._cells = cells.copy()
+        return np.array([self._counts[key] for key in keys], dtype=np.int64)
+
+
+def _visible_fraction(grid: OccupancyGrid, pos: np.ndarray, range_m: float, n_rays: int,
+                      cache: VisibleCounts | None = None) -> np.ndarray:
     from genexplore.lidar import count_visible_unknown
 
     if len(pos) == 0:
@@ -125,7 +179,10 @@ def _visible_fraction(grid: OccupancyGrid, pos: np.ndarray, range_m: float, n_ra
     rows_f = (pos[:, 1] - grid.origin_m[1]) / res
     cols_f = (pos[:, 0] - grid.origin_m[0]) / res
     range_cells = range_m / res
-    counts = count_visible_unknown(grid.cells, rows_f, cols_f, range_cells, n_rays)
+    if cache is None:
+        counts = count_visible_unknown(grid.cells, rows_f, cols_f, range_cells, n_rays)
+    else:
+        counts = cache(grid, rows_f, cols_f, range_cells, n_rays, pos)
     return np.asarray(counts, dtype=np.float64) / _open_footprint_cells(range_cells, n_rays)
 
 
@@ -141,6 +198,7 @@ class GenerativeEntropyReward:
     fallback_weight: float = 0.0
     range_m: float = 10.0
     n_rays: int = 360
+    _visible: "VisibleCounts" = field(default_factory=lambda: VisibleCounts(), init=False, repr=False, compare=False)
 
     name = "generative"
     needs_entropy = True
@@ -174,7 +232,7 @@ class GenerativeEntropyReward:
         reward = np.maximum(total, 0.0) / float((2 * half + 1) ** 2)
         weight = float(self.fallback_weight)
         if weight > 0.0:
-            visible = _visible_fraction(grid, pos, self.range_m, int(self.n_rays))
+            visible = _visible_fraction(grid, pos, self.range_m, int(self.n_rays), self._visible)
             reward = (reward + weight * visible) / (1.0 + weight)
         return reward
 

@@ -154,10 +154,21 @@ class TaskConfig:
         return bool(self.frontier_split or self.uncertainty_tasks)
 
 
+def dilate_cross(mask: np.ndarray) -> np.ndarray:
+    """``mask`` grown by its 4 neighbours (``ndimage.binary_dilation(mask, _CROSS)``, nothing
+    beyond the edge), from four shifted ORs: the same cells, at a small part of the cost."""
+    out = mask.copy()
+    out[1:] |= mask[:-1]
+    out[:-1] |= mask[1:]
+    out[:, 1:] |= mask[:, :-1]
+    out[:, :-1] |= mask[:, 1:]
+    return out
+
+
 def frontier_mask(cells: np.ndarray) -> np.ndarray:
     """Known-free cells 4-adjacent to an unknown cell."""
     unknown = cells == UNKNOWN
-    return (cells == FREE) & ndimage.binary_dilation(unknown, _CROSS)
+    return (cells == FREE) & dilate_cross(unknown)
 
 
 class _Clusters(NamedTuple):
@@ -243,10 +254,10 @@ def enclosed_unknown_mask(cells: np.ndarray) -> np.ndarray:
     if n == 0:
         return np.zeros(cells.shape, dtype=bool)
     open_labels = np.zeros(n + 1, dtype=bool)
-    near_free = ndimage.binary_dilation(cells == FREE, _CROSS) & unknown
-    open_labels[np.unique(labels[near_free])] = True
-    edge = np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])
-    open_labels[np.unique(edge)] = True
+    near_free = dilate_cross(cells == FREE) & unknown
+    open_labels[labels[near_free]] = True
+    open_labels[labels[0]] = open_labels[labels[-1]] = True
+    open_labels[labels[:, 0]] = open_labels[labels[:, -1]] = True
     open_labels[0] = True  # label 0 is "not unknown"
     return ~open_labels[labels]
 
