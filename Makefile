@@ -25,8 +25,12 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -m "not slow"
 
+# every benchmark: a table with each target and whether it is met, and a JSON file of the rows
+# (date, git commit, machine) in benchmarks/results/; BENCH_ARGS="mission --compare OLD.json"
+# runs a part and compares, BENCH_ARGS="--profile mission --setting prior" profiles one trial
+BENCH_ARGS ?=
 bench: $(STAMP)
-	OMP_NUM_THREADS=1 $(PY) benchmarks/run.py
+	OMP_NUM_THREADS=1 $(PY) benchmarks/run.py $(BENCH_ARGS)
 
 # The paper's experiment on 20 towns: the paper's three reward settings (its generative entropy
 # literally, as generative-paper) and this project's generative setting, with the default

@@ -71,9 +71,9 @@ def run() -> list[dict]:
     ent = GenerativeEntropy((200, 200), EntropyConfig())
     ent.update(pred1, observed)
     rows.append({"name": "entropy update K=1 (binary)", "value": _best_ms(lambda: ent.update(pred1, observed), inner=20),
-                 "unit": "ms", "target": "< 1", "note": "200x200"})
+                 "unit": "ms", "target": "<= 1", "target_op": "<=", "target_value": 1.0, "note": "200x200"})
     rows.append({"name": "entropy update K=1 (probabilities)",
-                 "value": _best_ms(lambda: ent.update(prob1, observed), inner=20), "unit": "ms", "target": "< 1"})
+                 "value": _best_ms(lambda: ent.update(prob1, observed), inner=20), "unit": "ms", "target": "<= 1", "target_op": "<=", "target_value": 1.0})
     rows.append({"name": "entropy update K=8, mean rule", "value": _best_ms(lambda: ent.update(pred8, observed), inner=10),
                  "unit": "ms"})
     each = GenerativeEntropy((200, 200), EntropyConfig(samples="each"))
@@ -85,7 +85,7 @@ def run() -> list[dict]:
         ent.entropy
 
     rows.append({"name": "entropy update K=1 + read entropy", "value": _best_ms(update_and_read, inner=20),
-                 "unit": "ms", "target": "< 1"})
+                 "unit": "ms", "target": "<= 1", "target_op": "<=", "target_value": 1.0})
     entropy = ent.entropy
 
     # -- rewards, 200 tasks ----------------------------------------------------------------

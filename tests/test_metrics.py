@@ -231,3 +231,30 @@ def test_calibration_known_miscalibration_and_pooling():
     assert math.isnan(calibration(prob, truth, np.zeros(4, bool))["ece"])
     with pytest.raises(InputError, match="n_bins"):
         calibration(prob, truth, np.ones(4, bool), n_bins=0)
+
+
+def test_exploration_metrics_equal_the_separate_metrics():
+    """The one-pass counts give the very floats of coverage, observed-only accuracy and
+    accuracy, over all cells and over the cells ``inside`` a world."""
+    from genexplore.grid import coverage
+    from genexplore.metrics import accuracy
+
+    rng = np.random.default_rng(1)
+    for i in range(40):
+        h, w = (int(v) for v in rng.integers(1, 30, 2))
+        obs = rng.integers(0, 3, (h, w)).astype(np.uint8)
+        truth = rng.integers(0, 3, (h, w)).astype(np.uint8)
+        observable = rng.random((h, w)) < 0.6
+        pred = rng.random((h, w)).astype(np.float32)
+        inside = rng.random((h, w)) < 0.7 if i % 2 else None
+        m = exploration_metrics(obs, truth, observable, pred, inside=inside)
+        within = inside if inside is not None else np.ones((h, w), dtype=bool)
+        occ = predicted_occupied(pred, obs)
+        assert m["explored"] == coverage(obs, observable)
+        assert m["obs_acc_observable"] == observed_only_accuracy(obs, truth, observable)
+        assert m["obs_acc_all"] == observed_only_accuracy(obs, truth, within)
+        assert m["pred_acc_observable"] == accuracy(occ, truth, observable)
+        assert m["pred_acc_all"] == accuracy(occ, truth, within)
+        assert m["known_all"] == np.count_nonzero((obs != 0) & within) / max(int(within.sum()), 1)
+    with pytest.raises(InputError):
+        exploration_metrics(obs, truth, observable, np.full((h, w), 1.5))

@@ -302,3 +302,44 @@ def test_polyline_hits_samples_every_cell_crossed():
     off_map = np.array([[0.25, 0.25], [-1.0, 0.25]])
     assert polyline_hits(mask, off_map, 0.0, 0.0, RES, False, True)
     assert not polyline_hits(mask, off_map, 0.0, 0.0, RES, False, False)
+
+
+def test_plan_without_a_cached_search_gives_the_full_search_path():
+    """A plan from a start with no cached search stops its search at the goal; its path is
+    the path of the full (cached) search."""
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        h, w = (int(v) for v in rng.integers(5, 60, 2))
+        cells = np.where(rng.random((h, w)) < 0.08, CellState.OCCUPIED, CellState.FREE).astype(np.uint8)
+        full, early = GridPlanner(0.5, robot_radius_m=0.3), GridPlanner(0.5, robot_radius_m=0.3)
+        full.update(cells)
+        early.update(cells)
+        for _ in range(5):
+            s, g = rng.uniform(0, [w * 0.5, h * 0.5]), rng.uniform(0, [w * 0.5, h * 0.5])
+            full.cost_map_m(s)  # the full search, cached
+            a, b = full.plan(s, g), early.plan(s, g)
+            assert (a is None) == (b is None)
+            if a is not None:
+                assert np.array_equal(a, b)
+
+
+def test_coarse_travel_times_on_a_fine_map():
+    """At 0.1 m with 0.5 m travel cells: a door the robot fits through stays open, a closed
+    wall stays closed, and the times stay within a few travel cells of the exact ones."""
+    cells = np.full((100, 200), CellState.FREE, dtype=np.uint8)  # 20 m x 10 m at 0.1 m
+    cells[:, 100:102] = CellState.OCCUPIED  # a 0.2 m wall at x = 10 m ...
+    cells[40:55, 100:102] = CellState.FREE  # ... with a 1.5 m door
+    cells[:, 150:152] = CellState.OCCUPIED  # a closed wall at x = 15 m
+    exact = GridPlanner(0.1, robot_radius_m=0.5, goal_tolerance_m=1.0)
+    coarse = GridPlanner(0.1, robot_radius_m=0.5, goal_tolerance_m=1.0, travel_cell_m=0.5)
+    assert (exact.travel_factor, coarse.travel_factor) == (1, 5)
+    for p in (exact, coarse):
+        p.update(cells)
+    goals = np.array([[12.0, 1.0], [12.0, 9.0], [5.0, 9.5], [17.0, 5.0]])
+    t_exact = exact.travel_time_s((2.0, 1.0), goals, 1.0)
+    t_coarse = coarse.travel_time_s((2.0, 1.0), goals, 1.0)
+    assert np.isinf(t_exact[3]) and np.isinf(t_coarse[3])
+    assert np.all(np.abs(t_coarse[:3] - t_exact[:3]) <= 2.0)  # a few 0.5 m cells at 1 m/s
+    assert np.all(t_coarse[:3] >= np.linalg.norm(goals[:3] - [2.0, 1.0], axis=1) - 1e-9)
+    # the paths are planned on the map's own cells either way
+    assert np.array_equal(coarse.plan((2.0, 1.0), goals[0]), exact.plan((2.0, 1.0), goals[0]))

@@ -498,3 +498,20 @@ def test_dilate_cross_is_binary_dilation():
         mask = rng.random(shape) < 0.2
         want = ndimage.binary_dilation(mask, ndimage.generate_binary_structure(2, 1))
         assert np.array_equal(dilate_cross(mask), want)
+
+
+def test_cluster_sites_are_the_first_of_a_stable_sort():
+    """The centroid-nearest cell of each cluster is the first cell of its label in
+    ``np.lexsort((d2, lab))`` (ties go to the first cell in row-major order)."""
+    from genexplore.tasks import _clusters
+
+    rng = np.random.default_rng(2)
+    for density in (0.05, 0.3, 0.7):
+        mask = rng.random((50, 70)) < density
+        mask[10:13, 10:13] = True  # a cluster with tied distances (a square's corners)
+        cl = _clusters(mask)
+        d2 = (cl.rows - np.bincount(cl.lab, cl.rows)[cl.lab] / cl.sizes[cl.lab]) ** 2 + (
+            cl.cols - np.bincount(cl.lab, cl.cols)[cl.lab] / cl.sizes[cl.lab]) ** 2
+        order = np.lexsort((d2, cl.lab))
+        want = order[np.r_[True, cl.lab[order][1:] != cl.lab[order][:-1]]]
+        assert np.array_equal(cl.site, want)

@@ -141,10 +141,14 @@ class EntropyConfig:
 def binary_entropy_bits(p: np.ndarray) -> np.ndarray:
     """``-p log2 p - (1-p) log2 (1-p)`` elementwise, with ``0 log 0 = 0`` (so H(0) = H(1) = 0)."""
     p = np.asarray(p, dtype=np.float64)
-    q = 1.0 - p
-    with np.errstate(divide="ignore", invalid="ignore"):
-        h = -(np.where(p > 0, p * np.log2(p), 0.0) + np.where(q > 0, q * np.log2(q), 0.0))
-    return np.maximum(h, 0.0)
+    # only the cells strictly between 0 and 1 need logarithms (on a mission map most cells are
+    # observed, with p exactly 0 or 1); the others are 0
+    h = np.zeros(p.shape)
+    inner = (p > 0.0) & (p < 1.0)
+    x = p[inner]
+    q = 1.0 - x
+    h[inner] = np.maximum(-(x * np.log2(x) + q * np.log2(q)), 0.0)
+    return h
 
 
 def logodds_entropy_bits(logodds: np.ndarray) -> np.ndarray:

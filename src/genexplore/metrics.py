@@ -42,6 +42,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 from genexplore.errors import InputError
@@ -96,7 +97,52 @@ def observed_only_accuracy(observed_cells, truth_cells, within: np.ndarray | Non
     return _ratio(score[within].sum(), n)
 
 
-def exploration_metrics(observed_cells, truth_cells, observable: np.ndarray, pred_prob=None) -> dict[str, float]:
+@njit(cache=True)
+def _metric_counts(obs, truth, observable, inside, prob, has_prob):  # fmt: skip
+    """One pass over the map: the counts behind :func:`exploration_metrics`.
+
+    Returns int64 ``[12]``: over the observable cells (0-4) and the cells ``inside`` (5-9)
+    the cells, the known cells, the known cells right, the unknown cells, and the cells the
+    predicted map gets right; then 10: probabilities outside [0, 1] (or NaN), 11: unused."""
+    out = np.zeros(12, dtype=np.int64)
+    h, w = obs.shape
+    for r in range(h):
+        for c in range(w):
+            o = obs[r, c]
+            t_occ = truth[r, c] == 2
+            known = o != 0
+            o_occ = o == 2
+            if known:
+                pred_occ = o_occ
+            else:
+                pred_occ = False
+                if has_prob:
+                    p = prob[r, c]
+                    pred_occ = p > 0.5
+            if has_prob:
+                p = prob[r, c]
+                if not (p >= 0.0 and p <= 1.0):
+                    out[10] += 1
+            for base in (0, 5):
+                if base == 0:
+                    inmask = observable[r, c]
+                else:
+                    inmask = inside[r, c]
+                if inmask:
+                    out[base] += 1
+                    if known:
+                        out[base + 1] += 1
+                        if o_occ == t_occ:
+                            out[base + 2] += 1
+                    else:
+                        out[base + 3] += 1
+                    if pred_occ == t_occ:
+                        out[base + 4] += 1
+    return out
+
+
+def exploration_metrics(observed_cells, truth_cells, observable: np.ndarray, pred_prob=None, *,
+                        inside: np.ndarray | None = None) -> dict[str, float]:
     """The quantities logged over a mission at one instant.
 
     ``observable`` is :func:`genexplore.grid.observable_mask` of the truth (computed once per
@@ -104,7 +150,11 @@ def exploration_metrics(observed_cells, truth_cells, observable: np.ndarray, pre
     The keys are the trial log's column names (:data:`genexplore.mission.SERIES_COLUMNS`):
     ``explored`` (share of the observable cells known), ``known_all``, ``obs_acc_*``
     (observed-only accuracy, unknown cells counted as a 50 % guess) and ``pred_acc_*``
-    (predicted-map accuracy), each over the observable cells and over all cells.
+    (predicted-map accuracy), each over the observable cells and over all cells, or over the
+    cells of ``inside`` when it is given (a map whose unmapped surroundings are outside the
+    world).  The figures are the ones :func:`coverage`, :func:`observed_only_accuracy` and
+    :func:`accuracy` give, computed from the counts of one pass over the map (each is a ratio of
+    whole numbers, or of half-whole ones, so the same floats come out).
     """
     obs = _cells("observed_cells", observed_cells)
     truth = _cells("truth_cells", truth_cells)
@@ -112,18 +162,39 @@ def exploration_metrics(observed_cells, truth_cells, observable: np.ndarray, pre
         raise InputError(
             f"observed {obs.shape}, truth {truth.shape} and observable {observable.shape} shapes differ"
         )
+    if inside is not None and np.shape(inside) != truth.shape:
+        raise InputError(f"inside {np.shape(inside)} and truth {truth.shape} shapes differ")
+    if pred_prob is None:
+        prob, has_prob = np.zeros((1, 1)), False
+    else:
+        prob = np.asarray(pred_prob)
+        if prob.ndim == 3 or prob.dtype not in (np.float32, np.float64):
+            prob = np.asarray(pred_prob, dtype=np.float64)
+            if prob.ndim == 3:
+                prob = prob.mean(axis=0)
+        if prob.shape != obs.shape:
+            raise InputError(f"pred_prob must be [H, W] or [K, H, W] with (H, W) = {obs.shape}, "
+                             f"got {np.shape(pred_prob)}")
+        has_prob = True
+    all_cells = inside is None
+    within = np.ones((1, 1), dtype=bool) if all_cells else np.asarray(inside, dtype=bool)
+    n = _metric_counts(obs, truth, np.asarray(observable, dtype=bool),
+                       np.broadcast_to(within, obs.shape), prob, has_prob)
+    if n[10]:
+        raise InputError("pred_prob must hold occupancy probabilities in [0, 1]")
+    # unknown cells score one half: the sum is a whole number of halves, exact in float64
+    score_obs, score_in = n[2] + 0.5 * n[3], n[7] + 0.5 * n[8]
     out = {
-        "explored": coverage(obs, observable),
-        "known_all": float(np.count_nonzero(obs != UNKNOWN) / obs.size),
-        "obs_acc_observable": observed_only_accuracy(obs, truth, observable),
-        "obs_acc_all": observed_only_accuracy(obs, truth),
+        "explored": 1.0 if n[0] == 0 else float(int(n[1]) / int(n[0])),
+        "known_all": float(int(n[6]) / (obs.size if all_cells else max(int(n[5]), 1))),
+        "obs_acc_observable": _ratio(score_obs, n[0]),
+        "obs_acc_all": float(score_in / obs.size) if all_cells else _ratio(score_in, n[5]),
         "pred_acc_observable": float("nan"),
         "pred_acc_all": float("nan"),
     }
-    if pred_prob is not None:
-        occ = predicted_occupied(pred_prob, obs)
-        out["pred_acc_observable"] = accuracy(occ, truth, observable)
-        out["pred_acc_all"] = accuracy(occ, truth)
+    if has_prob:
+        out["pred_acc_observable"] = _ratio(n[4], n[0])
+        out["pred_acc_all"] = float(int(n[9]) / obs.size) if all_cells else _ratio(n[9], n[5])
     return out
 
 

@@ -21,11 +21,14 @@ Rules (tested in ``tests/test_planner.py``):
   the goal is unreachable.  Points outside the grid are unreachable.
 * **Travel time** is ``max(geodesic length, straight-line distance) / speed``: the geodesic
   runs between cell centres, and taking the maximum keeps it no shorter than the straight
-  line between the exact points.  Unreachable goals get ``inf``.
+  line between the exact points.  Unreachable goals get ``inf``.  On a map finer than
+  ``travel_cell_m`` the geodesic is searched on cells of about that size (a 0.1 m map's
+  travel times cost what a 0.5 m map's do; see :meth:`GridPlanner.travel_time_s`).
 * **Caching.**  One full Dijkstra from a start cell gives the cost to every cell and the
   predecessor of every cell at once; both are cached per start cell until the blocked cells
   change, so :meth:`GridPlanner.plan` from a robot whose travel times were just computed
-  only traces the predecessors back.  The blocked map is grown incrementally: known cells
+  only traces the predecessors back; a plan from a start with no cached search stops its search
+  once the goal is settled (the same path, a smaller search).  The blocked map is grown incrementally: known cells
   never change state in a mission, so an update that adds occupied cells stamps only their
   footprints, and an update that blocks no new cell (only free cells seen, or obstacles
   inside already blocked zones) keeps the cached searches.  ``map_version`` counts updates,
@@ -78,8 +81,13 @@ def stamp_offsets(mask, rows, cols, off_r, off_c):  # fmt: skip
 
 
 @njit(cache=True)
-def dijkstra(closed_padded, n_cols_padded, start, buckets):  # fmt: skip
+def dijkstra(closed_padded, n_cols_padded, start, buckets, goal=-1):  # fmt: skip
     """8-connected Dijkstra from the flat cell ``start`` of a padded grid.
+
+    With ``goal >= 0`` the search stops once that cell is settled: every settled cell (the goal
+    and each cell of its predecessor chain among them) then has the distance and predecessor
+    the full search gives it, since the full search settles cells in the same order; the cells
+    not yet settled are left inf / -1.
 
     ``closed_padded`` (bool, flat) is true on blocked cells and on a one-cell border around the
     grid, so the inner loop needs no bounds checks; it is copied, not changed.  ``buckets``
@@ -118,6 +126,8 @@ def dijkstra(closed_padded, n_cols_padded, start, buckets):  # fmt: skip
             if closed[u]:
                 continue  # a stale entry of a cell settled earlier
             closed[u] = True
+            if u == goal:
+                return _unsettled_to_inf(dist, pred, closed, closed_padded)
             d = dist[u]
             for j in range(8):
                 v = u + offs[j]
@@ -131,6 +141,16 @@ def dijkstra(closed_padded, n_cols_padded, start, buckets):  # fmt: skip
                     buckets[s, counts[s]] = v
                     counts[s] += 1
         counts[slot] = 0
+    return dist, pred
+
+
+@njit(cache=True)
+def _unsettled_to_inf(dist, pred, closed, closed_padded):  # fmt: skip
+    """After an early stop: forget the tentative values of the cells not settled."""
+    for v in range(dist.size):
+        if not closed[v] or closed_padded[v]:
+            dist[v] = np.inf
+            pred[v] = -1
     return dist, pred
 
 
@@ -246,10 +266,16 @@ class GridPlanner:
         robot_radius_m: float = 0.5,
         origin_m: tuple[float, float] = (0.0, 0.0),
         goal_tolerance_m: float = 1.0,
+        travel_cell_m: float | None = None,
     ):
         check_positive("resolution_m", resolution_m)
         check_positive("robot_radius_m", robot_radius_m, allow_zero=True)
         check_positive("goal_tolerance_m", goal_tolerance_m, allow_zero=True)
+        if travel_cell_m is not None:
+            check_positive("travel_cell_m", travel_cell_m)
+        #: cells of the travel-time search per map cell along each axis (1: the map's own cells)
+        self.travel_factor = 1 if travel_cell_m is None else max(1, int(round(travel_cell_m / resolution_m)))
+        self._coarse: dict | None = None  # the travel-time search grid, rebuilt when blocked changes
         self.resolution_m = float(resolution_m)
         self.robot_radius_m = float(robot_radius_m)
         self.goal_tolerance_m = float(goal_tolerance_m)
@@ -297,6 +323,7 @@ class GridPlanner:
             if self._buckets is None or self._buckets.shape[1] < 8 * self._closed_padded.size + 1:
                 self._buckets = np.empty((3, 8 * self._closed_padded.size + 1), dtype=np.int32)
             self._cache.clear()
+            self._coarse = None
             self.blocked_version += 1
         self._occupied = occupied
         self.map_version += 1
@@ -340,16 +367,23 @@ class GridPlanner:
             raise InputError(f"{name} must be finite (x_m, y_m) points of shape [N, 2], got shape {np.shape(xy)}")
         return arr
 
-    def _search(self, cell: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-        """(cost map ``[H, W]`` in metres, padded predecessors) of the Dijkstra from ``cell``, cached."""
+    def _search(self, cell: tuple[int, int], goal: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(cost map ``[H, W]`` in metres, padded predecessors) of the Dijkstra from ``cell``, cached.
+
+        With a ``goal`` cell and no cached search from ``cell``, the search stops once the goal
+        is settled (:func:`dijkstra`) and is not cached: the goal's distance and path are those
+        of the full search, the cells farther away are left unreached."""
         cached = self._cache.get(cell)
         if cached is None:
             n_rows, n_cols = self.blocked.shape
             start = (cell[0] + 1) * (n_cols + 2) + cell[1] + 1
-            dist, pred = dijkstra(self._closed_padded, n_cols + 2, start, self._buckets)
+            stop = -1 if goal is None else (goal[0] + 1) * (n_cols + 2) + goal[1] + 1
+            dist, pred = dijkstra(self._closed_padded, n_cols + 2, start, self._buckets, stop)
             dist *= self.resolution_m
             cost = dist.reshape(n_rows + 2, n_cols + 2)[1:-1, 1:-1]
             cost.flags.writeable = False
+            if goal is not None:
+                return cost, pred
             cached = (cost, pred)
             self._cache[cell] = cached
             if len(self._cache) > _CACHE_SIZE:
@@ -374,7 +408,7 @@ class GridPlanner:
         if not (s_ok[0] and g_ok[0]):
             return None
         s_cell, g_cell = (int(sr[0]), int(sc[0])), (int(gr[0]), int(gc[0]))
-        dist, pred = self._search(s_cell)
+        dist, pred = self._search(s_cell, goal=g_cell)
         if not np.isfinite(dist[g_cell]):
             return None
         n_cols_padded = dist.shape[1] + 2
@@ -398,13 +432,61 @@ class GridPlanner:
         if not ok[0]:
             return np.full(self._require_map().shape, np.inf)
         return self._search((int(sr[0]), int(sc[0])))[0]
+    def _coarse_cost_m(self, cell: tuple[int, int]) -> np.ndarray:
+        """Geodesic distance (m) on the travel grid from the travel cell holding map ``cell``.
+
+        A travel cell (``travel_factor`` x ``travel_factor`` map cells) is blocked only when all
+        its map cells are, so a door the robot fits through stays open; a wall still closes
+        the travel grid where its blocked band (the wall grown by the robot's radius on both
+        sides) is at least two travel cells wide, since such a band holds a whole row or
+        column of travel cells (a 0.5 m robot and 0.5 m travel cells: a band of >= 1.1 m).
+        Searches are cached per travel cell until the blocked map changes."""
+        f = self.travel_factor
+        if self._coarse is None:
+            blocked = self.blocked
+            h, w = blocked.shape
+            hc, wc = -(-h // f), -(-w // f)
+            padded = np.ones((hc * f, wc * f), dtype=bool)
+            padded[:h, :w] = blocked
+            coarse = padded.reshape(hc, f, wc, f).all(axis=(1, 3))
+            closed = np.pad(coarse, 1, constant_values=True).ravel()
+            self._coarse = {"shape": (hc, wc), "closed": closed, "cache": OrderedDict(),
+                            "buckets": np.empty((3, 8 * closed.size + 1), dtype=np.int32)}
+        c = self._coarse
+        key = (cell[0] // f, cell[1] // f)
+        cost = c["cache"].get(key)
+        if cost is None:
+            hc, wc = c["shape"]
+            start = (key[0] + 1) * (wc + 2) + key[1] + 1
+            dist, _ = dijkstra(c["closed"], wc + 2, start, c["buckets"])
+            cost = dist.reshape(hc + 2, wc + 2)[1:-1, 1:-1] * (f * self.resolution_m)
+            c["cache"][key] = cost
+            if len(c["cache"]) > _CACHE_SIZE:
+                c["cache"].popitem(last=False)
+        return cost
+
     def travel_time_s(self, start_xy, goals_xy, speed_mps: float) -> np.ndarray:
-        """Expected travel time (s) from ``start_xy`` to each goal of ``goals_xy [N, 2]``."""
+        """Expected travel time (s) from ``start_xy`` to each goal of ``goals_xy [N, 2]``.
+
+        With ``travel_factor`` > 1 (``travel_cell_m`` larger than the map's cells) the geodesic
+        is taken on the coarser travel grid (:meth:`_coarse_cost_m`) between the travel cells of
+        the snapped start and goals: an estimate for the allocator, within about a travel
+        cell per turn of the exact one, at a small part of the cost on a fine map.  Paths
+        (:meth:`plan`) are always planned on the map's own cells."""
         check_positive("speed_mps", speed_mps)
         start = self._as_points("start_xy", start_xy)[0]
         goals = self._as_points("goals_xy", goals_xy) if len(np.asarray(goals_xy)) else np.zeros((0, 2))
-        cost = self.cost_map_m(start)
         gr, gc, ok = self._snap(goals, self.goal_tolerance_m)
-        geodesic = np.where(ok, cost[gr, gc], np.inf)
+        if self.travel_factor > 1:
+            sr, sc, s_ok = self._snap(start[None], np.inf)
+            if s_ok[0]:
+                f = self.travel_factor
+                cost = self._coarse_cost_m((int(sr[0]), int(sc[0])))
+                geodesic = np.where(ok, cost[gr // f, gc // f], np.inf)
+            else:
+                geodesic = np.full(len(goals), np.inf)
+        else:
+            cost = self.cost_map_m(start)
+            geodesic = np.where(ok, cost[gr, gc], np.inf)
         straight = np.linalg.norm(goals - start, axis=1)
         return np.maximum(geodesic, straight) / float(speed_mps)

@@ -65,6 +65,7 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
@@ -191,9 +192,26 @@ def _clusters(mask: np.ndarray) -> _Clusters:
     mean_r = np.bincount(lab, weights=rows, minlength=n + 1) / np.maximum(sizes, 1)
     mean_c = np.bincount(lab, weights=cols, minlength=n + 1) / np.maximum(sizes, 1)
     d2 = (rows - mean_r[lab]) ** 2 + (cols - mean_c[lab]) ** 2
-    order = np.lexsort((d2, lab))  # by label, then distance to the centroid
-    first = order[np.r_[True, lab[order][1:] != lab[order][:-1]]]
-    return _Clusters(rows, cols, lab, sizes, first)
+    return _Clusters(rows, cols, lab, sizes, _nearest_per_label(lab, d2, n + 1))
+
+
+@njit(cache=True)
+def _nearest_per_label(lab, d2, n_labels):  # fmt: skip
+    """Per label present (in label order): the index of its smallest ``d2``, the first such
+    index on ties, i.e. the first index of each label in ``np.lexsort((d2, lab))`` (a stable
+    sort), without sorting."""
+    best = np.full(n_labels, -1, dtype=np.int64)
+    for i in range(lab.size):
+        k = lab[i]
+        if best[k] < 0 or d2[i] < d2[best[k]]:
+            best[k] = i
+    out = np.empty(n_labels, dtype=np.int64)
+    m = 0
+    for k in range(n_labels):
+        if best[k] >= 0:
+            out[m] = best[k]
+            m += 1
+    return out[:m]
 
 
 def frontier_clusters(cells: np.ndarray, min_cells: int, *,

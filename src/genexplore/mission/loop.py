@@ -122,7 +122,7 @@ class Simulation:
         self.lidar = Lidar(config.lidar, self.res, self.origin)
         self.reach_m = float(config.tasks.reach_radius_m)
         self.planner = GridPlanner(self.res, robot_radius_m=config.robot_radius_m, origin_m=self.origin,
-                                   goal_tolerance_m=self.reach_m)
+                                   goal_tolerance_m=self.reach_m, travel_cell_m=config.travel_cell_m)
         # the signal that drives the reward and the uncertainty tasks, and shadows of the other
         # stateful signals, fed the same predictions, so all can be scored at the snapshots
         self.entropy = make_signal(None, self.shape, config.entropy)
@@ -170,12 +170,13 @@ class Simulation:
 
     def _travel_time(self, agent_id: int, from_xy: np.ndarray, to_xy: np.ndarray) -> np.ndarray:
         """Robot -> tasks: geodesic on the known map; task -> tasks: straight line."""
-        from_xy = np.asarray(from_xy, dtype=np.float64)
+        from_xy = np.asarray(from_xy, dtype=np.float64).reshape(2)
         to_xy = np.asarray(to_xy, dtype=np.float64).reshape(-1, 2)
-        if self.cfg.travel == "geodesic" and np.array_equal(from_xy, self.robots[agent_id].xy):
+        at = self.robots[agent_id].xy
+        if self.cfg.travel == "geodesic" and from_xy[0] == at[0] and from_xy[1] == at[1]:
             self._refresh_planner()
             return self.planner.travel_time_s(from_xy, to_xy, self.cfg.speed_mps)
-        return np.hypot(*(to_xy - from_xy).T) / self.cfg.speed_mps
+        return np.hypot(to_xy[:, 0] - from_xy[0], to_xy[:, 1] - from_xy[1]) / self.cfg.speed_mps
 
     def _refresh_planner(self) -> None:
         if self.map.dirty:
@@ -275,18 +276,9 @@ class Simulation:
         from genexplore.metrics import exploration_metrics
 
         with self._timed("metrics"):
-            out = exploration_metrics(self.map.cells, self.world.cells, self.world.observable, self.prediction)
-            inside = self.world.inside
-            if inside is not None:  # the "all cells" figures count only the cells inside the world
-                from genexplore.metrics import accuracy, observed_only_accuracy, predicted_occupied
-
-                out["known_all"] = float(np.count_nonzero((self.map.cells != UNKNOWN) & inside)
-                                         / max(int(inside.sum()), 1))
-                out["obs_acc_all"] = observed_only_accuracy(self.map.cells, self.world.cells, inside)
-                if self.prediction is not None:
-                    occ = predicted_occupied(self.prediction, self.map.cells)
-                    out["pred_acc_all"] = accuracy(occ, self.world.cells, inside)
-            return out
+            # the "all cells" figures count only the cells inside the world when some are outside
+            return exploration_metrics(self.map.cells, self.world.cells, self.world.observable, self.prediction,
+                                       inside=self.world.inside)
 
     # -- motion -----------------------------------------------------------------------------
     def _ensure_path(self, robot: Robot, tasks: dict[int, np.ndarray]) -> None:

@@ -1,0 +1,55 @@
+"""The benchmark runner's target check and JSON file, and the floor plan the mission
+benchmark explores (no timings are asserted)."""
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_target_met_and_json(tmp_path):
+    run = _load("run")
+    rows = [
+        {"bench": "a", "name": "fast", "value": 120.0, "unit": "x", "target_op": ">=", "target_value": 100},
+        {"bench": "a", "name": "slow", "value": 80.0, "unit": "x", "target_op": ">=", "target_value": 100},
+        {"bench": "a", "name": "small", "value": 0.5, "unit": "ms", "target_op": "<=", "target_value": 1},
+        {"bench": "a", "name": "untargeted", "value": 3.0, "unit": "ms"},
+    ]
+    assert [run.target_met(r) for r in rows] == [True, False, True, None]
+    with pytest.raises(ValueError, match="target_op"):
+        run.target_met({"name": "bad", "value": 1.0, "target_op": "<", "target_value": 2})
+    import datetime as dt
+
+    path = run.write_json(rows, tmp_path / "r" / "x.json", dt.datetime.now(dt.timezone.utc), [1.0, 1.0, 1.0])
+    doc = json.loads(path.read_text())
+    assert [r["met"] for r in doc["rows"]] == [True, False, True, None]
+    assert doc["machine"]["cpu_count"] >= 1 and len(doc["machine"]["load_avg"]) == 3
+    assert "date" in doc and "git_commit" in doc
+
+
+def test_floor_plan_is_walled_and_connected():
+    from scipy import ndimage
+
+    from genexplore.grid import FREE, OCCUPIED
+
+    cells = _load("bench_mission").floor_plan()
+    assert cells.shape == (600, 600)
+    assert (cells[0] == OCCUPIED).all() and (cells[:, -1] == OCCUPIED).all()
+    _, n = ndimage.label(cells == FREE)
+    assert n == 1  # every room has a door
+    walls = (cells == OCCUPIED).mean()
+    assert 0.03 < walls < 0.15
+    assert np.array_equal(cells, _load("bench_mission").floor_plan())  # deterministic
