@@ -515,3 +515,31 @@ def test_cluster_sites_are_the_first_of_a_stable_sort():
         order = np.lexsort((d2, cl.lab))
         want = order[np.r_[True, cl.lab[order][1:] != cl.lab[order][:-1]]]
         assert np.array_equal(cl.site, want)
+
+
+def test_enclosed_unknown_mask_equals_labelling_the_unknown_regions():
+    from genexplore.tasks import enclosed_unknown_mask
+
+    rng = np.random.default_rng(5)
+    cross = ndimage.generate_binary_structure(2, 1)
+    for shape in ((1, 1), (3, 9), (30, 40)):
+        for p in ((0.6, 0.2, 0.2), (0.3, 0.1, 0.6), (0.2, 0.6, 0.2)):
+            cells = rng.choice(3, size=shape, p=p).astype(np.uint8)
+            unknown = cells == CellState.UNKNOWN
+            labels, n = ndimage.label(unknown, cross)
+            near_free = ndimage.binary_dilation(cells == CellState.FREE, cross) & unknown
+            open_ = set(labels[near_free]) | set(labels[0]) | set(labels[-1]) | set(labels[:, 0]) | set(labels[:, -1])
+            want = unknown & ~np.isin(labels, list(open_))
+            assert np.array_equal(enclosed_unknown_mask(cells), want)
+
+
+def test_label8_numbers_clusters_as_ndimage_label():
+    from genexplore.tasks import _label8
+
+    rng = np.random.default_rng(6)
+    square = ndimage.generate_binary_structure(2, 2)
+    for _ in range(30):
+        mask = rng.random(tuple(int(v) for v in rng.integers(1, 40, 2))) < rng.random()
+        want, n = ndimage.label(mask, square)
+        got, k = _label8(mask)
+        assert k == n and np.array_equal(got, want)

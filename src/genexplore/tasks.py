@@ -182,8 +182,46 @@ class _Clusters(NamedTuple):
     site: np.ndarray  # [k'] index (into rows/cols) of the centroid-nearest cell of each label
 
 
+@njit(cache=True)
+def _label8(mask):  # fmt: skip
+    """8-connected labels of ``mask`` (int32, 1..n, numbered in raster order of each cluster's
+    first cell, as ``ndimage.label(mask, _SQUARE)`` numbers them) and n, by a flood fill that
+    visits only the cells of the mask."""
+    h, w = mask.shape
+    labels = np.zeros((h, w), dtype=np.int32)
+    queue = np.empty(h * w, dtype=np.int64)
+    n = 0
+    for r0 in range(h):
+        for c0 in range(w):
+            if not mask[r0, c0] or labels[r0, c0] != 0:
+                continue
+            n += 1
+            labels[r0, c0] = n
+            queue[0] = r0 * w + c0
+            head = 0
+            tail = 1
+            while head < tail:
+                v = queue[head]
+                head += 1
+                r = v // w
+                c = v % w
+                for dr in range(-1, 2):
+                    rr = r + dr
+                    if rr < 0 or rr >= h:
+                        continue
+                    for dc in range(-1, 2):
+                        cc = c + dc
+                        if cc < 0 or cc >= w:
+                            continue
+                        if mask[rr, cc] and labels[rr, cc] == 0:
+                            labels[rr, cc] = n
+                            queue[tail] = rr * w + cc
+                            tail += 1
+    return labels, n
+
+
 def _clusters(mask: np.ndarray) -> _Clusters:
-    labels, n = ndimage.label(mask, _SQUARE)
+    labels, n = _label8(np.ascontiguousarray(mask, dtype=bool))
     rows, cols = np.nonzero(mask)
     lab = labels[rows, cols]
     sizes = np.bincount(lab, minlength=n + 1)
@@ -266,18 +304,60 @@ def _most_uncertain_first(cl: _Clusters, uncertainty: np.ndarray, min_cells: int
 
 
 def enclosed_unknown_mask(cells: np.ndarray) -> np.ndarray:
-    """Unknown cells in 4-connected unknown regions touching neither the map edge nor free cells."""
-    unknown = cells == UNKNOWN
-    labels, n = ndimage.label(unknown, _CROSS)
-    if n == 0:
-        return np.zeros(cells.shape, dtype=bool)
-    open_labels = np.zeros(n + 1, dtype=bool)
-    near_free = dilate_cross(cells == FREE) & unknown
-    open_labels[labels[near_free]] = True
-    open_labels[labels[0]] = open_labels[labels[-1]] = True
-    open_labels[labels[:, 0]] = open_labels[labels[:, -1]] = True
-    open_labels[0] = True  # label 0 is "not unknown"
-    return ~open_labels[labels]
+    """Unknown cells in 4-connected unknown regions touching neither the map edge nor free cells.
+
+    Computed as the unknown cells a 4-connected flood fill through unknown cells does not
+    reach from the unknown cells on the edge or next to a free cell (the same cells as
+    labelling the unknown regions and keeping the closed ones, at the cost of the open ones)."""
+    return _enclosed_unknown(np.ascontiguousarray(cells))
+
+
+@njit(cache=True)
+def _enclosed_unknown(cells):  # fmt: skip
+    h, w = cells.shape
+    reached = np.zeros((h, w), dtype=np.bool_)
+    queue = np.empty(h * w, dtype=np.int64)
+    n = 0
+    for r in range(h):
+        for c in range(w):
+            if cells[r, c] != 0:
+                continue
+            seed = r == 0 or r == h - 1 or c == 0 or c == w - 1
+            if not seed:
+                seed = (cells[r - 1, c] == 1 or cells[r + 1, c] == 1 or cells[r, c - 1] == 1
+                        or cells[r, c + 1] == 1)
+            if seed:
+                reached[r, c] = True
+                queue[n] = r * w + c
+                n += 1
+    i = 0
+    while i < n:
+        v = queue[i]
+        i += 1
+        r = v // w
+        c = v % w
+        for k in range(4):
+            rr = r
+            cc = c
+            if k == 0:
+                rr = r - 1
+            elif k == 1:
+                rr = r + 1
+            elif k == 2:
+                cc = c - 1
+            else:
+                cc = c + 1
+            if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                continue
+            if cells[rr, cc] == 0 and not reached[rr, cc]:
+                reached[rr, cc] = True
+                queue[n] = rr * w + cc
+                n += 1
+    out = np.zeros((h, w), dtype=np.bool_)
+    for r in range(h):
+        for c in range(w):
+            out[r, c] = cells[r, c] == 0 and not reached[r, c]
+    return out
 
 
 def cover_sites(targets_m: np.ndarray, valid: np.ndarray, tasks_m: np.ndarray,
