@@ -316,43 +316,44 @@ def enclosed_unknown_mask(cells: np.ndarray) -> np.ndarray:
 def _enclosed_unknown(cells):  # fmt: skip
     h, w = cells.shape
     reached = np.zeros((h, w), dtype=np.bool_)
-    queue = np.empty(h * w, dtype=np.int64)
+    qr = np.empty(h * w, dtype=np.int32)
+    qc = np.empty(h * w, dtype=np.int32)
     n = 0
     for r in range(h):
         for c in range(w):
             if cells[r, c] != 0:
                 continue
-            seed = r == 0 or r == h - 1 or c == 0 or c == w - 1
-            if not seed:
-                seed = (cells[r - 1, c] == 1 or cells[r + 1, c] == 1 or cells[r, c - 1] == 1
-                        or cells[r, c + 1] == 1)
-            if seed:
+            if (r == 0 or r == h - 1 or c == 0 or c == w - 1 or cells[r - 1, c] == 1 or cells[r + 1, c] == 1
+                    or cells[r, c - 1] == 1 or cells[r, c + 1] == 1):
                 reached[r, c] = True
-                queue[n] = r * w + c
+                qr[n] = r
+                qc[n] = c
                 n += 1
     i = 0
     while i < n:
-        v = queue[i]
+        r = qr[i]
+        c = qc[i]
         i += 1
-        r = v // w
-        c = v % w
-        for k in range(4):
-            rr = r
-            cc = c
-            if k == 0:
-                rr = r - 1
-            elif k == 1:
-                rr = r + 1
-            elif k == 2:
-                cc = c - 1
-            else:
-                cc = c + 1
-            if rr < 0 or rr >= h or cc < 0 or cc >= w:
-                continue
-            if cells[rr, cc] == 0 and not reached[rr, cc]:
-                reached[rr, cc] = True
-                queue[n] = rr * w + cc
-                n += 1
+        if r > 0 and cells[r - 1, c] == 0 and not reached[r - 1, c]:
+            reached[r - 1, c] = True
+            qr[n] = r - 1
+            qc[n] = c
+            n += 1
+        if r < h - 1 and cells[r + 1, c] == 0 and not reached[r + 1, c]:
+            reached[r + 1, c] = True
+            qr[n] = r + 1
+            qc[n] = c
+            n += 1
+        if c > 0 and cells[r, c - 1] == 0 and not reached[r, c - 1]:
+            reached[r, c - 1] = True
+            qr[n] = r
+            qc[n] = c - 1
+            n += 1
+        if c < w - 1 and cells[r, c + 1] == 0 and not reached[r, c + 1]:
+            reached[r, c + 1] = True
+            qr[n] = r
+            qc[n] = c + 1
+            n += 1
     out = np.zeros((h, w), dtype=np.bool_)
     for r in range(h):
         for c in range(w):
