@@ -113,6 +113,7 @@ def prepare(setting: str) -> Callable[[float], dict]:
         if setting == "prior":
             model, label = load_predictor("prior"), "prior"
         elif setting == "lama":
+            torch.manual_seed(0)  # the untrained weights, so that every run times the same trial
             model, label = make_predictor("lama"), "untrained lama, K = 1"
         elif setting == "default":
             model, label = _default_model()
