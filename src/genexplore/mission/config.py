@@ -130,10 +130,6 @@ class MissionConfig:
     explores 90 % of the observable cells in 240 / 292 / 245 / 200 / 230 s on towns
     (0, 0)..(0, 4) (mean 241 s; paper: 241 s).  It also sets the speed ACBBA assumes for travel
     times (``acbba.speed_mps`` is overridden with it).
-    ``travel_cell_m``: the geodesic travel times ACBBA prices are searched on cells of about
-    this size when the map's cells are finer (the planner's paths stay on the map's cells), so
-    a 0.1 m floor plan costs the allocator what the same floor at 0.5 m does; at the towns'
-    0.5 m (and coarser) the travel times are those of the map itself.
     ``snapshot_coverages`` are the explored fractions at which the team map, the entropy and
     the tasks are kept for the paper's Figures 1-2, with every signal of ``scored_signals``
     evaluated on the same predictions (``signal/<name>``) so that the uncertainty can be scored
@@ -162,7 +158,6 @@ class MissionConfig:
     start: str = "together"
     start_spacing_m: float = 2.0
     travel: str = "geodesic"
-    travel_cell_m: float = 0.5
     acbba_max_messages: int = 3000
     snapshot_coverages: tuple[float, ...] = (0.2, 0.35, 0.5)
     frame_period_s: float = 0.0
@@ -191,7 +186,6 @@ class MissionConfig:
             raise InputError("stop_coverage must be in (0, 1], got 0.0")
         check_choice("start", self.start, START_MODES)
         check_choice("travel", self.travel, TRAVEL_MODES)
-        check_range("travel_cell_m", self.travel_cell_m, 0.01, 10.0)
         check_int("acbba_max_messages", self.acbba_max_messages, 1, 10_000_000)
         ratio = self.prediction_period_s / self.dt_s
         if abs(ratio - round(ratio)) > 1e-6:

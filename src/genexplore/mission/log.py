@@ -29,9 +29,6 @@ LOG_FORMAT = "genexplore-trial-v2"
 #: Logs written before the uncertainty signals existed: their config lacks the fields below, and
 #: they ran the paper's belief with no reward floor, whatever today's defaults are.
 _V1_FORMAT = "genexplore-trial-v1"
-#: ``travel_cell_m`` of a log written before that field: travel times on the map's own cells
-#: (any cell size at most 1.5 times a map's cells gives those).
-_MAP_CELLS_TRAVEL_M = 0.01
 _V1_DEFAULTS = {"reward_fallback_weight": 0.0, "augment": False, "scored_signals": []}
 
 #: The logged metrics (keys of :func:`genexplore.metrics.exploration_metrics`).
@@ -155,10 +152,6 @@ class TrialLog:
         if payload["format"] == _V1_FORMAT:  # read it as what it ran, not as today's defaults
             config_dict = {**_V1_DEFAULTS, **config_dict}
             config_dict["entropy"] = {"signal": "paper", **config_dict.get("entropy", {})}
-        if "travel_cell_m" not in config_dict:
-            # written before travel times had a cell size of their own: they were searched on
-            # the map's cells, which a cell size below any map's gives
-            config_dict = {**config_dict, "travel_cell_m": _MAP_CELLS_TRAVEL_M}
         config = MissionConfig.from_dict(config_dict)
         for name in ("series.parquet", "arrays.npz"):
             if not (folder / name).is_file():

@@ -25,6 +25,13 @@ from genexplore.planner import polyline_hits, segment_hits, stamp_offsets
 
 TIMED_PARTS = ("predict", "entropy", "tasks", "reward", "allocate", "motion", "scan", "metrics", "scoring")
 
+#: The cell size (m) of the search behind the travel times ACBBA prices, on maps with finer
+#: cells (:meth:`genexplore.planner.GridPlanner.travel_time_s`; the paths are still planned on
+#: the map's own cells): a 0.1 m floor plan then costs the allocator what the same floor at the
+#: towns' 0.5 m does, and a town's travel times stay those of its own cells.  A module constant
+#: rather than a config field, so that configs, trial logs and experiment folders stay as they were.
+TRAVEL_CELL_M = 0.5
+
 #: Signals whose value depends on the whole stream of predictions (the others are functions of
 #: the latest step, computed when they are scored).
 STATEFUL_SIGNALS = ("paper", "stream")
@@ -122,7 +129,7 @@ class Simulation:
         self.lidar = Lidar(config.lidar, self.res, self.origin)
         self.reach_m = float(config.tasks.reach_radius_m)
         self.planner = GridPlanner(self.res, robot_radius_m=config.robot_radius_m, origin_m=self.origin,
-                                   goal_tolerance_m=self.reach_m, travel_cell_m=config.travel_cell_m)
+                                   goal_tolerance_m=self.reach_m, travel_cell_m=TRAVEL_CELL_M)
         # the signal that drives the reward and the uncertainty tasks, and shadows of the other
         # stateful signals, fed the same predictions, so all can be scored at the snapshots
         self.entropy = make_signal(None, self.shape, config.entropy)
