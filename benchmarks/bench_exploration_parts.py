@@ -91,10 +91,16 @@ def run() -> list[dict]:
     # -- rewards, 200 tasks ----------------------------------------------------------------
     tasks = np.column_stack([rng.uniform(0, 100, 200), rng.uniform(0, 100, 200)])
     for name in ("constant", "visible", "generative"):
-        reward = make_reward(name)
-        reward(grid, entropy, tasks[:2])  # numba compile / cache load
-        rows.append({"name": f"reward '{name}', 200 tasks", "value": _best_ms(lambda: reward(grid, entropy, tasks)),
+        make_reward(name)(grid, entropy, tasks[:2])  # numba compile / cache load
+        # a fresh reward each time: the visible counts are kept between calls on one reward
+        rows.append({"name": f"reward '{name}', 200 tasks",
+                     "value": _best_ms(lambda: make_reward(name)(grid, entropy, tasks)),
                      "unit": "ms", "note": note_map if name == "visible" else ""})
+    kept = make_reward("visible")
+    kept(grid, entropy, tasks)
+    rows.append({"name": "reward 'visible', 200 tasks, map unchanged since the last call",
+                 "value": _best_ms(lambda: kept(grid, entropy, tasks), inner=5), "unit": "ms",
+                 "note": "counts kept per task while the map near it is unchanged"})
 
     # -- planner ---------------------------------------------------------------------------
     def cost_map() -> None:
