@@ -71,9 +71,9 @@ def run() -> list[dict]:
     ent = GenerativeEntropy((200, 200), EntropyConfig())
     ent.update(pred1, observed)
     rows.append({"name": "entropy update K=1 (binary)", "value": _best_ms(lambda: ent.update(pred1, observed), inner=20),
-                 "unit": "ms", "target": "< 1", "note": "200x200"})
+                 "unit": "ms", "target": "<= 1", "target_op": "<=", "target_value": 1.0, "note": "200x200"})
     rows.append({"name": "entropy update K=1 (probabilities)",
-                 "value": _best_ms(lambda: ent.update(prob1, observed), inner=20), "unit": "ms", "target": "< 1"})
+                 "value": _best_ms(lambda: ent.update(prob1, observed), inner=20), "unit": "ms", "target": "<= 1", "target_op": "<=", "target_value": 1.0})
     rows.append({"name": "entropy update K=8, mean rule", "value": _best_ms(lambda: ent.update(pred8, observed), inner=10),
                  "unit": "ms"})
     each = GenerativeEntropy((200, 200), EntropyConfig(samples="each"))
@@ -85,16 +85,22 @@ def run() -> list[dict]:
         ent.entropy
 
     rows.append({"name": "entropy update K=1 + read entropy", "value": _best_ms(update_and_read, inner=20),
-                 "unit": "ms", "target": "< 1"})
+                 "unit": "ms", "target": "<= 1", "target_op": "<=", "target_value": 1.0})
     entropy = ent.entropy
 
     # -- rewards, 200 tasks ----------------------------------------------------------------
     tasks = np.column_stack([rng.uniform(0, 100, 200), rng.uniform(0, 100, 200)])
     for name in ("constant", "visible", "generative"):
-        reward = make_reward(name)
-        reward(grid, entropy, tasks[:2])  # numba compile / cache load
-        rows.append({"name": f"reward '{name}', 200 tasks", "value": _best_ms(lambda: reward(grid, entropy, tasks)),
+        make_reward(name)(grid, entropy, tasks[:2])  # numba compile / cache load
+        # a fresh reward each time: the visible counts are kept between calls on one reward
+        rows.append({"name": f"reward '{name}', 200 tasks",
+                     "value": _best_ms(lambda: make_reward(name)(grid, entropy, tasks)),
                      "unit": "ms", "note": note_map if name == "visible" else ""})
+    kept = make_reward("visible")
+    kept(grid, entropy, tasks)
+    rows.append({"name": "reward 'visible', 200 tasks, map unchanged since the last call",
+                 "value": _best_ms(lambda: kept(grid, entropy, tasks), inner=5), "unit": "ms",
+                 "note": "counts kept per task while the map near it is unchanged"})
 
     # -- planner ---------------------------------------------------------------------------
     def cost_map() -> None:

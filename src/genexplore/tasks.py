@@ -65,6 +65,7 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
@@ -154,10 +155,21 @@ class TaskConfig:
         return bool(self.frontier_split or self.uncertainty_tasks)
 
 
+def dilate_cross(mask: np.ndarray) -> np.ndarray:
+    """``mask`` grown by its 4 neighbours (``ndimage.binary_dilation(mask, _CROSS)``, nothing
+    beyond the edge), from four shifted ORs: the same cells, at a small part of the cost."""
+    out = mask.copy()
+    out[1:] |= mask[:-1]
+    out[:-1] |= mask[1:]
+    out[:, 1:] |= mask[:, :-1]
+    out[:, :-1] |= mask[:, 1:]
+    return out
+
+
 def frontier_mask(cells: np.ndarray) -> np.ndarray:
     """Known-free cells 4-adjacent to an unknown cell."""
     unknown = cells == UNKNOWN
-    return (cells == FREE) & ndimage.binary_dilation(unknown, _CROSS)
+    return (cells == FREE) & dilate_cross(unknown)
 
 
 class _Clusters(NamedTuple):
@@ -170,8 +182,46 @@ class _Clusters(NamedTuple):
     site: np.ndarray  # [k'] index (into rows/cols) of the centroid-nearest cell of each label
 
 
+@njit(cache=True)
+def _label8(mask):  # fmt: skip
+    """8-connected labels of ``mask`` (int32, 1..n, numbered in raster order of each cluster's
+    first cell, as ``ndimage.label(mask, _SQUARE)`` numbers them) and n, by a flood fill that
+    visits only the cells of the mask."""
+    h, w = mask.shape
+    labels = np.zeros((h, w), dtype=np.int32)
+    queue = np.empty(h * w, dtype=np.int64)
+    n = 0
+    for r0 in range(h):
+        for c0 in range(w):
+            if not mask[r0, c0] or labels[r0, c0] != 0:
+                continue
+            n += 1
+            labels[r0, c0] = n
+            queue[0] = r0 * w + c0
+            head = 0
+            tail = 1
+            while head < tail:
+                v = queue[head]
+                head += 1
+                r = v // w
+                c = v % w
+                for dr in range(-1, 2):
+                    rr = r + dr
+                    if rr < 0 or rr >= h:
+                        continue
+                    for dc in range(-1, 2):
+                        cc = c + dc
+                        if cc < 0 or cc >= w:
+                            continue
+                        if mask[rr, cc] and labels[rr, cc] == 0:
+                            labels[rr, cc] = n
+                            queue[tail] = rr * w + cc
+                            tail += 1
+    return labels, n
+
+
 def _clusters(mask: np.ndarray) -> _Clusters:
-    labels, n = ndimage.label(mask, _SQUARE)
+    labels, n = _label8(np.ascontiguousarray(mask, dtype=bool))
     rows, cols = np.nonzero(mask)
     lab = labels[rows, cols]
     sizes = np.bincount(lab, minlength=n + 1)
@@ -180,9 +230,26 @@ def _clusters(mask: np.ndarray) -> _Clusters:
     mean_r = np.bincount(lab, weights=rows, minlength=n + 1) / np.maximum(sizes, 1)
     mean_c = np.bincount(lab, weights=cols, minlength=n + 1) / np.maximum(sizes, 1)
     d2 = (rows - mean_r[lab]) ** 2 + (cols - mean_c[lab]) ** 2
-    order = np.lexsort((d2, lab))  # by label, then distance to the centroid
-    first = order[np.r_[True, lab[order][1:] != lab[order][:-1]]]
-    return _Clusters(rows, cols, lab, sizes, first)
+    return _Clusters(rows, cols, lab, sizes, _nearest_per_label(lab, d2, n + 1))
+
+
+@njit(cache=True)
+def _nearest_per_label(lab, d2, n_labels):  # fmt: skip
+    """Per label present (in label order): the index of its smallest ``d2``, the first such
+    index on ties, i.e. the first index of each label in ``np.lexsort((d2, lab))`` (a stable
+    sort), without sorting."""
+    best = np.full(n_labels, -1, dtype=np.int64)
+    for i in range(lab.size):
+        k = lab[i]
+        if best[k] < 0 or d2[i] < d2[best[k]]:
+            best[k] = i
+    out = np.empty(n_labels, dtype=np.int64)
+    m = 0
+    for k in range(n_labels):
+        if best[k] >= 0:
+            out[m] = best[k]
+            m += 1
+    return out[:m]
 
 
 def frontier_clusters(cells: np.ndarray, min_cells: int, *,
@@ -237,18 +304,61 @@ def _most_uncertain_first(cl: _Clusters, uncertainty: np.ndarray, min_cells: int
 
 
 def enclosed_unknown_mask(cells: np.ndarray) -> np.ndarray:
-    """Unknown cells in 4-connected unknown regions touching neither the map edge nor free cells."""
-    unknown = cells == UNKNOWN
-    labels, n = ndimage.label(unknown, _CROSS)
-    if n == 0:
-        return np.zeros(cells.shape, dtype=bool)
-    open_labels = np.zeros(n + 1, dtype=bool)
-    near_free = ndimage.binary_dilation(cells == FREE, _CROSS) & unknown
-    open_labels[np.unique(labels[near_free])] = True
-    edge = np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])
-    open_labels[np.unique(edge)] = True
-    open_labels[0] = True  # label 0 is "not unknown"
-    return ~open_labels[labels]
+    """Unknown cells in 4-connected unknown regions touching neither the map edge nor free cells.
+
+    Computed as the unknown cells a 4-connected flood fill through unknown cells does not
+    reach from the unknown cells on the edge or next to a free cell (the same cells as
+    labelling the unknown regions and keeping the closed ones, at the cost of the open ones)."""
+    return _enclosed_unknown(np.ascontiguousarray(cells))
+
+
+@njit(cache=True)
+def _enclosed_unknown(cells):  # fmt: skip
+    h, w = cells.shape
+    reached = np.zeros((h, w), dtype=np.bool_)
+    qr = np.empty(h * w, dtype=np.int32)
+    qc = np.empty(h * w, dtype=np.int32)
+    n = 0
+    for r in range(h):
+        for c in range(w):
+            if cells[r, c] != 0:
+                continue
+            if (r == 0 or r == h - 1 or c == 0 or c == w - 1 or cells[r - 1, c] == 1 or cells[r + 1, c] == 1
+                    or cells[r, c - 1] == 1 or cells[r, c + 1] == 1):
+                reached[r, c] = True
+                qr[n] = r
+                qc[n] = c
+                n += 1
+    i = 0
+    while i < n:
+        r = qr[i]
+        c = qc[i]
+        i += 1
+        if r > 0 and cells[r - 1, c] == 0 and not reached[r - 1, c]:
+            reached[r - 1, c] = True
+            qr[n] = r - 1
+            qc[n] = c
+            n += 1
+        if r < h - 1 and cells[r + 1, c] == 0 and not reached[r + 1, c]:
+            reached[r + 1, c] = True
+            qr[n] = r + 1
+            qc[n] = c
+            n += 1
+        if c > 0 and cells[r, c - 1] == 0 and not reached[r, c - 1]:
+            reached[r, c - 1] = True
+            qr[n] = r
+            qc[n] = c - 1
+            n += 1
+        if c < w - 1 and cells[r, c + 1] == 0 and not reached[r, c + 1]:
+            reached[r, c + 1] = True
+            qr[n] = r
+            qc[n] = c + 1
+            n += 1
+    out = np.zeros((h, w), dtype=np.bool_)
+    for r in range(h):
+        for c in range(w):
+            out[r, c] = cells[r, c] == 0 and not reached[r, c]
+    return out
 
 
 def cover_sites(targets_m: np.ndarray, valid: np.ndarray, tasks_m: np.ndarray,
