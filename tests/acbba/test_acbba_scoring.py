@@ -82,3 +82,12 @@ def test_task_validation():
         Task(1, 0.0, 0.0, -1.0)
     with pytest.raises(ValueError, match="x_m"):
         Task(1, float("nan"), 0.0, 1.0)
+    # plain Python numbers take a short check: it must refuse the same values
+    with pytest.raises(ValueError, match="y_m"):
+        Task(1, 0.0, float("inf"), 1.0)
+    with pytest.raises(ValueError, match="reward"):
+        Task(1, 0.0, 0.0, float("nan"))
+    with pytest.raises(ValueError, match="task_id"):
+        Task(True, 0.0, 0.0, 1.0)
+    assert Task(np.int64(2), np.float32(1.0), 2, np.float64(0.5)).task_id == 2
+    assert Task(1, 1e308, 1e308, 1.0).x_m == 1e308  # a sum that overflows is still valid

@@ -25,6 +25,7 @@ path and the marginal score that brings: the inner loop of bundle construction.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from typing import Protocol
 
@@ -60,6 +61,12 @@ class Task:
     reward: float
 
     def __post_init__(self) -> None:
+        # the mission builds thousands per trial from plain Python numbers: a short check for
+        # those (a NaN or infinity anywhere makes the sum non-finite and takes the long path)
+        if (type(self.task_id) is int and type(self.x_m) is float and type(self.y_m) is float
+                and type(self.reward) is float and self.reward >= 0.0
+                and math.isfinite(self.x_m + self.y_m + self.reward)):
+            return
         check_int("task_id", self.task_id)
         for name in ("x_m", "y_m"):
             check_number(f"Task {self.task_id}: {name}", getattr(self, name))

@@ -351,7 +351,8 @@ class LamaPredictor(TorchPredictor):
 
         image = self.to_tensor(images)[:, None]
         mask = self.to_tensor(masks)[:, None]
-        self.model.eval()
+        if self.model.training:  # eval() walks every submodule: a cost on each mission step
+            self.model.eval()
         bf16 = self.config.inference_dtype == "bfloat16" and self.backend == "torch"
         with torch.inference_mode(), torch.autocast(
             device_type=image.device.type, dtype=torch.bfloat16, enabled=bf16
