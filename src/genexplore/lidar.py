@@ -141,6 +141,140 @@ def scan_kernel(
     return newly
 
 
+# Half the diagonal of one cell, rounded up: every point of a cell lies within this distance
+# of its centre (used to bound the rays that can pass through a cell).
+_HALF_DIAG = 0.70711
+_ANGLE_MARGIN_RAD = 1e-7
+_REACH_MARGIN = 1e-7
+
+
+@njit(cache=True, inline="always")
+def _mark_rays(ray_reach, row_f, col_f, centre_r, centre_c, radius, range_cells, d_angle):
+    """Mark the rays from (row_f, col_f) that can pass through the disc of ``radius`` around
+    (centre_r, centre_c): raise their ``ray_reach`` to the disc's far edge (distance along the ray
+    past which no point of the disc lies).  A disc beyond the range marks nothing."""
+    dr = centre_r - row_f
+    dc = centre_c - col_f
+    rho = math.hypot(dr, dc)
+    if rho - radius > range_cells:
+        return
+    far = rho + radius + _REACH_MARGIN
+    n_rays = ray_reach.shape[0]
+    if rho <= radius * (1.0 + 1e-9) + 1e-9:  # the sensor lies in the disc: every ray
+        for k in range(n_rays):
+            if ray_reach[k] < far:
+                ray_reach[k] = far
+        return
+    theta = math.atan2(dr, dc)  # ray k points along (sin, cos) = angle 2 pi k / n
+    half = math.asin(radius / rho) + _ANGLE_MARGIN_RAD
+    k_lo = int(math.floor((theta - half) / d_angle))
+    k_hi = int(math.ceil((theta + half) / d_angle))
+    if k_hi - k_lo >= n_rays:
+        k_lo, k_hi = 0, n_rays - 1
+    for k in range(k_lo, k_hi + 1):
+        kk = k % n_rays
+        if ray_reach[kk] < far:
+            ray_reach[kk] = far
+
+
+@njit(cache=True)
+def scan_pending_kernel(
+    truth, row_f, col_f, range_cells, cos_a, sin_a, observed, within, block_left, block_shift,
+    ray_reach, cell_limit, group_limit, block_limit,
+):  # fmt: skip
+    """:func:`scan_kernel` with ``use_within`` and blocks, casting only the rays that can see news.
+
+    The result (``observed``, ``block_left`` and the returned count) is exactly that of
+    ``scan_kernel(..., within, True, block_left, block_shift)``, on the conditions the data
+    engine meets: ``observed`` holds only true states of ``truth`` (so rewriting a known cell
+    changes nothing) and ``within`` holds every cell a ray can reach (the observable mask does:
+    a ray passes free cells and stops at an occupied cell 4-adjacent to the free one before
+    it).  Then a ray changes the map only where it enters a cell still unknown and within,
+    which ``block_left`` counts per block.  Each such cell (or, in a block with more than
+    ``cell_limit`` of them, the whole block) bounds the rays that can pass through it by the
+    angle its circumscribed disc subtends, and how far they must go by the disc's far edge; a
+    ray is then cast only to the farthest such edge on it (``ray_reach``, scratch of
+    ``n_rays`` floats), and not at all when none lies on it.  Late in a rollout most cells in
+    reach are known, so most rays are skipped or cut short.
+    """
+    n_rows, n_cols = truth.shape
+    r0 = int(math.floor(row_f))
+    c0 = int(math.floor(col_f))
+    if r0 < 0 or r0 >= n_rows or c0 < 0 or c0 >= n_cols:
+        return 0
+    newly = 0
+    start_state = _OCCUPIED if truth[r0, c0] == _OCCUPIED else _FREE
+    if observed[r0, c0] == _UNKNOWN and within[r0, c0]:
+        newly += 1
+        block_left[r0 >> block_shift, c0 >> block_shift] -= 1
+    observed[r0, c0] = start_state
+    if start_state == _OCCUPIED:
+        return newly
+    n_rays = cos_a.shape[0]
+    d_angle = 2.0 * math.pi / n_rays
+    for k in range(n_rays):
+        ray_reach[k] = -1.0
+    size = 1 << block_shift
+    reach = range_cells + _HALF_DIAG
+    n_br, n_bc = block_left.shape
+    b_r0 = max(int(row_f - reach), 0) >> block_shift
+    b_r1 = min(min(int(row_f + reach), n_rows - 1) >> block_shift, n_br - 1)
+    b_c0 = max(int(col_f - reach), 0) >> block_shift
+    b_c1 = min(min(int(col_f + reach), n_cols - 1) >> block_shift, n_bc - 1)
+    any_ray = False
+    for br in range(b_r0, b_r1 + 1):
+        for bc in range(b_c0, b_c1 + 1):
+            left = block_left[br, bc]
+            if left <= 0:
+                continue
+            any_ray = True
+            # groups of g x g cells: single cells when few are left, coarser when many
+            g = 1 if left <= cell_limit else (2 if left <= group_limit else 4)
+            if left > block_limit:
+                g = size
+            if g > size:
+                g = size
+            radius = g * _HALF_DIAG
+            for gr in range(br << block_shift, min((br + 1) << block_shift, n_rows), g):
+                for gc in range(bc << block_shift, min((bc + 1) << block_shift, n_cols), g):
+                    found = False
+                    for r in range(gr, min(gr + g, n_rows)):
+                        for c in range(gc, min(gc + g, n_cols)):
+                            if observed[r, c] == _UNKNOWN and within[r, c]:
+                                found = True
+                    if found:
+                        _mark_rays(ray_reach, row_f, col_f, gr + 0.5 * g, gc + 0.5 * g, radius,
+                                   range_cells, d_angle)
+    if not any_ray:
+        return newly
+    for k in range(n_rays):
+        ray_range = ray_reach[k]
+        if ray_range < 0.0:
+            continue
+        if ray_range > range_cells:
+            ray_range = range_cells
+        step_c, t_max_c, t_delta_c = _axis_setup(col_f, cos_a[k])
+        step_r, t_max_r, t_delta_r = _axis_setup(row_f, sin_a[k])
+        r = r0
+        c = c0
+        while True:
+            ok, r, c, t_max_r, t_max_c = _advance(r, c, step_r, step_c, t_max_r, t_max_c,
+                                                  t_delta_r, t_delta_c, ray_range)
+            if not ok:
+                break
+            if r < 0 or r >= n_rows or c < 0 or c >= n_cols:
+                break
+            hit = truth[r, c] == _OCCUPIED
+            if observed[r, c] == _UNKNOWN:
+                if within[r, c]:
+                    newly += 1
+                    block_left[r >> block_shift, c >> block_shift] -= 1
+                observed[r, c] = _OCCUPIED if hit else _FREE
+            if hit:
+                break
+    return newly
+
+
 @njit(cache=True)
 def _visible_cells(cells, row_f, col_f, range_cells, cos_a, sin_a, stamp, stamp_id, out_r, out_c):
     """Cells a scan from (row_f, col_f) reaches on ``cells`` (occupied opaque, others transparent).

@@ -36,7 +36,7 @@ import numpy as np
 
 from genexplore.config import check_instance, check_int, check_number, check_positive, to_dict
 from genexplore.datagen.dataset import MapBlock, SplitLayout, StoreWriter
-from genexplore.datagen.robots import BounceConfig, run_rollout, start_cells
+from genexplore.datagen.robots import BounceConfig, map_field, run_rollout, start_cells
 from genexplore.errors import InputError
 from genexplore.grid import observable_mask
 from genexplore.lidar import LidarConfig
@@ -166,6 +166,14 @@ def _robots_fit(town, bounce: BounceConfig) -> bool:
     return True
 
 
+def _map_field_or_none(town, bounce: BounceConfig, observable: np.ndarray):
+    """The town's :class:`~genexplore.datagen.robots.MapField`, or None when robots cannot start."""
+    try:
+        return map_field(town.grid, bounce, observable)
+    except ValueError:
+        return None
+
+
 def generate_map_block(config: DatasetConfig, split: str, map_index: int) -> MapBlock:
     """Draw map ``map_index`` of ``split`` and run its rollouts (pure: same input, same block).
 
@@ -179,7 +187,9 @@ def generate_map_block(config: DatasetConfig, split: str, map_index: int) -> Map
     town_rng = np.random.default_rng(town_ss)
     for _ in range(MAX_TOWN_ATTEMPTS):
         town = generate_town(config.town, town_rng)
-        if _robots_fit(town, config.bounce):
+        observable = observable_mask(town.grid)
+        field = _map_field_or_none(town, config.bounce, observable)
+        if field is not None:
             break
     else:
         raise InputError(
@@ -187,7 +197,6 @@ def generate_map_block(config: DatasetConfig, split: str, map_index: int) -> Map
             "free edge cells to start from; check the town and bounce configs"
         )
     truth = town.grid
-    observable = observable_mask(truth)
     levels = scfg.levels
     n_r, n_l = scfg.n_rollouts, len(levels)
     h, w = truth.shape
@@ -198,7 +207,8 @@ def generate_map_block(config: DatasetConfig, split: str, map_index: int) -> Map
     level_arr = np.asarray(levels)
     for r, child in enumerate(rollout_ss.spawn(n_r)):
         rollout = run_rollout(truth, levels, np.random.default_rng(child),
-                              config=config.bounce, lidar=config.lidar, observable=observable)
+                              config=config.bounce, lidar=config.lidar, observable=observable,
+                              field=field)
         for snap in rollout.snapshots:
             j = int(np.argmin(np.abs(level_arr - float(snap.level))))
             snaps[r, j] = snap.cells

@@ -50,7 +50,7 @@ from numba import njit
 from genexplore.config import check_bool, check_int, check_number, check_positive, check_range
 from genexplore.errors import InputError
 from genexplore.grid import OCCUPIED, OccupancyGrid, observable_mask
-from genexplore.lidar import LidarConfig, ray_directions, scan_kernel
+from genexplore.lidar import LidarConfig, ray_directions, scan_kernel, scan_pending_kernel
 
 TRAIN_LEVELS: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 TEST_LEVELS: tuple[float, ...] = (0.2, 0.35, 0.5, 0.65, 0.8)
@@ -190,6 +190,7 @@ def _advance(
     step, step_end, known, need_known,
     speed_cells, clearance_cells, rep_range_cells, rep_gain,
     stuck_window, stuck_dist_cells, range_cells, cos_a, sin_a, block_left, block_shift, rng,
+    pending_only, ray_reach,
 ):  # fmt: skip
     """Run whole steps from ``step`` until ``step_end`` or until ``known >= need_known``.
 
@@ -237,7 +238,14 @@ def _advance(
                 if math.hypot(pos[i, 0] - back[0], pos[i, 1] - back[1]) < stuck_dist_cells:
                     heading[i] = rng.uniform(0.0, 2.0 * math.pi)
                     last_turn[i] = step
-            if _blocks_pending(block_left, block_shift, pos[i, 0], pos[i, 1], range_cells + 2.0):
+            if not _blocks_pending(block_left, block_shift, pos[i, 0], pos[i, 1], range_cells + 2.0):
+                continue
+            if pending_only:
+                known += scan_pending_kernel(
+                    truth, pos[i, 0], pos[i, 1], range_cells, cos_a, sin_a,
+                    observed, observable, block_left, block_shift, ray_reach, *_GROUP_LIMITS,
+                )  # fmt: skip
+            else:
                 known += scan_kernel(
                     truth, pos[i, 0], pos[i, 1], range_cells, cos_a, sin_a,
                     observed, observable, True, block_left, block_shift,
@@ -253,6 +261,11 @@ def _advance(
 # public API
 # --------------------------------------------------------------------------------------------
 _BLOCK_SHIFT = 3  # 8 x 8-cell blocks for skipping scans that cannot see anything new
+_GROUP_LIMITS = (2, 8, 32)
+"""``cell_limit, group_limit, block_limit`` of :func:`~genexplore.lidar.scan_pending_kernel`: a
+block with at most 2 cells still to see bounds the rays cell by cell, with up to 8 by 2 x 2
+groups, up to 32 by 4 x 4 groups, with more as a whole (fastest of those tried on town maps;
+the result does not depend on them)."""
 
 
 def _block_counts(mask: np.ndarray, shift: int) -> np.ndarray:
@@ -308,6 +321,20 @@ def _start_cells(truth: OccupancyGrid, config: BounceConfig, dist: np.ndarray | 
     return np.stack([rows, cols], axis=1)
 
 
+def _rays_reach_only(within: np.ndarray, cells: np.ndarray) -> bool:
+    """Whether ``within`` holds every cell a lidar ray can enter on ``cells``: the non-occupied
+    cells and the occupied cells 4-adjacent to one (a ray enters cells 4-connected and stops in
+    the first occupied one).  Then :func:`~genexplore.lidar.scan_pending_kernel` may skip the
+    rays that cannot enter a cell still unknown in ``within``, with the result unchanged."""
+    open_ = cells != OCCUPIED
+    reach = open_.copy()
+    reach[1:] |= open_[:-1]
+    reach[:-1] |= open_[1:]
+    reach[:, 1:] |= open_[:, :-1]
+    reach[:, :-1] |= open_[:, 1:]
+    return bool(np.all(within[reach]))
+
+
 def _level_counts(levels: Sequence[float], n_observable: int) -> tuple[np.ndarray, np.ndarray]:
     """Sorted levels and, for each, the least number of known observable cells reaching it."""
     arr = np.asarray(list(levels), dtype=np.float64)
@@ -320,6 +347,33 @@ def _level_counts(levels: Sequence[float], n_observable: int) -> tuple[np.ndarra
     return arr, np.maximum(need, 1)
 
 
+@dataclass(frozen=True, eq=False)
+class MapField:
+    """What every rollout on one map shares: the potential field, start cells and scan blocks."""
+
+    dist: np.ndarray  # float64 [H, W], cells to the nearest true obstacle
+    grad_r: np.ndarray  # float64 [H, W], its gradient along rows
+    grad_c: np.ndarray  # float64 [H, W], ... and columns
+    start_cells: np.ndarray  # int [k, 2], see start_cells
+    block_counts: np.ndarray  # int64, observable cells per scan block (_block_counts)
+    pending_only: bool  # the observable mask holds every cell a ray can enter (_rays_reach_only)
+
+
+def map_field(truth: OccupancyGrid, config: BounceConfig = BounceConfig(),
+              observable: np.ndarray | None = None) -> MapField:
+    """The :class:`MapField` of ``truth`` (raises like :func:`start_cells` when robots cannot start)."""
+    if observable is None:
+        observable = observable_mask(truth)
+    dist = _obstacle_distance(truth)
+    grad_r, grad_c = np.gradient(dist)
+    return MapField(
+        dist=dist, grad_r=grad_r, grad_c=grad_c,
+        start_cells=_start_cells(truth, config, dist),
+        block_counts=_block_counts(observable, _BLOCK_SHIFT),
+        pending_only=_rays_reach_only(observable, truth.cells),
+    )
+
+
 def run_rollout(
     truth: OccupancyGrid,
     levels: Sequence[float],
@@ -329,12 +383,15 @@ def run_rollout(
     lidar: LidarConfig = LidarConfig(),
     observable: np.ndarray | None = None,
     frame_every: int | None = None,
+    field: MapField | None = None,
 ) -> Rollout:
     """Explore ``truth`` with the bounce walk; snapshot the team map at each coverage level.
 
     ``levels`` are coverage fractions (e.g. :data:`TRAIN_LEVELS`, :data:`TEST_LEVELS`);
     ``observable`` defaults to ``observable_mask(truth)`` (pass it when running several
-    rollouts per map); ``frame_every`` keeps a team-map copy every that many steps (for GIFs).
+    rollouts per map); ``frame_every`` keeps a team-map copy every that many steps (for GIFs);
+    ``field`` is :func:`map_field` of the same truth, config and observable mask (pass it too
+    when running several rollouts per map: it is the same for all of them).
     All randomness comes from ``rng``: one seed gives one rollout.
     """
     if not isinstance(truth, OccupancyGrid):
@@ -357,10 +414,12 @@ def run_rollout(
         stop_need = min(stop_need, int(level_need[-1]))
     stop_need = max(stop_need, 1)
 
+    if field is None:
+        field = map_field(truth, config, observable)
+    elif not isinstance(field, MapField) or field.dist.shape != truth.shape:
+        raise InputError(f"field must be the MapField of a map of shape {truth.shape}")
     res = truth.resolution_m
-    dist = _obstacle_distance(truth)
-    grad_r, grad_c = np.gradient(dist)
-    candidates = _start_cells(truth, config, dist)
+    dist, grad_r, grad_c, candidates = field.dist, field.grad_r, field.grad_c, field.start_cells
 
     n = config.n_robots
     chosen = candidates[rng.choice(len(candidates), size=n, replace=False)]
@@ -377,7 +436,9 @@ def run_rollout(
     cos_a, sin_a = ray_directions(lidar.n_rays)
     range_cells = lidar.range_m / res
     cells = np.ascontiguousarray(truth.cells)
-    block_left = _block_counts(observable, _BLOCK_SHIFT)
+    block_left = field.block_counts.copy()
+    pending_only = field.pending_only
+    ray_reach = np.empty(cos_a.shape[0], dtype=np.float64)
     known = 0
     for i in range(n):
         known += scan_kernel(
@@ -420,7 +481,7 @@ def run_rollout(
             step, step_end, known, need,
             speed_cells, clearance, rep_range, config.repulsion_gain,
             config.stuck_window_steps, stuck_dist, range_cells, cos_a, sin_a,
-            block_left, _BLOCK_SHIFT, rng,
+            block_left, _BLOCK_SHIFT, rng, pending_only, ray_reach,
         )  # fmt: skip
 
     xy = np.empty((n, step + 1, 2), dtype=np.float32)
