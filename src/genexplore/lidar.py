@@ -56,6 +56,13 @@ class LidarConfig:
         check_int("n_rays", self.n_rays, 1, 100_000)
 
 
+def inverse_directions(cos_a: np.ndarray, sin_a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """1 / cos and 1 / sin of the ray directions (inf where a component is 0), for
+    :func:`scan_pending_kernel`."""
+    with np.errstate(divide="ignore"):
+        return 1.0 / cos_a, 1.0 / sin_a
+
+
 def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
     """(cos, sin) of the ray angles ``2*pi*k/n_rays``, k = 0..n_rays-1 (counter-clockwise from +x)."""
     angles = np.arange(n_rays, dtype=np.float64) * (2.0 * np.pi / n_rays)
@@ -145,42 +152,75 @@ def scan_kernel(
 # of its centre (used to bound the rays that can pass through a cell).
 _HALF_DIAG = 0.70711
 _ANGLE_MARGIN_RAD = 1e-7
-_REACH_MARGIN = 1e-7
+_SLACK = 1e-6
+"""Cells by which the ray-square tests are made generous (rounding is about 1e-13 here)."""
 
 
 @njit(cache=True, inline="always")
-def _mark_rays(ray_reach, row_f, col_f, centre_r, centre_c, radius, range_cells, d_angle):
-    """Mark the rays from (row_f, col_f) that can pass through the disc of ``radius`` around
-    (centre_r, centre_c): raise their ``ray_reach`` to the disc's far edge (distance along the ray
-    past which no point of the disc lies).  A disc beyond the range marks nothing."""
-    dr = centre_r - row_f
-    dc = centre_c - col_f
-    rho = math.hypot(dr, dc)
-    if rho - radius > range_cells:
+def _slab(p, d, inv_d, lo, hi, t_in, t_out):
+    """Clip the ray parameter interval [t_in, t_out] to the slab lo <= p + t d <= hi
+    (``inv_d`` = 1 / d: a product is cheaper than a division, and the slack covers its ulp)."""
+    if d == 0.0:
+        if p < lo or p > hi:
+            return 1.0, 0.0  # parallel and outside: empty
+        return t_in, t_out
+    t1 = (lo - p) * inv_d
+    t2 = (hi - p) * inv_d
+    if t1 > t2:
+        t1, t2 = t2, t1
+    return max(t_in, t1), min(t_out, t2)
+
+
+@njit(cache=True, inline="always")
+def _mark_rays(ray_reach, row_f, col_f, r_lo, c_lo, size, range_cells, d_angle, cos_a, sin_a,
+               inv_cos, inv_sin):
+    """Mark the rays from (row_f, col_f) that can enter a cell of the square of ``size`` cells
+    at (r_lo, c_lo) within the range: raise their ``ray_reach`` to where they leave it.
+
+    The candidates are the rays within the angle the square's circumscribed disc subtends;
+    each is then intersected with the square (slab test), grown by :data:`_SLACK` cells so
+    that rounding (in here and in the traversal's running sums) never drops a ray that the
+    traversal would take into it.  A ray whose entry lies beyond the range is not marked.
+    """
+    half = 0.5 * size
+    dr = r_lo + half - row_f
+    dc = c_lo + half - col_f
+    near_r = max(abs(dr) - half, 0.0)
+    near_c = max(abs(dc) - half, 0.0)
+    if math.hypot(near_r, near_c) > range_cells + _SLACK:
         return
-    far = rho + radius + _REACH_MARGIN
     n_rays = ray_reach.shape[0]
-    if rho <= radius * (1.0 + 1e-9) + 1e-9:  # the sensor lies in the disc: every ray
-        for k in range(n_rays):
-            if ray_reach[k] < far:
-                ray_reach[k] = far
-        return
-    theta = math.atan2(dr, dc)  # ray k points along (sin, cos) = angle 2 pi k / n
-    half = math.asin(radius / rho) + _ANGLE_MARGIN_RAD
-    k_lo = int(math.floor((theta - half) / d_angle))
-    k_hi = int(math.ceil((theta + half) / d_angle))
-    if k_hi - k_lo >= n_rays:
+    radius = size * _HALF_DIAG
+    rho = math.hypot(dr, dc)
+    if rho <= radius * (1.0 + 1e-9) + 1e-9:  # the sensor lies in the disc: try every ray
         k_lo, k_hi = 0, n_rays - 1
+    else:
+        theta = math.atan2(dr, dc)  # ray k points along (sin, cos) = angle 2 pi k / n
+        spread = math.asin(radius / rho) + _ANGLE_MARGIN_RAD
+        k_lo = int(math.floor((theta - spread) / d_angle))
+        k_hi = int(math.ceil((theta + spread) / d_angle))
+        if k_hi - k_lo >= n_rays:
+            k_lo, k_hi = 0, n_rays - 1
+    lo_r = r_lo - _SLACK
+    hi_r = r_lo + size + _SLACK
+    lo_c = c_lo - _SLACK
+    hi_c = c_lo + size + _SLACK
+    limit = range_cells + _SLACK
     for k in range(k_lo, k_hi + 1):
         kk = k % n_rays
+        t_in, t_out = _slab(row_f, sin_a[kk], inv_sin[kk], lo_r, hi_r, 0.0, math.inf)
+        t_in, t_out = _slab(col_f, cos_a[kk], inv_cos[kk], lo_c, hi_c, t_in, t_out)
+        if t_in > t_out or t_in > limit:
+            continue
+        far = t_out + _SLACK
         if ray_reach[kk] < far:
             ray_reach[kk] = far
 
 
 @njit(cache=True)
 def scan_pending_kernel(
-    truth, row_f, col_f, range_cells, cos_a, sin_a, observed, within, block_left, block_shift,
-    ray_reach, cell_limit, group_limit, block_limit,
+    truth, row_f, col_f, range_cells, cos_a, sin_a, inv_cos, inv_sin, observed, within,
+    block_left, block_shift, ray_reach, cell_limit, group_limit, block_limit,
 ):  # fmt: skip
     """:func:`scan_kernel` with ``use_within`` and blocks, casting only the rays that can see news.
 
@@ -234,7 +274,6 @@ def scan_pending_kernel(
                 g = size
             if g > size:
                 g = size
-            radius = g * _HALF_DIAG
             for gr in range(br << block_shift, min((br + 1) << block_shift, n_rows), g):
                 for gc in range(bc << block_shift, min((bc + 1) << block_shift, n_cols), g):
                     found = False
@@ -243,8 +282,8 @@ def scan_pending_kernel(
                             if observed[r, c] == _UNKNOWN and within[r, c]:
                                 found = True
                     if found:
-                        _mark_rays(ray_reach, row_f, col_f, gr + 0.5 * g, gc + 0.5 * g, radius,
-                                   range_cells, d_angle)
+                        _mark_rays(ray_reach, row_f, col_f, gr, gc, g, range_cells, d_angle,
+                                   cos_a, sin_a, inv_cos, inv_sin)
     if not any_ray:
         return newly
     for k in range(n_rays):

@@ -48,7 +48,8 @@ snapshot reads one small chunk without producing 180,000 files.  The small per-m
 chunked by :data:`SMALL_CHUNK_MAPS` maps.  Zarr's local store writes each file to a temporary
 name and renames it into place, so a file is always either its old or its new version.  The
 single writer stores a map's truth, labels, snapshots, coverage, time, validity and checksums
-and only then sets ``done``; a run killed at any moment leaves some maps without ``done``,
+and only then sets ``done`` (the small rows of up to :data:`FLUSH_MAPS` maps are buffered and
+written together, ``done`` last); a run killed at any moment leaves some maps without ``done``,
 and a restart rewrites exactly those (generation is deterministic, so rewriting is
 idempotent).  The store skeleton itself is created in a temporary directory
 (``.<name>.creating-*``) and renamed into place, so a half-created store never exists.
@@ -87,6 +88,9 @@ SMALL_CHUNK_MAPS = 256
 """Maps per chunk of the small per-map arrays (:data:`SMALL_ARRAYS`)."""
 SMALL_ARRAYS = ("coverage", "time_s", "valid", "map_seed", "snapshot_checksum", "checksum", "done")
 """The per-map arrays chunked by :data:`SMALL_CHUNK_MAPS` maps, written in full at creation."""
+FLUSH_MAPS = 32
+"""The writer buffers the small rows of up to this many maps and writes them together (then
+their ``done`` flags): a run killed before a flush redoes at most these maps."""
 CHECKSUM_COLUMNS = ("truth", "labels", "record")
 """What the columns of the ``checksum`` array cover."""
 
@@ -204,6 +208,76 @@ def _compressor():
     return ZstdCodec(level=_ZSTD_LEVEL)
 
 
+class _ShardEncoder:
+    """Encodes one map's ``snapshots`` shard as zarr's sharding codec would, in one pass.
+
+    Zarr encodes a shard chunk by chunk through its async codec pipeline, about 1 ms of
+    Python per 40 kB chunk (85 ms of the writer's 140 ms per map at paper size), while
+    compressing them takes about 10 ms.  For the layout :func:`_create_split` makes (inner
+    codecs bytes + zstd, index bytes (little endian) + crc32c at the end) this writes the same
+    bytes directly: the chunks' zstd frames in zarr's Morton order, then the ``(offset,
+    length)`` index and its CRC-32C.  ``tests/datagen/test_dataset.py`` checks the files are
+    byte for byte the ones zarr writes.  Any other layout (a store made by another version)
+    gets ``None`` from :meth:`for_array`, and its maps are written through zarr.
+    """
+
+    def __init__(self, arr, level: int, checksum: bool) -> None:
+        from numcodecs import Zstd
+        from zarr.core.indexing import morton_order_iter
+
+        self._arr = arr
+        self._zstd = Zstd(level=level, checksum=checksum)
+        self._per_shard = tuple(s // c for s, c in zip(arr.shards, arr.chunks))
+        self._order = list(morton_order_iter(self._per_shard))
+
+    @classmethod
+    def for_array(cls, arr) -> "_ShardEncoder | None":
+        from zarr.codecs import BytesCodec, Crc32cCodec, ShardingCodec, ZstdCodec
+        from zarr.codecs.sharding import ShardingCodecIndexLocation
+
+        codecs = arr.metadata.codecs
+        if len(codecs) != 1 or not isinstance(codecs[0], ShardingCodec) or arr.dtype != np.uint8:
+            return None
+        shard = codecs[0]
+        inner, index = shard.codecs, shard.index_codecs
+        ok = (len(inner) == 2 and isinstance(inner[0], BytesCodec) and isinstance(inner[1], ZstdCodec)
+              and len(index) == 2 and isinstance(index[0], BytesCodec)
+              and index[0].endian is not None and index[0].endian.value == "little"
+              and isinstance(index[1], Crc32cCodec)
+              and shard.index_location == ShardingCodecIndexLocation.end
+              and arr.shards is not None and arr.shards[0] == 1
+              and tuple(arr.shards[1:]) == tuple(arr.shape[1:])
+              and all(c == 1 for c in arr.chunks[:-2]) and tuple(arr.chunks[-2:]) == tuple(arr.shape[-2:])
+              and arr.metadata.chunk_key_encoding.name == "default")
+        return cls(arr, inner[1].level, inner[1].checksum) if ok else None
+
+    def encode(self, snapshots: np.ndarray) -> bytes:
+        """The shard file of one map's ``snapshots`` (``[R, L, H, W]`` uint8, C order)."""
+        import google_crc32c
+
+        index = np.empty(self._per_shard + (2,), dtype="<u8")
+        parts: list[bytes] = []
+        offset = 0
+        for coords in self._order:
+            frame = self._zstd.encode(snapshots[coords[1:-2]])
+            index[coords] = (offset, len(frame))
+            offset += len(frame)
+            parts.append(frame)
+        index_bytes = index.tobytes()
+        parts.append(index_bytes)
+        parts.append(np.uint32(google_crc32c.value(index_bytes)).astype("<u4").tobytes())
+        return b"".join(parts)
+
+    def write(self, map_index: int, snapshots: np.ndarray) -> None:
+        """Store the shard of map ``map_index`` (through the array's store, as zarr would)."""
+        from zarr.core.buffer import default_buffer_prototype
+        from zarr.core.sync import sync
+
+        key = self._arr.metadata.encode_chunk_key((int(map_index),) + (0,) * (self._arr.ndim - 1))
+        data = default_buffer_prototype().buffer.from_bytes(self.encode(snapshots))
+        sync((self._arr.store_path / key).set(data))
+
+
 def _create_split(root, layout: SplitLayout) -> None:
     n, r, lv = layout.n_maps, layout.n_rollouts, len(layout.levels)
     h, w = layout.shape
@@ -272,14 +346,23 @@ class StoreWriter:
         self.path = path
         self._root = group
         self._arrays: dict[str, dict[str, Any]] = {}
+        self._encoders: dict[str, _ShardEncoder | None] = {}
+        self._seed_cache: dict[str, np.ndarray] = {}
+        self._pending: dict[str, list[tuple[int, dict[str, np.ndarray]]]] = {}
         self._lock = lock
         self.repaired: list[Damage] = []
 
     def close(self) -> None:
-        """Release the store's lock (the writer can no longer be used)."""
-        if self._lock is not None:
-            self._lock.close()
-            self._lock = None
+        """Write the rows still buffered (:meth:`flush`), then release the store's lock (the
+        writer can no longer be used).  The rows are written even when closing on an error:
+        their maps' arrays are complete, so marking them done is right."""
+        try:
+            if self._lock is not None:
+                self.flush()
+        finally:
+            if self._lock is not None:
+                self._lock.close()
+                self._lock = None
 
     def __enter__(self) -> "StoreWriter":
         return self
@@ -396,6 +479,7 @@ class StoreWriter:
         return self._root[split][name].with_config({"write_empty_chunks": True})
 
     def done(self, split: str) -> np.ndarray:
+        self.flush()
         return np.asarray(self._split(split)["done"][:], dtype=bool)
 
     def write_map(self, split: str, block: MapBlock) -> None:
@@ -416,18 +500,54 @@ class StoreWriter:
         time_s = np.asarray(block.time_s, dtype=np.float32)
         valid = np.asarray(block.valid, dtype=bool)
         snap_sums = np.array([[checksum(s) for s in row] for row in snapshots], dtype=np.uint64)
-        seed = np.asarray(arrays["map_seed"][m], dtype=np.uint64)
+        seeds = self._seeds(split)
         sums = np.array([checksum(truth), checksum(labels),
-                         record_checksum(coverage, time_s, valid, seed, snap_sums)], np.uint64)
+                         record_checksum(coverage, time_s, valid, seeds[m], snap_sums)], np.uint64)
         arrays["truth"][m] = truth
         arrays["labels"][m] = labels
-        snaps[m] = snapshots
-        arrays["coverage"][m] = coverage
-        arrays["time_s"][m] = time_s
-        arrays["valid"][m] = valid
-        arrays["snapshot_checksum"][m] = snap_sums
-        arrays["checksum"][m] = sums
-        arrays["done"][m] = True
+        if split not in self._encoders:
+            self._encoders[split] = _ShardEncoder.for_array(snaps)
+        encoder = self._encoders[split]
+        if encoder is not None:
+            encoder.write(m, snapshots)
+        else:
+            snaps[m] = snapshots
+        pending = self._pending.setdefault(split, [])
+        pending.append((m, {"coverage": coverage, "time_s": time_s, "valid": valid,
+                            "snapshot_checksum": snap_sums, "checksum": sums}))
+        if len(pending) >= FLUSH_MAPS:
+            self._flush_split(split)
+
+    def flush(self) -> None:
+        """Write the buffered small rows of every split, then their ``done`` flags."""
+        for split in list(self._pending):
+            self._flush_split(split)
+
+    def _flush_split(self, split: str) -> None:
+        """The small rows of the maps written since the last flush, chunk by chunk of
+        :data:`SMALL_CHUNK_MAPS` maps (one read-modify-write per chunk and array, where writing
+        each map's row costs one each), and only then ``done``."""
+        pending = self._pending.pop(split, [])
+        if not pending:
+            return
+        arrays = self._split(split)
+        maps = np.array([m for m, _ in pending])
+        for name in ("coverage", "time_s", "valid", "snapshot_checksum", "checksum", "done"):
+            arr = arrays[name]
+            step = arr.chunks[0]
+            for chunk in np.unique(maps // step):
+                lo, hi = int(chunk * step), int(min((chunk + 1) * step, arr.shape[0]))
+                block = np.asarray(arr[lo:hi])
+                for m, rows in pending:
+                    if lo <= m < hi:
+                        block[m - lo] = True if name == "done" else rows[name]
+                arr[lo:hi] = block
+
+    def _seeds(self, split: str) -> np.ndarray:
+        """The split's ``map_seed`` column (read once: it never changes after creation)."""
+        if split not in self._seed_cache:
+            self._seed_cache[split] = np.asarray(self._split(split)["map_seed"][:], dtype=np.uint64)
+        return self._seed_cache[split]
 
 
 def _remove_partial_files(path: Path) -> None:

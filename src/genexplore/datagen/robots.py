@@ -50,7 +50,13 @@ from numba import njit
 from genexplore.config import check_bool, check_int, check_number, check_positive, check_range
 from genexplore.errors import InputError
 from genexplore.grid import OCCUPIED, OccupancyGrid, observable_mask
-from genexplore.lidar import LidarConfig, ray_directions, scan_kernel, scan_pending_kernel
+from genexplore.lidar import (
+    LidarConfig,
+    inverse_directions,
+    ray_directions,
+    scan_kernel,
+    scan_pending_kernel,
+)
 
 TRAIN_LEVELS: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 TEST_LEVELS: tuple[float, ...] = (0.2, 0.35, 0.5, 0.65, 0.8)
@@ -190,7 +196,7 @@ def _advance(
     step, step_end, known, need_known,
     speed_cells, clearance_cells, rep_range_cells, rep_gain,
     stuck_window, stuck_dist_cells, range_cells, cos_a, sin_a, block_left, block_shift, rng,
-    pending_only, ray_reach,
+    pending_only, ray_reach, inv_cos, inv_sin,
 ):  # fmt: skip
     """Run whole steps from ``step`` until ``step_end`` or until ``known >= need_known``.
 
@@ -242,7 +248,7 @@ def _advance(
                 continue
             if pending_only:
                 known += scan_pending_kernel(
-                    truth, pos[i, 0], pos[i, 1], range_cells, cos_a, sin_a,
+                    truth, pos[i, 0], pos[i, 1], range_cells, cos_a, sin_a, inv_cos, inv_sin,
                     observed, observable, block_left, block_shift, ray_reach, *_GROUP_LIMITS,
                 )  # fmt: skip
             else:
@@ -321,18 +327,18 @@ def _start_cells(truth: OccupancyGrid, config: BounceConfig, dist: np.ndarray | 
     return np.stack([rows, cols], axis=1)
 
 
-def _rays_reach_only(within: np.ndarray, cells: np.ndarray) -> bool:
-    """Whether ``within`` holds every cell a lidar ray can enter on ``cells``: the non-occupied
-    cells and the occupied cells 4-adjacent to one (a ray enters cells 4-connected and stops in
-    the first occupied one).  Then :func:`~genexplore.lidar.scan_pending_kernel` may skip the
-    rays that cannot enter a cell still unknown in ``within``, with the result unchanged."""
+def _enterable(cells: np.ndarray) -> np.ndarray:
+    """Cells a lidar ray can enter: the non-occupied cells and the occupied cells 4-adjacent to
+    one (a ray moves between 4-adjacent cells and stops in the first occupied one).  An
+    occupied cell touching free space only at a corner (inside a concave building corner) is
+    observable by :func:`~genexplore.grid.observable_mask` but never seen."""
     open_ = cells != OCCUPIED
     reach = open_.copy()
     reach[1:] |= open_[:-1]
     reach[:-1] |= open_[1:]
     reach[:, 1:] |= open_[:, :-1]
     reach[:, :-1] |= open_[:, 1:]
-    return bool(np.all(within[reach]))
+    return reach
 
 
 def _level_counts(levels: Sequence[float], n_observable: int) -> tuple[np.ndarray, np.ndarray]:
@@ -355,22 +361,36 @@ class MapField:
     grad_r: np.ndarray  # float64 [H, W], its gradient along rows
     grad_c: np.ndarray  # float64 [H, W], ... and columns
     start_cells: np.ndarray  # int [k, 2], see start_cells
-    block_counts: np.ndarray  # int64, observable cells per scan block (_block_counts)
-    pending_only: bool  # the observable mask holds every cell a ray can enter (_rays_reach_only)
+    scan_mask: np.ndarray  # bool [H, W], the cells the scans count and track (see map_field)
+    block_counts: np.ndarray  # int64, scan_mask cells per scan block (_block_counts)
+    pending_only: bool  # scans may skip rays (scan_pending_kernel): the observable mask holds
+    # every cell a ray can enter
 
 
 def map_field(truth: OccupancyGrid, config: BounceConfig = BounceConfig(),
               observable: np.ndarray | None = None) -> MapField:
-    """The :class:`MapField` of ``truth`` (raises like :func:`start_cells` when robots cannot start)."""
+    """The :class:`MapField` of ``truth`` (raises like :func:`start_cells` when robots cannot start).
+
+    When ``observable`` holds every cell a ray can enter (:func:`_enterable`; the default mask
+    does), the scans track only those enterable cells (``scan_mask``): every cell a scan
+    newly knows was entered, so the count of newly known observable cells is the same, while
+    observable cells no ray can enter no longer keep scans and rays going in vain
+    (:func:`~genexplore.lidar.scan_pending_kernel`).  Otherwise they track ``observable`` and
+    cast every ray.
+    """
     if observable is None:
         observable = observable_mask(truth)
     dist = _obstacle_distance(truth)
     grad_r, grad_c = np.gradient(dist)
+    enterable = _enterable(truth.cells)
+    pending_only = bool(np.all(observable[enterable]))
+    scan_mask = enterable if pending_only else observable
     return MapField(
         dist=dist, grad_r=grad_r, grad_c=grad_c,
         start_cells=_start_cells(truth, config, dist),
-        block_counts=_block_counts(observable, _BLOCK_SHIFT),
-        pending_only=_rays_reach_only(observable, truth.cells),
+        scan_mask=scan_mask,
+        block_counts=_block_counts(scan_mask, _BLOCK_SHIFT),
+        pending_only=pending_only,
     )
 
 
@@ -434,16 +454,18 @@ def run_rollout(
 
     observed = np.zeros(truth.shape, dtype=np.uint8)
     cos_a, sin_a = ray_directions(lidar.n_rays)
+    inv_cos, inv_sin = inverse_directions(cos_a, sin_a)
     range_cells = lidar.range_m / res
     cells = np.ascontiguousarray(truth.cells)
     block_left = field.block_counts.copy()
+    scan_mask = field.scan_mask
     pending_only = field.pending_only
     ray_reach = np.empty(cos_a.shape[0], dtype=np.float64)
     known = 0
     for i in range(n):
         known += scan_kernel(
             cells, pos[i, 0], pos[i, 1], range_cells, cos_a, sin_a,
-            observed, observable, True, block_left, _BLOCK_SHIFT,
+            observed, scan_mask, True, block_left, _BLOCK_SHIFT,
         )  # fmt: skip
 
     speed_cells = config.speed_mps * config.dt_s / res
@@ -476,12 +498,12 @@ def run_rollout(
         if frame_every is not None:
             step_end = min(step_end, (step // frame_every + 1) * frame_every)
         step, known = _advance(
-            cells, dist, grad_r, grad_c, observable, observed,
+            cells, dist, grad_r, grad_c, scan_mask, observed,
             pos, heading, last_turn, path,
             step, step_end, known, need,
             speed_cells, clearance, rep_range, config.repulsion_gain,
             config.stuck_window_steps, stuck_dist, range_cells, cos_a, sin_a,
-            block_left, _BLOCK_SHIFT, rng, pending_only, ray_reach,
+            block_left, _BLOCK_SHIFT, rng, pending_only, ray_reach, inv_cos, inv_sin,
         )  # fmt: skip
 
     xy = np.empty((n, step + 1, 2), dtype=np.float32)
