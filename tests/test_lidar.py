@@ -166,3 +166,46 @@ def test_bad_inputs_raise():
         lidar.scan(truth, 5.0, 5.0, np.zeros((10, 10), dtype=np.uint8))
     with pytest.raises(ValueError, match="uint8"):
         lidar.scan(truth.astype(np.int32), 5.0, 5.0, np.zeros_like(truth))
+
+
+def _rim_and_open(cells: np.ndarray) -> np.ndarray:
+    """Every cell a ray can enter: non-occupied cells and occupied cells 4-adjacent to one."""
+    from genexplore.datagen.robots import _enterable
+
+    return _enterable(cells)
+
+
+@pytest.mark.parametrize("limits", [(0, 0, 0), (2, 8, 32), (64, 64, 64)])
+def test_pending_scan_equals_the_full_scan_on_a_partly_known_map(limits):
+    from genexplore.datagen.robots import _BLOCK_SHIFT, _block_counts
+    from genexplore.lidar import inverse_directions, ray_directions, scan_kernel, scan_pending_kernel
+
+    rng = np.random.default_rng(3)
+    truth = free_map(50, 46)
+    for _ in range(10):
+        r, c = rng.integers(0, 44, size=2)
+        truth[r : r + rng.integers(1, 8), c : c + rng.integers(1, 8)] = OCCUPIED
+    within = _rim_and_open(truth)
+    cos_a, sin_a = ray_directions(180)
+    inv_cos, inv_sin = inverse_directions(cos_a, sin_a)
+    full = np.zeros_like(truth)
+    blocks_full = _block_counts(within, _BLOCK_SHIFT)
+    fast = full.copy()
+    blocks_fast = blocks_full.copy()
+    reach = np.empty(cos_a.size)
+    free_r, free_c = np.nonzero(truth == FREE)
+    seen_news = 0
+    # a walk of scans from random free points, plus exact cell corners and centres
+    points = [(free_r[i] + rng.random(), free_c[i] + rng.random())
+              for i in rng.choice(free_r.size, 120)]
+    points += [(float(free_r[i]), float(free_c[i])) for i in rng.choice(free_r.size, 20)]
+    points += [(free_r[i] + 0.5, free_c[i] + 0.5) for i in rng.choice(free_r.size, 20)]
+    for row_f, col_f in points:
+        a = scan_kernel(truth, row_f, col_f, 7.0, cos_a, sin_a, full, within, True, blocks_full,
+                        _BLOCK_SHIFT)
+        b = scan_pending_kernel(truth, row_f, col_f, 7.0, cos_a, sin_a, inv_cos, inv_sin, fast,
+                                within, blocks_fast, _BLOCK_SHIFT, reach, *limits)
+        assert a == b
+        assert np.array_equal(full, fast) and np.array_equal(blocks_full, blocks_fast)
+        seen_news += a > 0
+    assert seen_news > 10 and 0 < (full != UNKNOWN).mean() < 1  # the walk did see news

@@ -24,7 +24,9 @@ Coordinates: ``x_m, y_m`` are world metres; the kernels work in fractional cell 
 ``row_f in [r, r+1)`` and ``col_f in [c, c+1)`` (see ``docs/conventions.md``).
 
 The numba kernels (``@njit(cache=True)``) are also called directly by the data-generation
-rollout loop (:mod:`genexplore.datagen.robots`), which runs entirely in compiled code.
+rollout loop (:mod:`genexplore.datagen.robots`), which runs entirely in compiled code; it uses
+:func:`scan_pending_kernel`, which gives the same maps as :func:`scan_kernel` but casts only
+the rays that can still see an unknown cell (the mission's scans use :func:`scan_kernel`).
 """
 
 from __future__ import annotations
@@ -227,15 +229,18 @@ def scan_pending_kernel(
     The result (``observed``, ``block_left`` and the returned count) is exactly that of
     ``scan_kernel(..., within, True, block_left, block_shift)``, on the conditions the data
     engine meets: ``observed`` holds only true states of ``truth`` (so rewriting a known cell
-    changes nothing) and ``within`` holds every cell a ray can reach (the observable mask does:
-    a ray passes free cells and stops at an occupied cell 4-adjacent to the free one before
-    it).  Then a ray changes the map only where it enters a cell still unknown and within,
-    which ``block_left`` counts per block.  Each such cell (or, in a block with more than
-    ``cell_limit`` of them, the whole block) bounds the rays that can pass through it by the
-    angle its circumscribed disc subtends, and how far they must go by the disc's far edge; a
-    ray is then cast only to the farthest such edge on it (``ray_reach``, scratch of
-    ``n_rays`` floats), and not at all when none lies on it.  Late in a rollout most cells in
-    reach are known, so most rays are skipped or cut short.
+    changes nothing) and ``within`` holds every cell a ray can enter (non-occupied cells and
+    occupied cells 4-adjacent to one: a ray moves between 4-adjacent cells and stops in the
+    first occupied one).  Then a ray changes the map only where it enters a cell still unknown
+    and within, which ``block_left`` counts per block.  The cells still unknown in the blocks
+    in reach are taken one by one, or in 2 x 2 or 4 x 4 groups or whole blocks when a block
+    has more than ``cell_limit``, ``group_limit`` or ``block_limit`` of them (marking many
+    single cells costs more than the extra rays); each square marks the rays that enter it
+    within the range (:func:`_mark_rays`) with the distance at which they leave it.  A ray is
+    cast only up to the farthest such distance on it (``ray_reach``, scratch of ``n_rays``
+    floats) and not at all when none lies on it; beyond that it could only rewrite known
+    cells.  In a rollout about one cast ray in ten of :func:`scan_kernel` is left.
+    ``inv_cos``/``inv_sin``: :func:`inverse_directions` of ``cos_a``/``sin_a``.
     """
     n_rows, n_cols = truth.shape
     r0 = int(math.floor(row_f))

@@ -156,3 +156,50 @@ def test_summary_counts(store):
     assert train["levels"][2]["missing"] == 3
     assert train["levels"][0]["mean_coverage"] == pytest.approx(0.21)
     assert s["splits"]["test"]["snapshots"] == 2 and s["size_bytes"] > 0
+
+
+def _files(root):
+    return {p.relative_to(root): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_the_writers_shard_encoding_gives_zarrs_bytes(tmp_path, monkeypatch):
+    """The writer encodes a map's snapshot shard itself; the files equal zarr's own."""
+    from genexplore.datagen import dataset
+
+    blocks = [_block(m, seed=4) for m in range(4)]
+    fast, slow = tmp_path / "fast.zarr", tmp_path / "slow.zarr"
+    with StoreWriter.open_or_create(fast, [_layout()], ATTRS) as writer:
+        assert dataset._ShardEncoder.for_array(writer._split("train")["snapshots"]) is not None
+        for b in blocks:
+            writer.write_map("train", b)
+    monkeypatch.setattr(dataset._ShardEncoder, "for_array", classmethod(lambda cls, arr: None))
+    with StoreWriter.open_or_create(slow, [_layout()], ATTRS) as writer:
+        for b in blocks:
+            writer.write_map("train", b)
+    a, b = _files(fast), _files(slow)
+    assert a.keys() == b.keys() and any("snapshots/c/3" in str(k) for k in a)
+    assert all(a[k] == b[k] for k in a)
+    ds = SnapshotStore.open(fast)
+    assert ds.verify() == []
+    np.testing.assert_array_equal(ds.map_snapshots("train", 2), blocks[2].snapshots)
+
+
+def test_small_rows_are_buffered_and_written_done_last(tmp_path, monkeypatch):
+    from genexplore.datagen import dataset
+
+    monkeypatch.setattr(dataset, "FLUSH_MAPS", 3)
+    path = tmp_path / "ds.zarr"
+    writer = StoreWriter.open_or_create(path, [_layout(n_maps=5)], ATTRS)
+    for m in (0, 1):
+        writer.write_map("train", _block(m))
+    # not flushed yet: a reader sees no map done (a crash now redoes maps 0 and 1)
+    assert not SnapshotStore.open(path).done("train").any()
+    writer.write_map("train", _block(2))  # the third map flushes the buffer
+    assert SnapshotStore.open(path).done("train").tolist() == [True, True, True, False, False]
+    writer.write_map("train", _block(4))
+    assert writer.done("train").tolist() == [True, True, True, False, True]  # done() flushes
+    writer.write_map("train", _block(3))
+    writer.close()  # close flushes too
+    ds = SnapshotStore.open(path)
+    assert ds.done("train").all() and ds.verify() == []
+    np.testing.assert_array_equal(ds.coverage("train")[3], _block(3).coverage)

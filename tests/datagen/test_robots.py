@@ -232,3 +232,34 @@ def test_bounce_config_validation(kwargs, match):
         return
     with pytest.raises(ValueError, match=match):
         BounceConfig(**kwargs)
+
+
+def test_rollout_with_ray_skipping_equals_the_full_scans(monkeypatch):
+    """The data engine's scans skip rays that cannot see anything new (scan_pending_kernel);
+    with every ray cast (a scan mask that cannot be shortened) the rollout is the same."""
+    from genexplore.datagen import robots
+
+    grid = block_map()
+    fast = run_rollout(grid, TRAIN_LEVELS, np.random.default_rng(5), lidar=SHORT_LIDAR)
+    assert robots.map_field(grid).pending_only
+    monkeypatch.setattr(robots, "_enterable", lambda cells: np.ones(cells.shape, dtype=bool))
+    assert not robots.map_field(grid).pending_only
+    full = run_rollout(grid, TRAIN_LEVELS, np.random.default_rng(5), lidar=SHORT_LIDAR)
+    assert np.array_equal(fast.paths_m, full.paths_m)
+    assert [s.step for s in fast.snapshots] == [s.step for s in full.snapshots]
+    assert len(fast.snapshots) == len(TRAIN_LEVELS)
+    for a, b in zip(fast.snapshots, full.snapshots):
+        assert a.coverage == b.coverage and np.array_equal(a.cells, b.cells)
+
+
+def test_a_given_field_is_the_default_one():
+    from genexplore.datagen.robots import map_field
+
+    grid = block_map()
+    field = map_field(grid)
+    a = run_rollout(grid, (0.3, 0.6), np.random.default_rng(2), lidar=SHORT_LIDAR, field=field)
+    b = run_rollout(grid, (0.3, 0.6), np.random.default_rng(2), lidar=SHORT_LIDAR)
+    assert np.array_equal(a.paths_m, b.paths_m)
+    with pytest.raises(ValueError, match="field must be the MapField"):
+        run_rollout(OccupancyGrid(np.full((30, 30), FREE, np.uint8), RES), (0.3,),
+                    np.random.default_rng(2), field=field)

@@ -35,7 +35,11 @@ Decisions the paper leaves open (tested in ``tests/datagen/test_robots.py``):
   nothing after it.
 
 The whole step loop (field look-up, collision check, lidar) runs in one numba kernel; Python
-only regains control to take snapshots and frames.
+only regains control to take snapshots and frames.  The lidar is most of the time (the walk
+about 2 %), so a scan is skipped when no cell in its reach is left to see, and the others cast
+only the rays that can still enter an unknown cell (:func:`~genexplore.lidar.scan_pending_kernel`);
+both give exactly the maps of scanning every step with every ray.  What every rollout on one
+map shares (potential field, start cells, scan blocks) is computed once (:func:`map_field`).
 """
 
 from __future__ import annotations
@@ -202,7 +206,9 @@ def _advance(
 
     Updates ``pos``, ``heading``, ``last_turn``, ``path`` (positions after each step), the team
     map ``observed`` and ``block_left`` in place; returns ``(step, known)``.  A scan is skipped
-    when no observable cell within its reach is still unknown (it could not change the map).
+    when no cell of ``observable`` (the scan mask, :attr:`MapField.scan_mask`) within its reach
+    is still unknown (it could not change the map); with ``pending_only`` the others cast only
+    the rays that can (:func:`~genexplore.lidar.scan_pending_kernel`, scratch ``ray_reach``).
     """
     n_rows, n_cols = truth.shape
     n_robots = pos.shape[0]
