@@ -73,6 +73,7 @@ def run() -> list[dict]:
     per_point_ms = _best_of(lambda: count_visible_unknown(half, rows_f, cols_f, lidar.range_cells, 360)) / xs.size * 1e3
     return [
         {"name": "scan 360 rays 10 m, 200x200 (Lidar.scan)", "value": per_scan_ms, "unit": "ms/scan", "target": "<= 0.1",
+         "target_op": "<=", "target_value": 0.1,
          "note": "CPU time, one core, town map, best of 5 x 2000 scans"},
         {"name": "scan kernel only (no Python wrapper)", "value": per_kernel_ms, "unit": "ms/scan"},
         {"name": "count_visible_unknown 360 rays 10 m", "value": per_point_ms, "unit": "ms/point",
