@@ -184,12 +184,11 @@ def test_the_writers_shard_encoding_gives_zarrs_bytes(tmp_path, monkeypatch):
     np.testing.assert_array_equal(ds.map_snapshots("train", 2), blocks[2].snapshots)
 
 
-def test_small_rows_are_buffered_and_written_done_last(tmp_path, monkeypatch):
-    from genexplore.datagen import dataset
-
-    monkeypatch.setattr(dataset, "FLUSH_MAPS", 3)
+def test_small_rows_are_buffered_and_written_done_last(tmp_path):
     path = tmp_path / "ds.zarr"
-    writer = StoreWriter.open_or_create(path, [_layout(n_maps=5)], ATTRS)
+    with pytest.raises(ValueError, match="flush_maps"):
+        StoreWriter.open_or_create(path, [_layout(n_maps=5)], ATTRS, flush_maps=0)
+    writer = StoreWriter.open_or_create(path, [_layout(n_maps=5)], ATTRS, flush_maps=3)
     for m in (0, 1):
         writer.write_map("train", _block(m))
     # not flushed yet: a reader sees no map done (a crash now redoes maps 0 and 1)
@@ -203,3 +202,11 @@ def test_small_rows_are_buffered_and_written_done_last(tmp_path, monkeypatch):
     ds = SnapshotStore.open(path)
     assert ds.done("train").all() and ds.verify() == []
     np.testing.assert_array_equal(ds.coverage("train")[3], _block(3).coverage)
+
+
+def test_an_unclosed_default_writer_leaves_its_maps_done(tmp_path):
+    path = tmp_path / "ds.zarr"
+    writer = StoreWriter.open_or_create(path, [_layout()], ATTRS)
+    writer.write_map("train", _block(1))
+    assert SnapshotStore.open(path).done("train").tolist() == [False, True, False, False]
+    writer.close()

@@ -49,7 +49,7 @@ chunked by :data:`SMALL_CHUNK_MAPS` maps.  Zarr's local store writes each file t
 name and renames it into place, so a file is always either its old or its new version.  The
 single writer stores a map's truth, labels, snapshots, coverage, time, validity and checksums
 and only then sets ``done`` (the small rows of up to :data:`FLUSH_MAPS` maps are buffered and
-written together, ``done`` last); a run killed at any moment leaves some maps without ``done``,
+written together, ``done`` last, when the writer is opened with ``flush_maps``); a run killed at any moment leaves some maps without ``done``,
 and a restart rewrites exactly those (generation is deterministic, so rewriting is
 idempotent).  The store skeleton itself is created in a temporary directory
 (``.<name>.creating-*``) and renamed into place, so a half-created store never exists.
@@ -89,8 +89,8 @@ SMALL_CHUNK_MAPS = 256
 SMALL_ARRAYS = ("coverage", "time_s", "valid", "map_seed", "snapshot_checksum", "checksum", "done")
 """The per-map arrays chunked by :data:`SMALL_CHUNK_MAPS` maps, written in full at creation."""
 FLUSH_MAPS = 32
-"""The writer buffers the small rows of up to this many maps and writes them together (then
-their ``done`` flags): a run killed before a flush redoes at most these maps."""
+"""The data engine's writer buffers the small rows of up to this many maps and writes them
+together (then their ``done`` flags): a run killed before a flush redoes at most these maps."""
 CHECKSUM_COLUMNS = ("truth", "labels", "record")
 """What the columns of the ``checksum`` array cover."""
 
@@ -343,6 +343,7 @@ class StoreWriter:
     """
 
     def __init__(self, path: Path, group, lock: contextlib.ExitStack | None = None) -> None:
+        self.flush_maps = 1
         self.path = path
         self._root = group
         self._arrays: dict[str, dict[str, Any]] = {}
@@ -373,7 +374,7 @@ class StoreWriter:
     @classmethod
     def open_or_create(
         cls, path: str | Path, splits: Sequence[SplitLayout], attrs: dict[str, Any], *,
-        progress: bool = False,
+        progress: bool = False, flush_maps: int = 1,
     ) -> "StoreWriter":
         """Lock the store at ``path`` and open it for writing, creating it if it does not exist.
 
@@ -383,7 +384,14 @@ class StoreWriter:
         existing store is verified (a progress bar with ``progress``) and its damaged maps
         are reset, to be generated again.  A store locked by another writer is refused with
         :class:`~genexplore.fileio.LockedError`.
+
+        ``flush_maps``: the small rows (coverage, time, validity, checksums, ``done``) of this
+        many maps are buffered and written together (:meth:`flush`, also at :meth:`close`),
+        which saves the writer a read-modify-write of each small chunk per map; the data
+        engine uses :data:`FLUSH_MAPS`.  The default 1 writes each map's rows at once, so a
+        writer that is never closed still leaves every map it wrote done.
         """
+        check_int("flush_maps", flush_maps, 1, SMALL_CHUNK_MAPS)
         path = Path(path)
         stack = contextlib.ExitStack()
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -394,6 +402,7 @@ class StoreWriter:
             stack.close()
             raise
         writer._lock = stack
+        writer.flush_maps = int(flush_maps)
         return writer
 
     @classmethod
@@ -515,7 +524,7 @@ class StoreWriter:
         pending = self._pending.setdefault(split, [])
         pending.append((m, {"coverage": coverage, "time_s": time_s, "valid": valid,
                             "snapshot_checksum": snap_sums, "checksum": sums}))
-        if len(pending) >= FLUSH_MAPS:
+        if len(pending) >= self.flush_maps:
             self._flush_split(split)
 
     def flush(self) -> None:

@@ -35,7 +35,7 @@ from typing import Any, Callable
 import numpy as np
 
 from genexplore.config import check_instance, check_int, check_number, check_positive, to_dict
-from genexplore.datagen.dataset import MapBlock, SplitLayout, StoreWriter
+from genexplore.datagen.dataset import FLUSH_MAPS, MapBlock, SplitLayout, StoreWriter
 from genexplore.datagen.robots import BounceConfig, map_field, run_rollout, start_cells
 from genexplore.errors import InputError
 from genexplore.grid import observable_mask
@@ -287,12 +287,13 @@ def generate_dataset(
     ``workers``: local processes (default: all CPUs; ``1`` runs in this process) or, with
     ``backend="ray"``, Ray tasks in flight (default: the cluster's CPUs).  ``ray_address`` is
     passed to ``ray.init(address=...)`` (``None`` starts a new local Ray).  ``on_map_done`` is
-    called after each map is stored.
+    called after each map is stored (its ``done`` flag follows with the next flush of
+    :data:`~genexplore.datagen.dataset.FLUSH_MAPS` maps, at the latest when the run ends).
     """
     check_backend(backend, workers, ray_address)
     out = Path(out)
     with StoreWriter.open_or_create(out, _layouts(config), store_attrs(config),
-                                    progress=progress) as writer:
+                                    progress=progress, flush_maps=FLUSH_MAPS) as writer:
         return _generate_into(writer, config, out, workers=workers, backend=backend,
                               ray_address=ray_address, progress=progress,
                               on_map_done=on_map_done)
