@@ -131,7 +131,7 @@ def stage_profile(n_maps: int = PROFILE_MAPS) -> list[dict]:
 
     from genexplore.datagen import dataset as ds
     from genexplore.datagen import generate as gen
-    from genexplore.datagen.robots import map_field, run_rollout
+    from genexplore.datagen.robots import run_rollout
     from genexplore.grid import observable_mask
     from genexplore.town import generate_town
 
@@ -150,9 +150,12 @@ def stage_profile(n_maps: int = PROFILE_MAPS) -> list[dict]:
         ss = np.random.SeedSequence(gen.map_seed(cfg.seed, "train", m))
         town_ss, rollout_ss = ss.spawn(2)
         t0 = time.process_time()
-        town = generate_town(cfg.town, np.random.default_rng(town_ss))
-        observable = observable_mask(town.grid)
-        field = map_field(town.grid, cfg.bounce, observable)
+        town_rng = np.random.default_rng(town_ss)
+        field = None
+        while field is None:  # as generate_map_block: the next town when robots cannot start
+            town = generate_town(cfg.town, town_rng)
+            observable = observable_mask(town.grid)
+            field = gen._map_field_or_none(town, cfg.bounce, observable)
         t0 = add("town generation (town, observable mask, potential field)", t0)
         rollouts = [run_rollout(town.grid, gen.TRAIN_LEVELS, np.random.default_rng(child),
                                 config=cfg.bounce, lidar=cfg.lidar, observable=observable,
@@ -162,21 +165,28 @@ def stage_profile(n_maps: int = PROFILE_MAPS) -> list[dict]:
         t[WALK] = t.get(WALK, 0.0) + walk_s
         t[LIDAR] = t.get(LIDAR, 0.0) + (t1 - t0) - walk_s
         t0 = time.process_time()
-        block = gen.generate_map_block(cfg, "train", m)
-        t1 = time.process_time()
-        t["block assembly (generate_map_block minus the above)"] = t.get(
-            "block assembly (generate_map_block minus the above)", 0.0) + (t1 - t0)
+        n_l = len(gen.TRAIN_LEVELS)
+        snaps = np.zeros((len(rollouts), n_l, *town.grid.shape), dtype=np.uint8)
+        cov = np.full((len(rollouts), n_l), np.nan, dtype=np.float32)
+        time_s = np.full((len(rollouts), n_l), np.nan, dtype=np.float32)
+        valid = np.zeros((len(rollouts), n_l), dtype=bool)
+        for r, rollout in enumerate(rollouts):  # as generate_map_block does
+            for snap in rollout.snapshots:
+                j = int(np.argmin(np.abs(np.asarray(gen.TRAIN_LEVELS) - snap.level)))
+                snaps[r, j], cov[r, j], time_s[r, j], valid[r, j] = (
+                    snap.cells, snap.coverage, snap.time_s, True)
+        block = ds.MapBlock(map_index=m, truth=town.grid.cells.astype(np.uint8),
+                            labels=np.asarray(town.labels, dtype=np.int32), snapshots=snaps,
+                            coverage=cov, time_s=time_s, valid=valid)
+        t0 = add("block assembly (snapshot copies into the map's arrays)", t0)
         blocks.append(block)
-        t0 = time.process_time()
         pickle.loads(pickle.dumps(block, protocol=pickle.HIGHEST_PROTOCOL))
         add("transfer: pickle round trip of the block", t0)
-    whole = t.pop("block assembly (generate_map_block minus the above)")
-    parts = sum(v for k, v in t.items() if not k.startswith("transfer"))
-    t["block assembly (generate_map_block minus the above)"] = max(whole - parts, 0.0)
 
     with tempfile.TemporaryDirectory(prefix="bench_dataset_stages_") as tmp:
         with ds.StoreWriter.open_or_create(Path(tmp) / "s.zarr", gen._layouts(cfg),
-                                           gen.store_attrs(cfg)) as writer:
+                                           gen.store_attrs(cfg),
+                                           flush_maps=ds.FLUSH_MAPS) as writer:
             arrays = writer._split("train")
             encoder = ds._ShardEncoder.for_array(arrays["snapshots"])
             for b in blocks:
