@@ -24,7 +24,9 @@ Coordinates: ``x_m, y_m`` are world metres; the kernels work in fractional cell 
 ``row_f in [r, r+1)`` and ``col_f in [c, c+1)`` (see ``docs/conventions.md``).
 
 The numba kernels (``@njit(cache=True)``) are also called directly by the data-generation
-rollout loop (:mod:`genexplore.datagen.robots`), which runs entirely in compiled code.
+rollout loop (:mod:`genexplore.datagen.robots`), which runs entirely in compiled code; it uses
+:func:`scan_pending_kernel`, which gives the same maps as :func:`scan_kernel` but casts only
+the rays that can still see an unknown cell (the mission's scans use :func:`scan_kernel`).
 """
 
 from __future__ import annotations
@@ -54,6 +56,13 @@ class LidarConfig:
         check_number("range_m", self.range_m, low=0.0, high=1e4)
         check_positive("range_m", self.range_m)
         check_int("n_rays", self.n_rays, 1, 100_000)
+
+
+def inverse_directions(cos_a: np.ndarray, sin_a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """1 / cos and 1 / sin of the ray directions (inf where a component is 0), for
+    :func:`scan_pending_kernel`."""
+    with np.errstate(divide="ignore"):
+        return 1.0 / cos_a, 1.0 / sin_a
 
 
 def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
@@ -135,6 +144,175 @@ def scan_kernel(
                     newly += 1
                     if block_shift >= 0:
                         block_left[r >> block_shift, c >> block_shift] -= 1
+                observed[r, c] = _OCCUPIED if hit else _FREE
+            if hit:
+                break
+    return newly
+
+
+# Half the diagonal of one cell, rounded up: every point of a cell lies within this distance
+# of its centre (used to bound the rays that can pass through a cell).
+_HALF_DIAG = 0.70711
+_ANGLE_MARGIN_RAD = 1e-7
+_SLACK = 1e-6
+"""Cells by which the ray-square tests are made generous (rounding is about 1e-13 here)."""
+
+
+@njit(cache=True, inline="always")
+def _slab(p, d, inv_d, lo, hi, t_in, t_out):
+    """Clip the ray parameter interval [t_in, t_out] to the slab lo <= p + t d <= hi
+    (``inv_d`` = 1 / d: a product is cheaper than a division, and the slack covers its ulp)."""
+    if d == 0.0:
+        if p < lo or p > hi:
+            return 1.0, 0.0  # parallel and outside: empty
+        return t_in, t_out
+    t1 = (lo - p) * inv_d
+    t2 = (hi - p) * inv_d
+    if t1 > t2:
+        t1, t2 = t2, t1
+    return max(t_in, t1), min(t_out, t2)
+
+
+@njit(cache=True, inline="always")
+def _mark_rays(ray_reach, row_f, col_f, r_lo, c_lo, size, range_cells, d_angle, cos_a, sin_a,
+               inv_cos, inv_sin):
+    """Mark the rays from (row_f, col_f) that can enter a cell of the square of ``size`` cells
+    at (r_lo, c_lo) within the range: raise their ``ray_reach`` to where they leave it.
+
+    The candidates are the rays within the angle the square's circumscribed disc subtends;
+    each is then intersected with the square (slab test), grown by :data:`_SLACK` cells so
+    that rounding (in here and in the traversal's running sums) never drops a ray that the
+    traversal would take into it.  A ray whose entry lies beyond the range is not marked.
+    """
+    half = 0.5 * size
+    dr = r_lo + half - row_f
+    dc = c_lo + half - col_f
+    near_r = max(abs(dr) - half, 0.0)
+    near_c = max(abs(dc) - half, 0.0)
+    if math.hypot(near_r, near_c) > range_cells + _SLACK:
+        return
+    n_rays = ray_reach.shape[0]
+    radius = size * _HALF_DIAG
+    rho = math.hypot(dr, dc)
+    if rho <= radius * (1.0 + 1e-9) + 1e-9:  # the sensor lies in the disc: try every ray
+        k_lo, k_hi = 0, n_rays - 1
+    else:
+        theta = math.atan2(dr, dc)  # ray k points along (sin, cos) = angle 2 pi k / n
+        spread = math.asin(radius / rho) + _ANGLE_MARGIN_RAD
+        k_lo = int(math.floor((theta - spread) / d_angle))
+        k_hi = int(math.ceil((theta + spread) / d_angle))
+        if k_hi - k_lo >= n_rays:
+            k_lo, k_hi = 0, n_rays - 1
+    lo_r = r_lo - _SLACK
+    hi_r = r_lo + size + _SLACK
+    lo_c = c_lo - _SLACK
+    hi_c = c_lo + size + _SLACK
+    limit = range_cells + _SLACK
+    for k in range(k_lo, k_hi + 1):
+        kk = k % n_rays
+        t_in, t_out = _slab(row_f, sin_a[kk], inv_sin[kk], lo_r, hi_r, 0.0, math.inf)
+        t_in, t_out = _slab(col_f, cos_a[kk], inv_cos[kk], lo_c, hi_c, t_in, t_out)
+        if t_in > t_out or t_in > limit:
+            continue
+        far = t_out + _SLACK
+        if ray_reach[kk] < far:
+            ray_reach[kk] = far
+
+
+@njit(cache=True)
+def scan_pending_kernel(
+    truth, row_f, col_f, range_cells, cos_a, sin_a, inv_cos, inv_sin, observed, within,
+    block_left, block_shift, ray_reach, cell_limit, group_limit, block_limit,
+):  # fmt: skip
+    """:func:`scan_kernel` with ``use_within`` and blocks, casting only the rays that can see news.
+
+    The result (``observed``, ``block_left`` and the returned count) is exactly that of
+    ``scan_kernel(..., within, True, block_left, block_shift)``, on the conditions the data
+    engine meets: ``observed`` holds only true states of ``truth`` (so rewriting a known cell
+    changes nothing) and ``within`` holds every cell a ray can enter (non-occupied cells and
+    occupied cells 4-adjacent to one: a ray moves between 4-adjacent cells and stops in the
+    first occupied one).  Then a ray changes the map only where it enters a cell still unknown
+    and within, which ``block_left`` counts per block.  The cells still unknown in the blocks
+    in reach are taken one by one, or in 2 x 2 or 4 x 4 groups or whole blocks when a block
+    has more than ``cell_limit``, ``group_limit`` or ``block_limit`` of them (marking many
+    single cells costs more than the extra rays); each square marks the rays that enter it
+    within the range (:func:`_mark_rays`) with the distance at which they leave it.  A ray is
+    cast only up to the farthest such distance on it (``ray_reach``, scratch of ``n_rays``
+    floats) and not at all when none lies on it; beyond that it could only rewrite known
+    cells.  In a rollout about one cast ray in ten of :func:`scan_kernel` is left.
+    ``inv_cos``/``inv_sin``: :func:`inverse_directions` of ``cos_a``/``sin_a``.
+    """
+    n_rows, n_cols = truth.shape
+    r0 = int(math.floor(row_f))
+    c0 = int(math.floor(col_f))
+    if r0 < 0 or r0 >= n_rows or c0 < 0 or c0 >= n_cols:
+        return 0
+    newly = 0
+    start_state = _OCCUPIED if truth[r0, c0] == _OCCUPIED else _FREE
+    if observed[r0, c0] == _UNKNOWN and within[r0, c0]:
+        newly += 1
+        block_left[r0 >> block_shift, c0 >> block_shift] -= 1
+    observed[r0, c0] = start_state
+    if start_state == _OCCUPIED:
+        return newly
+    n_rays = cos_a.shape[0]
+    d_angle = 2.0 * math.pi / n_rays
+    for k in range(n_rays):
+        ray_reach[k] = -1.0
+    size = 1 << block_shift
+    reach = range_cells + _HALF_DIAG
+    n_br, n_bc = block_left.shape
+    b_r0 = max(int(row_f - reach), 0) >> block_shift
+    b_r1 = min(min(int(row_f + reach), n_rows - 1) >> block_shift, n_br - 1)
+    b_c0 = max(int(col_f - reach), 0) >> block_shift
+    b_c1 = min(min(int(col_f + reach), n_cols - 1) >> block_shift, n_bc - 1)
+    any_ray = False
+    for br in range(b_r0, b_r1 + 1):
+        for bc in range(b_c0, b_c1 + 1):
+            left = block_left[br, bc]
+            if left <= 0:
+                continue
+            any_ray = True
+            # groups of g x g cells: single cells when few are left, coarser when many
+            g = 1 if left <= cell_limit else (2 if left <= group_limit else 4)
+            if left > block_limit:
+                g = size
+            if g > size:
+                g = size
+            for gr in range(br << block_shift, min((br + 1) << block_shift, n_rows), g):
+                for gc in range(bc << block_shift, min((bc + 1) << block_shift, n_cols), g):
+                    found = False
+                    for r in range(gr, min(gr + g, n_rows)):
+                        for c in range(gc, min(gc + g, n_cols)):
+                            if observed[r, c] == _UNKNOWN and within[r, c]:
+                                found = True
+                    if found:
+                        _mark_rays(ray_reach, row_f, col_f, gr, gc, g, range_cells, d_angle,
+                                   cos_a, sin_a, inv_cos, inv_sin)
+    if not any_ray:
+        return newly
+    for k in range(n_rays):
+        ray_range = ray_reach[k]
+        if ray_range < 0.0:
+            continue
+        if ray_range > range_cells:
+            ray_range = range_cells
+        step_c, t_max_c, t_delta_c = _axis_setup(col_f, cos_a[k])
+        step_r, t_max_r, t_delta_r = _axis_setup(row_f, sin_a[k])
+        r = r0
+        c = c0
+        while True:
+            ok, r, c, t_max_r, t_max_c = _advance(r, c, step_r, step_c, t_max_r, t_max_c,
+                                                  t_delta_r, t_delta_c, ray_range)
+            if not ok:
+                break
+            if r < 0 or r >= n_rows or c < 0 or c >= n_cols:
+                break
+            hit = truth[r, c] == _OCCUPIED
+            if observed[r, c] == _UNKNOWN:
+                if within[r, c]:
+                    newly += 1
+                    block_left[r >> block_shift, c >> block_shift] -= 1
                 observed[r, c] = _OCCUPIED if hit else _FREE
             if hit:
                 break

@@ -35,7 +35,11 @@ Decisions the paper leaves open (tested in ``tests/datagen/test_robots.py``):
   nothing after it.
 
 The whole step loop (field look-up, collision check, lidar) runs in one numba kernel; Python
-only regains control to take snapshots and frames.
+only regains control to take snapshots and frames.  The lidar is most of the time (the walk
+about 2 %), so a scan is skipped when no cell in its reach is left to see, and the others cast
+only the rays that can still enter an unknown cell (:func:`~genexplore.lidar.scan_pending_kernel`);
+both give exactly the maps of scanning every step with every ray.  What every rollout on one
+map shares (potential field, start cells, scan blocks) is computed once (:func:`map_field`).
 """
 
 from __future__ import annotations
@@ -50,7 +54,13 @@ from numba import njit
 from genexplore.config import check_bool, check_int, check_number, check_positive, check_range
 from genexplore.errors import InputError
 from genexplore.grid import OCCUPIED, OccupancyGrid, observable_mask
-from genexplore.lidar import LidarConfig, ray_directions, scan_kernel
+from genexplore.lidar import (
+    LidarConfig,
+    inverse_directions,
+    ray_directions,
+    scan_kernel,
+    scan_pending_kernel,
+)
 
 TRAIN_LEVELS: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 TEST_LEVELS: tuple[float, ...] = (0.2, 0.35, 0.5, 0.65, 0.8)
@@ -190,12 +200,15 @@ def _advance(
     step, step_end, known, need_known,
     speed_cells, clearance_cells, rep_range_cells, rep_gain,
     stuck_window, stuck_dist_cells, range_cells, cos_a, sin_a, block_left, block_shift, rng,
+    pending_only, ray_reach, inv_cos, inv_sin,
 ):  # fmt: skip
     """Run whole steps from ``step`` until ``step_end`` or until ``known >= need_known``.
 
     Updates ``pos``, ``heading``, ``last_turn``, ``path`` (positions after each step), the team
     map ``observed`` and ``block_left`` in place; returns ``(step, known)``.  A scan is skipped
-    when no observable cell within its reach is still unknown (it could not change the map).
+    when no cell of ``observable`` (the scan mask, :attr:`MapField.scan_mask`) within its reach
+    is still unknown (it could not change the map); with ``pending_only`` the others cast only
+    the rays that can (:func:`~genexplore.lidar.scan_pending_kernel`, scratch ``ray_reach``).
     """
     n_rows, n_cols = truth.shape
     n_robots = pos.shape[0]
@@ -237,7 +250,14 @@ def _advance(
                 if math.hypot(pos[i, 0] - back[0], pos[i, 1] - back[1]) < stuck_dist_cells:
                     heading[i] = rng.uniform(0.0, 2.0 * math.pi)
                     last_turn[i] = step
-            if _blocks_pending(block_left, block_shift, pos[i, 0], pos[i, 1], range_cells + 2.0):
+            if not _blocks_pending(block_left, block_shift, pos[i, 0], pos[i, 1], range_cells + 2.0):
+                continue
+            if pending_only:
+                known += scan_pending_kernel(
+                    truth, pos[i, 0], pos[i, 1], range_cells, cos_a, sin_a, inv_cos, inv_sin,
+                    observed, observable, block_left, block_shift, ray_reach, *_GROUP_LIMITS,
+                )  # fmt: skip
+            else:
                 known += scan_kernel(
                     truth, pos[i, 0], pos[i, 1], range_cells, cos_a, sin_a,
                     observed, observable, True, block_left, block_shift,
@@ -253,6 +273,11 @@ def _advance(
 # public API
 # --------------------------------------------------------------------------------------------
 _BLOCK_SHIFT = 3  # 8 x 8-cell blocks for skipping scans that cannot see anything new
+_GROUP_LIMITS = (2, 8, 32)
+"""``cell_limit, group_limit, block_limit`` of :func:`~genexplore.lidar.scan_pending_kernel`: a
+block with at most 2 cells still to see bounds the rays cell by cell, with up to 8 by 2 x 2
+groups, up to 32 by 4 x 4 groups, with more as a whole (fastest of those tried on town maps;
+the result does not depend on them)."""
 
 
 def _block_counts(mask: np.ndarray, shift: int) -> np.ndarray:
@@ -308,6 +333,20 @@ def _start_cells(truth: OccupancyGrid, config: BounceConfig, dist: np.ndarray | 
     return np.stack([rows, cols], axis=1)
 
 
+def _enterable(cells: np.ndarray) -> np.ndarray:
+    """Cells a lidar ray can enter: the non-occupied cells and the occupied cells 4-adjacent to
+    one (a ray moves between 4-adjacent cells and stops in the first occupied one).  An
+    occupied cell touching free space only at a corner (inside a concave building corner) is
+    observable by :func:`~genexplore.grid.observable_mask` but never seen."""
+    open_ = cells != OCCUPIED
+    reach = open_.copy()
+    reach[1:] |= open_[:-1]
+    reach[:-1] |= open_[1:]
+    reach[:, 1:] |= open_[:, :-1]
+    reach[:, :-1] |= open_[:, 1:]
+    return reach
+
+
 def _level_counts(levels: Sequence[float], n_observable: int) -> tuple[np.ndarray, np.ndarray]:
     """Sorted levels and, for each, the least number of known observable cells reaching it."""
     arr = np.asarray(list(levels), dtype=np.float64)
@@ -320,6 +359,47 @@ def _level_counts(levels: Sequence[float], n_observable: int) -> tuple[np.ndarra
     return arr, np.maximum(need, 1)
 
 
+@dataclass(frozen=True, eq=False)
+class MapField:
+    """What every rollout on one map shares: the potential field, start cells and scan blocks."""
+
+    dist: np.ndarray  # float64 [H, W], cells to the nearest true obstacle
+    grad_r: np.ndarray  # float64 [H, W], its gradient along rows
+    grad_c: np.ndarray  # float64 [H, W], ... and columns
+    start_cells: np.ndarray  # int [k, 2], see start_cells
+    scan_mask: np.ndarray  # bool [H, W], the cells the scans count and track (see map_field)
+    block_counts: np.ndarray  # int64, scan_mask cells per scan block (_block_counts)
+    pending_only: bool  # scans may skip rays (scan_pending_kernel): the observable mask holds
+    # every cell a ray can enter
+
+
+def map_field(truth: OccupancyGrid, config: BounceConfig = BounceConfig(),
+              observable: np.ndarray | None = None) -> MapField:
+    """The :class:`MapField` of ``truth`` (raises like :func:`start_cells` when robots cannot start).
+
+    When ``observable`` holds every cell a ray can enter (:func:`_enterable`; the default mask
+    does), the scans track only those enterable cells (``scan_mask``): every cell a scan
+    newly knows was entered, so the count of newly known observable cells is the same, while
+    observable cells no ray can enter no longer keep scans and rays going in vain
+    (:func:`~genexplore.lidar.scan_pending_kernel`).  Otherwise they track ``observable`` and
+    cast every ray.
+    """
+    if observable is None:
+        observable = observable_mask(truth)
+    dist = _obstacle_distance(truth)
+    grad_r, grad_c = np.gradient(dist)
+    enterable = _enterable(truth.cells)
+    pending_only = bool(np.all(observable[enterable]))
+    scan_mask = enterable if pending_only else observable
+    return MapField(
+        dist=dist, grad_r=grad_r, grad_c=grad_c,
+        start_cells=_start_cells(truth, config, dist),
+        scan_mask=scan_mask,
+        block_counts=_block_counts(scan_mask, _BLOCK_SHIFT),
+        pending_only=pending_only,
+    )
+
+
 def run_rollout(
     truth: OccupancyGrid,
     levels: Sequence[float],
@@ -329,12 +409,15 @@ def run_rollout(
     lidar: LidarConfig = LidarConfig(),
     observable: np.ndarray | None = None,
     frame_every: int | None = None,
+    field: MapField | None = None,
 ) -> Rollout:
     """Explore ``truth`` with the bounce walk; snapshot the team map at each coverage level.
 
     ``levels`` are coverage fractions (e.g. :data:`TRAIN_LEVELS`, :data:`TEST_LEVELS`);
     ``observable`` defaults to ``observable_mask(truth)`` (pass it when running several
-    rollouts per map); ``frame_every`` keeps a team-map copy every that many steps (for GIFs).
+    rollouts per map); ``frame_every`` keeps a team-map copy every that many steps (for GIFs);
+    ``field`` is :func:`map_field` of the same truth, config and observable mask (pass it too
+    when running several rollouts per map: it is the same for all of them).
     All randomness comes from ``rng``: one seed gives one rollout.
     """
     if not isinstance(truth, OccupancyGrid):
@@ -357,10 +440,12 @@ def run_rollout(
         stop_need = min(stop_need, int(level_need[-1]))
     stop_need = max(stop_need, 1)
 
+    if field is None:
+        field = map_field(truth, config, observable)
+    elif not isinstance(field, MapField) or field.dist.shape != truth.shape:
+        raise InputError(f"field must be the MapField of a map of shape {truth.shape}")
     res = truth.resolution_m
-    dist = _obstacle_distance(truth)
-    grad_r, grad_c = np.gradient(dist)
-    candidates = _start_cells(truth, config, dist)
+    dist, grad_r, grad_c, candidates = field.dist, field.grad_r, field.grad_c, field.start_cells
 
     n = config.n_robots
     chosen = candidates[rng.choice(len(candidates), size=n, replace=False)]
@@ -375,14 +460,18 @@ def run_rollout(
 
     observed = np.zeros(truth.shape, dtype=np.uint8)
     cos_a, sin_a = ray_directions(lidar.n_rays)
+    inv_cos, inv_sin = inverse_directions(cos_a, sin_a)
     range_cells = lidar.range_m / res
     cells = np.ascontiguousarray(truth.cells)
-    block_left = _block_counts(observable, _BLOCK_SHIFT)
+    block_left = field.block_counts.copy()
+    scan_mask = field.scan_mask
+    pending_only = field.pending_only
+    ray_reach = np.empty(cos_a.shape[0], dtype=np.float64)
     known = 0
     for i in range(n):
         known += scan_kernel(
             cells, pos[i, 0], pos[i, 1], range_cells, cos_a, sin_a,
-            observed, observable, True, block_left, _BLOCK_SHIFT,
+            observed, scan_mask, True, block_left, _BLOCK_SHIFT,
         )  # fmt: skip
 
     speed_cells = config.speed_mps * config.dt_s / res
@@ -415,12 +504,12 @@ def run_rollout(
         if frame_every is not None:
             step_end = min(step_end, (step // frame_every + 1) * frame_every)
         step, known = _advance(
-            cells, dist, grad_r, grad_c, observable, observed,
+            cells, dist, grad_r, grad_c, scan_mask, observed,
             pos, heading, last_turn, path,
             step, step_end, known, need,
             speed_cells, clearance, rep_range, config.repulsion_gain,
             config.stuck_window_steps, stuck_dist, range_cells, cos_a, sin_a,
-            block_left, _BLOCK_SHIFT, rng,
+            block_left, _BLOCK_SHIFT, rng, pending_only, ray_reach, inv_cos, inv_sin,
         )  # fmt: skip
 
     xy = np.empty((n, step + 1, 2), dtype=np.float32)
