@@ -98,3 +98,46 @@ def test_workers_exit_when_the_parent_of_generate_is_killed(tmp_path):
         for p in parent.children(recursive=True) if parent.is_running() else []:
             p.kill()
         proc.wait()
+
+
+@pytest.mark.slow
+def test_ctrl_c_ends_generate_and_its_workers_at_once(tmp_path):
+    """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) ends ``dataset
+    generate --workers 2`` and its pool within seconds, with a non-zero exit."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    from genexplore.config import save_config
+    from genexplore.datagen.generate import DatasetConfig, SplitConfig
+
+    cfg = DatasetConfig(seed=0, splits=(SplitConfig("train", 200, 10),))  # minutes of work
+    config_file = save_config(tmp_path / "cfg.json", cfg)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.Popen([sys.executable, "-m", "genexplore", "dataset", "generate",
+                             "--config", str(config_file), "--out", str(tmp_path / "ds.zarr"),
+                             "--workers", "2", "--no-progress"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)  # its own process group, as in a terminal
+    parent = psutil.Process(proc.pid)
+    try:
+        deadline = time.monotonic() + 120
+        workers = []
+        while time.monotonic() < deadline and len(workers) < 2:
+            time.sleep(0.2)
+            workers = [p for p in parent.children(recursive=True) if p.ppid() != proc.pid]
+        assert len(workers) >= 2, "the pool never started"
+        time.sleep(2.0)  # maps in flight and results arriving
+        descendants = parent.children(recursive=True)
+        os.killpg(proc.pid, signal.SIGINT)
+        assert proc.wait(timeout=20) != 0
+        _, alive = psutil.wait_procs(descendants, timeout=10)
+        assert not alive, [p.cmdline() for p in alive]
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()

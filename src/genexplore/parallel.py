@@ -169,11 +169,10 @@ def _run_local(fn: Callable[..., Any], tasks: list[tuple], shared: Any, workers:
     import multiprocessing as mp
 
     method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
-                                initializer=_init_worker,
-                                initargs=(shared, os.getpid())) as pool:
-        # closed before the pool shuts down, so an error cancels the queued jobs instead of
-        # waiting for them
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
+                                  initializer=_init_worker, initargs=(shared, os.getpid()))
+    try:
+        # closed before the pool shuts down, so an error cancels the queued jobs
         with contextlib.closing(_windowed(
             tasks, WINDOW_PER_WORKER * workers,
             submit=lambda task: pool.submit(_call, fn, task),
@@ -182,6 +181,26 @@ def _run_local(fn: Callable[..., Any], tasks: list[tuple], shared: Any, workers:
         )) as finished:
             for task, fut in finished:
                 yield task, fut.result()
+    except BaseException:
+        _stop_workers(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _stop_workers(pool: Any) -> None:
+    """End the pool's workers now, without waiting for the jobs they are running.
+
+    On Ctrl-C, a job's error or a consumer that stops early, the executor's own shutdown
+    waits for every job in flight, which can be a whole trial per worker.  The callers write every result as it arrives and redo unfinished jobs on resume, so
+    nothing is lost by ending the jobs in flight.  ``_processes`` is the executor's only handle
+    on its workers (private, but present in every CPython since 3.2)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.join(timeout=5)
 
 
 def _run_ray(fn: Callable[..., Any], tasks: list[tuple], shared: Any, workers: int | None,
