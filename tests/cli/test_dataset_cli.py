@@ -112,7 +112,9 @@ def test_rollout_gif_command(tmp_path, config_file, capsys):
 
 @pytest.mark.slow
 def test_kill_9_and_rerun_gives_the_uninterrupted_data(tmp_path):
-    cfg = tiny_config(seed=2, n_train=30, n_test=6)
+    # the data engine marks maps done in batches of FLUSH_MAPS (32): 80 training maps leave
+    # room for a kill after the first batch and before the last
+    cfg = tiny_config(seed=2, n_train=80, n_test=6)
     config_file = save_config(tmp_path / "cfg.json", cfg)
     reference = tmp_path / "reference.zarr"
     generate_dataset(cfg, reference, workers=1, progress=False)
@@ -139,7 +141,7 @@ def test_kill_9_and_rerun_gives_the_uninterrupted_data(tmp_path):
     assert proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()[-2000:]
     ds = SnapshotStore.open(out)
     n_done = int(ds.done("train").sum() + ds.done("test").sum())
-    assert 4 <= n_done < 36, "the kill must land mid-run"
+    assert 4 <= n_done < 86, "the kill must land mid-run"
 
     rerun = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stderr
