@@ -74,22 +74,8 @@ def test_workers_exit_when_the_parent_of_generate_is_killed(tmp_path):
     from genexplore.config import save_config
     from genexplore.datagen.generate import DatasetConfig, SplitConfig
 
-    cfg = DatasetConfig(seed=0, splits=(SplitConfig("train", 200, 10),))  # minutes of work
-    config_file = save_config(tmp_path / "cfg.json", cfg)
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join(sys.path)}
-    proc = subprocess.Popen([sys.executable, "-m", "genexplore", "dataset", "generate",
-                             "--config", str(config_file), "--out", str(tmp_path / "ds.zarr"),
-                             "--workers", "2", "--no-progress"], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    parent = psutil.Process(proc.pid)
+    proc, parent = _generate_with_pool(tmp_path)
     try:
-        deadline = time.monotonic() + 120
-        workers = []
-        while time.monotonic() < deadline and len(workers) < 2:
-            time.sleep(0.2)
-            # the two pool workers: grandchildren, forked by the forkserver
-            workers = [p for p in parent.children(recursive=True) if p.ppid() != proc.pid]
-        assert len(workers) >= 2, "the pool never started"
         descendants = parent.children(recursive=True)
         os.kill(proc.pid, signal.SIGKILL)  # only the parent; it stays a zombie until wait()
         _, alive = psutil.wait_procs(descendants, timeout=10)
@@ -115,22 +101,8 @@ def test_ctrl_c_ends_generate_and_its_workers_at_once(tmp_path):
     from genexplore.config import save_config
     from genexplore.datagen.generate import DatasetConfig, SplitConfig
 
-    cfg = DatasetConfig(seed=0, splits=(SplitConfig("train", 200, 10),))  # minutes of work
-    config_file = save_config(tmp_path / "cfg.json", cfg)
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join(sys.path)}
-    proc = subprocess.Popen([sys.executable, "-m", "genexplore", "dataset", "generate",
-                             "--config", str(config_file), "--out", str(tmp_path / "ds.zarr"),
-                             "--workers", "2", "--no-progress"], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)  # its own process group, as in a terminal
-    parent = psutil.Process(proc.pid)
+    proc, parent = _generate_with_pool(tmp_path, start_new_session=True)  # as in a terminal
     try:
-        deadline = time.monotonic() + 120
-        workers = []
-        while time.monotonic() < deadline and len(workers) < 2:
-            time.sleep(0.2)
-            workers = [p for p in parent.children(recursive=True) if p.ppid() != proc.pid]
-        assert len(workers) >= 2, "the pool never started"
         time.sleep(2.0)  # maps in flight and results arriving
         descendants = parent.children(recursive=True)
         os.killpg(proc.pid, signal.SIGINT)
@@ -141,3 +113,37 @@ def test_ctrl_c_ends_generate_and_its_workers_at_once(tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+
+
+def _generate_with_pool(tmp_path, **popen_kwargs):
+    """``dataset generate --workers 2`` on minutes of work, once its two pool workers run:
+    ``(process, psutil handle)``."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    from genexplore.config import save_config
+    from genexplore.datagen.generate import DatasetConfig, SplitConfig
+
+    cfg = DatasetConfig(seed=0, splits=(SplitConfig("train", 200, 10),))  # minutes of work
+    config_file = save_config(tmp_path / "cfg.json", cfg)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.Popen([sys.executable, "-m", "genexplore", "dataset", "generate",
+                             "--config", str(config_file), "--out", str(tmp_path / "ds.zarr"),
+                             "--workers", "2", "--no-progress"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **popen_kwargs)
+    parent = psutil.Process(proc.pid)
+    deadline = time.monotonic() + 120
+    workers = []
+    while time.monotonic() < deadline and len(workers) < 2:
+        time.sleep(0.2)
+        # the two pool workers: grandchildren, forked by the forkserver
+        workers = [p for p in parent.children(recursive=True) if p.ppid() != proc.pid]
+    if len(workers) < 2:
+        proc.kill()
+        proc.wait()
+    assert len(workers) >= 2, "the pool never started"
+    return proc, parent
