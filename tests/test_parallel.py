@@ -65,14 +65,8 @@ def test_workers_exit_when_the_parent_of_generate_is_killed(tmp_path):
     running their maps for over a minute."""
     import os
     import signal
-    import subprocess
-    import sys
-    import time
 
     import psutil
-
-    from genexplore.config import save_config
-    from genexplore.datagen.generate import DatasetConfig, SplitConfig
 
     proc, parent = _generate_with_pool(tmp_path)
     try:
@@ -92,14 +86,10 @@ def test_ctrl_c_ends_generate_and_its_workers_at_once(tmp_path):
     generate --workers 2`` and its pool within seconds, with a non-zero exit."""
     import os
     import signal
-    import subprocess
-    import sys
+
     import time
 
     import psutil
-
-    from genexplore.config import save_config
-    from genexplore.datagen.generate import DatasetConfig, SplitConfig
 
     proc, parent = _generate_with_pool(tmp_path, start_new_session=True)  # as in a terminal
     try:
