@@ -101,3 +101,48 @@ def test_seeded_init_is_reproducible_and_leaves_global_rng():
 def test_config_validation(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         LamaConfig(**{**TINY_LAMA, **bad})
+
+
+def _maps(n, s=32, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.choice(np.array([0, 1, 2], dtype=np.uint8), size=(n, s, s), p=[0.4, 0.1, 0.5])
+
+
+def test_traced_inference_is_bit_identical_to_eager():
+    """The torch backend predicts through a TorchScript trace (no Python per layer); it must
+    give exactly the eager module's probabilities, for another batch size than the one traced,
+    after in-place weight updates (the trace shares the parameters) and after new weights."""
+    torch.manual_seed(1)
+    traced = LamaPredictor(LamaConfig(**TINY_LAMA, temperature=0.9))
+    eager = LamaPredictor(traced.config)
+    eager.load_state_dict(traced.state_dict())
+    eager.trace_inference = False
+    maps = _maps(3)
+    for batch in (maps[:1], maps):
+        np.testing.assert_array_equal(traced.predict_many(batch, n_samples=1, generator=0),
+                                      eager.predict_many(batch, n_samples=1, generator=0))
+    traces = [k for k in traced._exported if k[0] == "trace"]
+    assert len(traces) == 2  # one per input shape, reused on the next call
+    traced.predict_many(maps, n_samples=1, generator=0)
+    assert [k for k in traced._exported if k[0] == "trace"] == traces
+    with torch.no_grad():
+        for a, b in zip(traced.model.parameters(), eager.model.parameters()):
+            a.mul_(1.5)
+            b.mul_(1.5)
+    np.testing.assert_array_equal(traced.predict_many(maps, n_samples=1, generator=0),
+                                  eager.predict_many(maps, n_samples=1, generator=0))
+    torch.manual_seed(2)
+    other = LamaPredictor(traced.config).state_dict()
+    traced.load_state_dict(other)
+    eager.load_state_dict(other)
+    assert not any(k[0] == "trace" for k in traced._exported)  # new weights: traced afresh
+    np.testing.assert_array_equal(traced.predict_many(maps, n_samples=1, generator=0),
+                                  eager.predict_many(maps, n_samples=1, generator=0))
+
+
+def test_training_mode_module_runs_eagerly(tiny_lama):
+    x, m = torch.rand(1, 1, 32, 32), torch.ones(1, 1, 32, 32)
+    tiny_lama.model.train()
+    with torch.no_grad():
+        tiny_lama.run_traced("network", tiny_lama.model, x, m)
+    assert not tiny_lama._exported  # nothing traced from a module in training mode

@@ -172,3 +172,16 @@ def test_two_stage_training_through_the_generic_trainer(tiny_store, tmp_path):
 def test_bad_config_is_refused_naming_the_field(field, value, match):
     with pytest.raises(ValueError, match=match):
         LatentDiffusionConfig(**{**TINY, field: value})
+
+
+def test_traced_sampling_is_bit_identical_to_eager(tiny):
+    """The torch backend runs the UNet and the decoder through TorchScript traces: the samples
+    must be exactly the eager modules' (same noise, same scheduler steps)."""
+    eager = LatentDiffusionPredictor(tiny.config, seed=0)
+    eager.trace_inference = False
+    grid = observed_grid()
+    for k in (2, 3):  # a second batch size is traced afresh
+        np.testing.assert_array_equal(tiny.predict(grid, n_samples=k, generator=5),
+                                      eager.predict(grid, n_samples=k, generator=5))
+    assert {key[1] for key in tiny._exported if key[0] == "trace"} == {"unet", "decoder"}
+    assert not eager._exported

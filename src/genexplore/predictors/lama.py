@@ -357,7 +357,9 @@ class LamaPredictor(TorchPredictor):
         with torch.inference_mode(), torch.autocast(
             device_type=image.device.type, dtype=torch.bfloat16, enabled=bf16
         ):
-            if self.backend == "torch":
+            if self.backend == "torch" and not bf16:
+                logits = self.run_traced("network", self.model, image, mask).float()
+            elif self.backend == "torch":  # autocast: eager (a trace would fix its casts)
                 logits = self.forward_logits(image, mask)
             else:  # the exported graph (float32; inference_dtype applies to torch only)
                 logits = self.run_exported(

@@ -143,6 +143,21 @@ def _decoder(vae):
     return Decoder().eval()
 
 
+def _unet_sample(unet):
+    """A module whose forward is ``unet(x, t).sample`` (a tensor, so that it can be traced)."""
+    import torch
+
+    class Sample(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.unet = unet
+
+        def forward(self, x, t):
+            return self.unet(x, t, return_dict=False)[0]
+
+    return Sample().eval()
+
+
 class LatentDiffusionPredictor(TorchPredictor):
     """SD-inpainting-style latent diffusion (9-channel UNet input) with a small own VAE."""
 
@@ -294,6 +309,8 @@ class LatentDiffusionPredictor(TorchPredictor):
         g = torch_generator(generator)
         cfg = self.config
         b, s = images.shape[0], images.shape[-1]
+        if self.model.training:
+            self.model.eval()
         with torch.inference_mode():
             cond = self._condition(
                 self.to_tensor(images)[:, None], self.to_tensor(masks)[:, None]
@@ -303,14 +320,14 @@ class LatentDiffusionPredictor(TorchPredictor):
             z = randn_tensor(shape, generator=g, device=cond.device) * sched.init_noise_sigma
             for t in sched.timesteps:
                 inp = torch.cat([sched.scale_model_input(z, t), cond], dim=1)
-                if self.backend == "torch":
-                    out = self.model["unet"](inp, t).sample
+                if self.backend == "torch":  # traced: bit-identical to eager, less Python
+                    out = self.run_traced("unet", _unet_sample(self.model["unet"]), inp, t)
                 else:  # the exported UNet takes one float timestep per batch row
                     steps = t.float().reshape(1).expand(inp.shape[0])
                     out = self.run_exported("unet", lambda: self.model["unet"], inp, steps)
                 z = sched.step(out, t, z, generator=g).prev_sample
             if self.backend == "torch":
-                x = self.model["vae"].decode(z / self.scale).sample
+                x = self.run_traced("decoder", _decoder(self.model["vae"]), z / self.scale)
             else:
                 x = self.run_exported("decoder", lambda: _decoder(self.model["vae"]),
                                       z / self.scale)

@@ -60,6 +60,9 @@ class TorchPredictor(MapPredictor):
     #: Inference backends the family's ``_inpaint`` runs (see
     #: :mod:`genexplore.predictors.backends`); families that export nothing run torch only.
     backends: tuple[str, ...] = ("torch",)
+    #: Run the torch backend's inference through :meth:`run_traced` (families opt in by
+    #: calling it; False runs every module eagerly, e.g. to debug a family).
+    trace_inference: bool = True
 
     def __init__(self, config: Any, *, device: str = "cpu", seed: int | None = None,
                  backend: str = "torch") -> None:
@@ -163,6 +166,34 @@ class TorchPredictor(MapPredictor):
     def reset_backend(self) -> None:
         """Drop the converted graphs: the next prediction converts the current weights."""
         self._exported.clear()
+
+    def run_traced(self, key: str, module: Any, *inputs: Any):
+        """``module(*inputs)`` through a TorchScript trace of ``module`` (inference only).
+
+        Running a module eagerly costs a Python call per submodule and per tensor operation,
+        which on a CPU is a large share of a small network's time (about 45 % of the shipped
+        ``lama``'s on one core); the trace (``torch.jit.trace``) records the same ATen calls
+        once and replays them without Python.  The outputs are bit-identical to eager mode
+        here (the same kernels in the same order; ``tests/predictors/test_lama.py`` checks
+        it), so trial logs do not change.  The trace shares ``module``'s parameter tensors,
+        so in-place weight updates reach it; it is kept per ``key`` and input shapes (the
+        first call of a new shape traces, about a second) and dropped by
+        :meth:`reset_backend`.  Eager mode is used instead when :attr:`trace_inference` is
+        off, on a non-CPU device, or while ``module`` is in training mode."""
+        import warnings
+
+        import torch
+
+        if not self.trace_inference or self.device != "cpu" or module.training:
+            return module(*inputs)
+        cache_key = ("trace", key, tuple(tuple(t.shape) for t in inputs))
+        traced = self._exported.get(cache_key)
+        if traced is None:
+            with warnings.catch_warnings(), torch.no_grad():
+                warnings.simplefilter("ignore")  # TracerWarnings about Python-side shape use
+                traced = torch.jit.trace(module, tuple(inputs), check_trace=False)
+            self._exported[cache_key] = traced
+        return traced(*inputs)
 
     def run_exported(self, key: str, build: Any, *inputs: Any):
         """``build()(*inputs)`` through the chosen non-torch backend, as a float32 tensor.
