@@ -5,7 +5,10 @@ For the shipped ``lama`` (batch 1, and the 8-way test-time augmentation batch of
 runs the full ``predict`` (encode, network, decode), and its row states the largest absolute
 difference of the returned probabilities from torch eager on the same map:
 
-* ``torch eager``: the reference (``backend="torch"``, the default);
+* ``torch eager``: the reference (``backend="torch"`` with ``trace_inference = False``: every
+  module called from Python);
+* ``TorchScript trace``: the default (``backend="torch"``: the same module replayed from a
+  ``torch.jit.trace``, bit-identical to eager, :meth:`TorchPredictor.run_traced`);
 * ``channels-last``: the torch module and its inputs in ``torch.channels_last``;
 * ``bf16 autocast``: ``LamaConfig.inference_dtype="bfloat16"`` (the FFT stays float32);
 * ``shift-sum head``: lama's last 7 x 7 convolution as a 1 x 1 convolution plus shifted sums
@@ -44,10 +47,20 @@ def _load() -> str:
     return "load avg " + " ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
+def _variant(predictor, **attrs):
+    """A shallow copy with its own cache of traced/exported graphs (eager unless told)."""
+    p = copy.copy(predictor)
+    p._exported = {}
+    p.trace_inference = False
+    for name, value in attrs.items():
+        setattr(p, name, value)
+    return p
+
+
 def _channels_last(predictor):
     import torch
 
-    p = copy.copy(predictor)
+    p = _variant(predictor)
     p.model = copy.deepcopy(predictor.model).to(memory_format=torch.channels_last)
     base = p.to_tensor
 
@@ -65,18 +78,15 @@ def _lama_variants(compile_too: bool):
     from genexplore.predictors import load_predictor
     from genexplore.predictors.lama import inference_network
 
-    eager = load_predictor("lama")
-    out = {"torch eager": (eager, "")}
+    default = load_predictor("lama")
+    eager = _variant(default)
+    out = {"torch eager": (eager, ""), "TorchScript trace (default)": (default, "trace")}
     out["channels-last"] = (_channels_last(eager), "")
-    bf = copy.copy(eager)
-    bf.config = dataclasses.replace(eager.config, inference_dtype="bfloat16")
-    out["bf16 autocast"] = (bf, "")
-    shift = copy.copy(eager)
-    shift.model = inference_network(eager.model)
-    out["shift-sum head"] = (shift, "")
+    out["bf16 autocast"] = (_variant(eager, config=dataclasses.replace(
+        eager.config, inference_dtype="bfloat16")), "")
+    out["shift-sum head"] = (_variant(eager, model=inference_network(eager.model)), "")
     if compile_too:
-        comp = copy.copy(eager)
-        comp.model = torch.compile(copy.deepcopy(eager.model))
+        comp = _variant(eager, model=torch.compile(copy.deepcopy(eager.model)))
         out["torch.compile"] = (comp, "compile")
     for backend in ("onnx", "openvino"):
         try:
@@ -89,8 +99,10 @@ def _lama_variants(compile_too: bool):
 def _ldm_variants():
     from genexplore.predictors import load_predictor
 
-    eager = load_predictor("ldm")
-    out = {"torch eager": (eager, ""), "channels-last": (_channels_last(eager), "")}
+    default = load_predictor("ldm")
+    eager = _variant(default)
+    out = {"torch eager": (eager, ""), "TorchScript trace (default)": (default, "trace"),
+           "channels-last": (_channels_last(eager), "")}
     for backend in ("onnx", "openvino"):
         try:
             out[backend] = (load_predictor("ldm", backend=backend), "export")
