@@ -122,7 +122,7 @@ def test_traced_inference_is_bit_identical_to_eager():
         np.testing.assert_array_equal(traced.predict_many(batch, n_samples=1, generator=0),
                                       eager.predict_many(batch, n_samples=1, generator=0))
     traces = [k for k in traced._exported if k[0] == "trace"]
-    assert len(traces) == 2  # one per input shape, reused on the next call
+    assert len(traces) == 1  # traced at batch 1, replayed at batch 3
     traced.predict_many(maps, n_samples=1, generator=0)
     assert [k for k in traced._exported if k[0] == "trace"] == traces
     with torch.no_grad():

@@ -180,8 +180,8 @@ def test_traced_sampling_is_bit_identical_to_eager(tiny):
     eager = LatentDiffusionPredictor(tiny.config, seed=0)
     eager.trace_inference = False
     grid = observed_grid()
-    for k in (2, 3):  # a second batch size is traced afresh
+    for k in (2, 3):  # traced at batch 2, replayed at batch 3
         np.testing.assert_array_equal(tiny.predict(grid, n_samples=k, generator=5),
                                       eager.predict(grid, n_samples=k, generator=5))
-    assert {key[1] for key in tiny._exported if key[0] == "trace"} == {"unet", "decoder"}
+    assert sorted(key[1] for key in tiny._exported if key[0] == "trace") == ["decoder", "unet"]
     assert not eager._exported

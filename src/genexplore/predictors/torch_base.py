@@ -176,9 +176,10 @@ class TorchPredictor(MapPredictor):
         once and replays them without Python.  The outputs are bit-identical to eager mode
         here (the same kernels in the same order; ``tests/predictors/test_lama.py`` checks
         it), so trial logs do not change.  The trace shares ``module``'s parameter tensors,
-        so in-place weight updates reach it; it is kept per ``key`` and input shapes (the
-        first call of a new shape traces, about a second) and dropped by
-        :meth:`reset_backend`.  Eager mode is used instead when :attr:`trace_inference` is
+        so in-place weight updates reach it.  It is kept per ``key`` and per input shape
+        without the batch dimension (the first call traces, about a second for ``lama``;
+        the recorded graph takes any batch size, which the same tests check for a batch other
+        than the traced one) and dropped by :meth:`reset_backend`.  Eager mode is used instead when :attr:`trace_inference` is
         off, on a non-CPU device, or while ``module`` is in training mode."""
         import warnings
 
@@ -186,7 +187,7 @@ class TorchPredictor(MapPredictor):
 
         if not self.trace_inference or self.device != "cpu" or module.training:
             return module(*inputs)
-        cache_key = ("trace", key, tuple(tuple(t.shape) for t in inputs))
+        cache_key = ("trace", key, tuple(tuple(t.shape[1:]) for t in inputs))
         traced = self._exported.get(cache_key)
         if traced is None:
             with warnings.catch_warnings(), torch.no_grad():
