@@ -140,7 +140,9 @@ def _decoder(vae):
         def forward(self, z):
             return self.vae.decode(z).sample
 
-    return Decoder().eval()
+    out = Decoder()
+    out.training = False  # the wrapper only: eval() would walk every submodule on each call
+    return out
 
 
 def _unet_sample(unet):
@@ -155,7 +157,9 @@ def _unet_sample(unet):
         def forward(self, x, t):
             return self.unet(x, t, return_dict=False)[0]
 
-    return Sample().eval()
+    out = Sample()
+    out.training = False  # as in _decoder
+    return out
 
 
 class LatentDiffusionPredictor(TorchPredictor):
@@ -316,12 +320,13 @@ class LatentDiffusionPredictor(TorchPredictor):
                 self.to_tensor(images)[:, None], self.to_tensor(masks)[:, None]
             ).repeat_interleave(n_samples, dim=0)
             sched = self.make_scheduler()
+            unet = _unet_sample(self.model["unet"])
             shape = (b * n_samples, cfg.latent_channels, cfg.latent_size, cfg.latent_size)
             z = randn_tensor(shape, generator=g, device=cond.device) * sched.init_noise_sigma
             for t in sched.timesteps:
                 inp = torch.cat([sched.scale_model_input(z, t), cond], dim=1)
                 if self.backend == "torch":  # traced: bit-identical to eager, less Python
-                    out = self.run_traced("unet", _unet_sample(self.model["unet"]), inp, t)
+                    out = self.run_traced("unet", unet, inp, t)
                 else:  # the exported UNet takes one float timestep per batch row
                     steps = t.float().reshape(1).expand(inp.shape[0])
                     out = self.run_exported("unet", lambda: self.model["unet"], inp, steps)
