@@ -137,3 +137,31 @@ def _generate_with_pool(tmp_path, **popen_kwargs):
         proc.wait()
     assert len(workers) >= 2, "the pool never started"
     return proc, parent
+
+
+def test_local_workers_run_one_thread_pools():
+    """Two workers on two cores with their BLAS pools at one thread each: pools of one thread
+    per CPU busy-wait on the core the other worker needs (a trial took 3x its CPU time)."""
+    import os
+
+    # os.getenv(shared, *task) in each worker: the variables every worker sets first
+    got = dict(run_jobs(os.getenv, [("unset",)] * 2, "OPENBLAS_NUM_THREADS", workers=2))
+    assert got == {("unset",): "1"}
+    from threadpoolctl import threadpool_info
+
+    from genexplore import parallel
+
+    before = {k: os.environ.get(k) for k in parallel.THREAD_ENV}
+    try:
+        parallel.one_thread_per_worker()
+        assert all(pool["num_threads"] == 1 for pool in threadpool_info()
+                   if pool["user_api"] == "blas")
+    finally:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(limits=None)  # this test process: back to the defaults
+        for k, v in before.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v

@@ -99,8 +99,31 @@ def watch_parent(parent_pid: int, poll_s: float = PARENT_POLL_S) -> threading.Th
     return thread
 
 
+#: Environment variables that size the thread pools of the numeric libraries a job may load.
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+
+def one_thread_per_worker() -> None:
+    """Make this worker process use one thread in every BLAS / OpenMP pool.
+
+    A local worker runs one job on one core.  Left at their defaults, the pools start one
+    thread per CPU, and OpenBLAS threads busy-wait after each call: with two workers on two
+    cores each worker's spare threads spin on the core the other one needs, and a 400 s trial
+    of the experiment took 3x the CPU time (45 s against 14.6 s, predict 28.6 s against
+    7.7 s) until its pool was cut to one thread.  The variables cover libraries loaded later
+    (torch's OpenMP); ``threadpoolctl`` resizes those already loaded (numpy's OpenBLAS)."""
+    for name in THREAD_ENV:
+        os.environ[name] = "1"
+    import numpy  # noqa: F401 - load its BLAS now, so that the limit below reaches it
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
+
+
 def _init_worker(shared: Any, parent_pid: int) -> None:
-    """Initializer of each local worker: the jobs' shared value, and the parent watchdog."""
+    """Initializer of each local worker: one-thread pools, the jobs' shared value, and the
+    parent watchdog."""
+    one_thread_per_worker()
     _set_shared(shared)
     watch_parent(parent_pid)
 
