@@ -491,7 +491,7 @@ def test_presets():
 
 
 def test_dilate_cross_is_binary_dilation():
-    from genexplore.tasks import dilate_cross
+    from genexplore.grid import dilate_cross
 
     rng = np.random.default_rng(0)
     for shape in ((1, 1), (1, 7), (6, 1), (13, 17), (40, 40)):

@@ -203,6 +203,17 @@ class OccupancyGrid:
         )
 
 
+def dilate_cross(mask: np.ndarray) -> np.ndarray:
+    """``mask`` grown by its 4 neighbours (``ndimage.binary_dilation`` with the 4-neighbour cross, nothing
+    beyond the edge), from four shifted ORs: the same cells, at a small part of the cost."""
+    out = mask.copy()
+    out[1:] |= mask[:-1]
+    out[:-1] |= mask[1:]
+    out[:, 1:] |= mask[:, :-1]
+    out[:, :-1] |= mask[:, 1:]
+    return out
+
+
 def observable_mask(truth: OccupancyGrid | np.ndarray) -> np.ndarray:
     """Cells a lidar can ever observe: free cells and occupied cells 8-adjacent to a free cell.
 

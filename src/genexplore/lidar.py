@@ -100,6 +100,38 @@ def _advance(r, c, step_r, step_c, t_max_r, t_max_c, t_delta_r, t_delta_c, range
     return True, r + step_r, c, t_max_r + t_delta_r, t_max_c
 
 
+@njit(cache=True, inline="always")
+def _cast_ray(truth, row_f, col_f, r0, c0, cos_k, sin_k, range_cells, observed, within,
+              use_within, block_left, block_shift):  # fmt: skip
+    """Walk one ray from (row_f, col_f) in cell (r0, c0) up to ``range_cells``, writing what
+    it sees into ``observed`` until the first occupied cell; returns the cells newly known
+    (only where ``within`` when ``use_within``), each also counted off ``block_left`` when
+    ``block_shift >= 0`` (see :func:`scan_kernel`)."""
+    n_rows, n_cols = truth.shape
+    step_c, t_max_c, t_delta_c = _axis_setup(col_f, cos_k)
+    step_r, t_max_r, t_delta_r = _axis_setup(row_f, sin_k)
+    r = r0
+    c = c0
+    newly = 0
+    while True:
+        ok, r, c, t_max_r, t_max_c = _advance(r, c, step_r, step_c, t_max_r, t_max_c,
+                                              t_delta_r, t_delta_c, range_cells)
+        if not ok:
+            break
+        if r < 0 or r >= n_rows or c < 0 or c >= n_cols:
+            break
+        hit = truth[r, c] == _OCCUPIED
+        if observed[r, c] == _UNKNOWN:
+            if not use_within or within[r, c]:
+                newly += 1
+                if block_shift >= 0:
+                    block_left[r >> block_shift, c >> block_shift] -= 1
+            observed[r, c] = _OCCUPIED if hit else _FREE
+        if hit:
+            break
+    return newly
+
+
 @njit(cache=True)
 def scan_kernel(
     truth, row_f, col_f, range_cells, cos_a, sin_a, observed, within, use_within, block_left, block_shift
@@ -127,26 +159,8 @@ def scan_kernel(
     if start_state == _OCCUPIED:
         return newly
     for k in range(cos_a.shape[0]):
-        step_c, t_max_c, t_delta_c = _axis_setup(col_f, cos_a[k])
-        step_r, t_max_r, t_delta_r = _axis_setup(row_f, sin_a[k])
-        r = r0
-        c = c0
-        while True:
-            ok, r, c, t_max_r, t_max_c = _advance(r, c, step_r, step_c, t_max_r, t_max_c,
-                                                  t_delta_r, t_delta_c, range_cells)
-            if not ok:
-                break
-            if r < 0 or r >= n_rows or c < 0 or c >= n_cols:
-                break
-            hit = truth[r, c] == _OCCUPIED
-            if observed[r, c] == _UNKNOWN:
-                if not use_within or within[r, c]:
-                    newly += 1
-                    if block_shift >= 0:
-                        block_left[r >> block_shift, c >> block_shift] -= 1
-                observed[r, c] = _OCCUPIED if hit else _FREE
-            if hit:
-                break
+        newly += _cast_ray(truth, row_f, col_f, r0, c0, cos_a[k], sin_a[k], range_cells,
+                           observed, within, use_within, block_left, block_shift)
     return newly
 
 
@@ -297,25 +311,8 @@ def scan_pending_kernel(
             continue
         if ray_range > range_cells:
             ray_range = range_cells
-        step_c, t_max_c, t_delta_c = _axis_setup(col_f, cos_a[k])
-        step_r, t_max_r, t_delta_r = _axis_setup(row_f, sin_a[k])
-        r = r0
-        c = c0
-        while True:
-            ok, r, c, t_max_r, t_max_c = _advance(r, c, step_r, step_c, t_max_r, t_max_c,
-                                                  t_delta_r, t_delta_c, ray_range)
-            if not ok:
-                break
-            if r < 0 or r >= n_rows or c < 0 or c >= n_cols:
-                break
-            hit = truth[r, c] == _OCCUPIED
-            if observed[r, c] == _UNKNOWN:
-                if within[r, c]:
-                    newly += 1
-                    block_left[r >> block_shift, c >> block_shift] -= 1
-                observed[r, c] = _OCCUPIED if hit else _FREE
-            if hit:
-                break
+        newly += _cast_ray(truth, row_f, col_f, r0, c0, cos_a[k], sin_a[k], ray_range,
+                           observed, within, True, block_left, block_shift)
     return newly
 
 

@@ -71,7 +71,9 @@ from scipy.spatial import cKDTree
 
 from genexplore.config import check_bool, check_choice, check_instance, check_int, check_number, check_positive
 from genexplore.errors import InputError
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells, cell_to_world, world_to_cell
+from genexplore.grid import (
+    FREE, OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells, cell_to_world, dilate_cross, world_to_cell,
+)
 
 SAMPLERS = ("halton", "sobol")
 REMOVAL_REASONS = ("reached", "occupied", "enclosed", "observed")
@@ -153,17 +155,6 @@ class TaskConfig:
     def covering(self) -> bool:
         """Whether any option beyond the paper's task set is on."""
         return bool(self.frontier_split or self.uncertainty_tasks)
-
-
-def dilate_cross(mask: np.ndarray) -> np.ndarray:
-    """``mask`` grown by its 4 neighbours (``ndimage.binary_dilation(mask, _CROSS)``, nothing
-    beyond the edge), from four shifted ORs: the same cells, at a small part of the cost."""
-    out = mask.copy()
-    out[1:] |= mask[:-1]
-    out[:-1] |= mask[1:]
-    out[:, 1:] |= mask[:, :-1]
-    out[:, :-1] |= mask[:, 1:]
-    return out
 
 
 def frontier_mask(cells: np.ndarray) -> np.ndarray:

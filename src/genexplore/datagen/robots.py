@@ -53,7 +53,7 @@ from numba import njit
 
 from genexplore.config import check_bool, check_int, check_number, check_positive, check_range
 from genexplore.errors import InputError
-from genexplore.grid import OCCUPIED, OccupancyGrid, observable_mask
+from genexplore.grid import OCCUPIED, OccupancyGrid, dilate_cross, observable_mask
 from genexplore.lidar import (
     LidarConfig,
     inverse_directions,
@@ -338,13 +338,7 @@ def _enterable(cells: np.ndarray) -> np.ndarray:
     one (a ray moves between 4-adjacent cells and stops in the first occupied one).  An
     occupied cell touching free space only at a corner (inside a concave building corner) is
     observable by :func:`~genexplore.grid.observable_mask` but never seen."""
-    open_ = cells != OCCUPIED
-    reach = open_.copy()
-    reach[1:] |= open_[:-1]
-    reach[:-1] |= open_[1:]
-    reach[:, 1:] |= open_[:, :-1]
-    reach[:, :-1] |= open_[:, 1:]
-    return reach
+    return dilate_cross(cells != OCCUPIED)
 
 
 def _level_counts(levels: Sequence[float], n_observable: int) -> tuple[np.ndarray, np.ndarray]:
