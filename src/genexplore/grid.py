@@ -204,8 +204,9 @@ class OccupancyGrid:
 
 
 def dilate_cross(mask: np.ndarray) -> np.ndarray:
-    """``mask`` grown by its 4 neighbours (``ndimage.binary_dilation`` with the 4-neighbour cross, nothing
-    beyond the edge), from four shifted ORs: the same cells, at a small part of the cost."""
+    """``mask`` grown by its 4 neighbours (``ndimage.binary_dilation`` with the 4-neighbour
+    cross, nothing beyond the edge), from four shifted ORs: the same cells, at a small part of
+    the cost (the frontier mask of the task pool, the data engine's enterable cells)."""
     out = mask.copy()
     out[1:] |= mask[:-1]
     out[:-1] |= mask[1:]
