@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from genexplore.acbba import ACBBAConfig, NetworkConfig, Task, Team, path_score
+from genexplore.allocation.acbba import ACBBAConfig, NetworkConfig, Task, Team, path_score
 
 SIZES = [(3, 50), (3, 200), (3, 1000), (10, 50), (10, 200), (10, 1000), (30, 50), (30, 200), (30, 1000),
          (100, 1000)]

@@ -42,7 +42,7 @@ PAPER_TRAIN_SNAPSHOTS = 180_000
 def _generate(n_maps: int, root: Path) -> dict:
     import psutil
 
-    from genexplore.config import save_config
+    from genexplore.core.config import save_config
     from genexplore.datagen.dataset import SnapshotStore
     from genexplore.datagen.generate import TRAIN_LEVELS, DatasetConfig, SplitConfig
 
@@ -132,8 +132,8 @@ def stage_profile(n_maps: int = PROFILE_MAPS) -> list[dict]:
     from genexplore.datagen import dataset as ds
     from genexplore.datagen import generate as gen
     from genexplore.datagen.robots import run_rollout
-    from genexplore.grid import observable_mask
-    from genexplore.town import generate_town
+    from genexplore.world.grid import observable_mask
+    from genexplore.world.town import generate_town
 
     cfg = gen.DatasetConfig(seed=0, splits=(gen.SplitConfig("train", n_maps + 1, 10,
                                                             gen.TRAIN_LEVELS),))

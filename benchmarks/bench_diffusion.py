@@ -43,7 +43,7 @@ def _median_ms(fn, repeats: int = 5) -> float:
 
 def _town_observation(seed: int = 0) -> np.ndarray:
     """A 200 x 200 partial map: free street band and boxes, half the map unknown."""
-    from genexplore.grid import FREE, OCCUPIED, UNKNOWN
+    from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 
     rng = np.random.default_rng(seed)
     cells = np.full((200, 200), FREE, np.uint8)

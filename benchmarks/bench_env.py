@@ -27,7 +27,7 @@ N_STEPS = 1000
 
 def _rate(env, n_steps: int, seed: int = 0) -> tuple[float, float]:
     """(env steps per CPU second, share of it in the lidar)."""
-    import genexplore.lidar as lidar_mod
+    import genexplore.robot.lidar as lidar_mod
 
     env.reset(seed=seed)
     for i, a in enumerate(env.possible_agents):
@@ -61,7 +61,7 @@ def _rate(env, n_steps: int, seed: int = 0) -> tuple[float, float]:
 
 
 def run() -> list[dict]:
-    from genexplore.env import ExploreParallelEnv
+    from genexplore.interfaces.env import ExploreParallelEnv
 
     rows = []
     env = ExploreParallelEnv(predict=False, n_robots=3, town_seed=0)

@@ -14,11 +14,11 @@ import time
 
 import numpy as np
 
-from genexplore.entropy import EntropyConfig, GenerativeEntropy
-from genexplore.grid import FREE, OccupancyGrid
-from genexplore.planner import GridPlanner
-from genexplore.rewards import make_reward
-from genexplore.tasks import TaskConfig, TaskPool, frontier_clusters
+from genexplore.uncertainty.signals import EntropyConfig, GenerativeEntropy
+from genexplore.world.grid import FREE, OccupancyGrid
+from genexplore.robot.planner import GridPlanner
+from genexplore.allocation.rewards import make_reward
+from genexplore.allocation.tasks import TaskConfig, TaskPool, frontier_clusters
 
 RES = 0.5
 
@@ -35,8 +35,8 @@ def _best_ms(fn, repeats: int = 7, inner: int = 1) -> float:
 
 def _scene(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A town truth, a partly explored observed map and the robots' final positions."""
-    from genexplore.lidar import Lidar, LidarConfig
-    from genexplore.town import TownConfig, generate_town
+    from genexplore.robot.lidar import Lidar, LidarConfig
+    from genexplore.world.town import TownConfig, generate_town
 
     truth = generate_town(TownConfig(), rng).grid.cells
     lidar = Lidar(LidarConfig(range_m=10.0, n_rays=360), resolution_m=RES)

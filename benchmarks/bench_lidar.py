@@ -12,13 +12,13 @@ import time
 
 import numpy as np
 
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN
-from genexplore.lidar import Lidar, LidarConfig, count_visible_unknown, scan_kernel
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
+from genexplore.robot.lidar import Lidar, LidarConfig, count_visible_unknown, scan_kernel
 
 
 def _town_cells(rng: np.random.Generator) -> np.ndarray:
     try:
-        from genexplore.town import TownConfig, generate_town
+        from genexplore.world.town import TownConfig, generate_town
 
         return generate_town(TownConfig(), rng).grid.cells
     except ImportError:  # the town generator is optional here: fall back to random blocks

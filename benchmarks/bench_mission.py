@@ -43,7 +43,7 @@ def floor_plan(n: int = 600, seed: int = 0) -> np.ndarray:
     2.4 m side corridor (open onto the vertical cross corridor) with a row of rooms 4-8 m wide
     on either side, each with a 1.2 m door onto it; walls inside are 0.2 m.  Deterministic
     for a ``seed``."""
-    from genexplore.grid import FREE, OCCUPIED
+    from genexplore.world.grid import FREE, OCCUPIED
 
     rng = np.random.default_rng(seed)
     cells = np.full((n, n), FREE, dtype=np.uint8)
@@ -90,13 +90,13 @@ def prepare(setting: str) -> Callable[[float], dict]:
 
     from genexplore.mission import MissionConfig, apply_setting, run_trial
     from genexplore.predictors import load_predictor, make_predictor
-    from genexplore.town import town_from_seed
+    from genexplore.world.town import town_from_seed
 
     torch.set_num_threads(1)
     starts_m = None
     if setting == "floor":
-        from genexplore.grid import OccupancyGrid
-        from genexplore.mission.resampled import ResampledPredictor
+        from genexplore.world.grid import OccupancyGrid
+        from genexplore.predictors.resampled import ResampledPredictor
         from genexplore.mission.trial import choose_starts, scale_to_resolution
 
         world = OccupancyGrid(floor_plan(), 0.1, (0.0, 0.0))

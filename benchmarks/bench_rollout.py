@@ -14,14 +14,14 @@ import time
 import numpy as np
 
 from genexplore.datagen.robots import TEST_LEVELS, TRAIN_LEVELS, run_rollout
-from genexplore.grid import FREE, OCCUPIED, OccupancyGrid, observable_mask
+from genexplore.world.grid import FREE, OCCUPIED, OccupancyGrid, observable_mask
 
 N_MAPS = 12
 
 
 def _towns(rng: np.random.Generator, n: int) -> list[OccupancyGrid]:
     try:
-        from genexplore.town import TownConfig, generate_town
+        from genexplore.world.town import TownConfig, generate_town
 
         return [generate_town(TownConfig(), rng).grid for _ in range(n)]
     except ImportError:  # the town generator is optional here: fall back to random blocks

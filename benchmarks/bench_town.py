@@ -29,8 +29,8 @@ def _row(name: str, timing: tuple[float, float], **extra) -> dict:
 
 
 def run() -> list[dict]:
-    from genexplore.encoding import decode, encode
-    from genexplore.town import TownConfig, generate_town, town_from_seed
+    from genexplore.predictors.encoding import decode, encode
+    from genexplore.world.town import TownConfig, generate_town, town_from_seed
 
     town_from_seed(0)  # warm imports
     cfg = TownConfig()

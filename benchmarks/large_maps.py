@@ -1,13 +1,13 @@
 """Maps larger than a predictor's input: tiling with overlap vs downscaling the whole map.
 
-:class:`genexplore.mission.resampled.ResampledPredictor` predicts a map larger than the model
+:class:`genexplore.predictors.resampled.ResampledPredictor` predicts a map larger than the model
 takes either on overlapping tiles of the training town's size (``large="tile"``) or downscaled
 whole by area to fit the model (``large="downscale"``).  This script measures both on held-out
 towns larger than the training ones (100 m): towns of ``--sizes-m`` at 0.5 m, explored by the
 data engine's bounce walk (:func:`genexplore.datagen.robots.run_rollout`, 3 robots, 10 m lidar)
 and snapshotted at 20/35/50 % coverage, and reports, per town size and pooled, the accuracy
 over the unknown cells and the occupied IoU among them
-(:func:`genexplore.metrics.prediction_metrics`, mean over snapshots), the paired difference
+(:func:`genexplore.world.metrics.prediction_metrics`, mean over snapshots), the paired difference
 tile - downscale per town (mean over its snapshots) with a 95 % bootstrap interval of its mean
 over towns, and the wall time of one prediction (ms per map, torch on one thread).
 
@@ -34,8 +34,8 @@ MODES = ("tile", "downscale")
 def snapshots(size_m: float, n_towns: int):
     """(town index, truth grid, snapshot cells) for every snapshot of ``n_towns`` towns."""
     from genexplore.datagen.robots import BounceConfig, run_rollout
-    from genexplore.errors import InputError
-    from genexplore.town import TownConfig, town_from_seed
+    from genexplore.core.errors import InputError
+    from genexplore.world.town import TownConfig, town_from_seed
 
     cfg = TownConfig(size_m=(size_m, size_m))
     for i in range(n_towns):
@@ -52,8 +52,8 @@ def snapshots(size_m: float, n_towns: int):
 def measure(predictor_name: str, sizes_m: list[float], n_towns: int) -> list[dict]:
     import torch
 
-    from genexplore.metrics import prediction_metrics
-    from genexplore.mission.resampled import ResampledPredictor
+    from genexplore.world.metrics import prediction_metrics
+    from genexplore.predictors.resampled import ResampledPredictor
     from genexplore.predictors import load_predictor
 
     torch.set_num_threads(1)
@@ -76,7 +76,7 @@ def measure(predictor_name: str, sizes_m: list[float], n_towns: int) -> list[dic
 
 
 def table(rows: list[dict], predictor_name: str) -> str:
-    from genexplore.uncertainty import bootstrap_interval
+    from genexplore.experiment.uncertainty import bootstrap_interval
 
     def summary(part: list[dict], label: str) -> list[str]:
         towns = sorted({(r["size_m"], r["town"]) for r in part})
@@ -116,7 +116,7 @@ def main() -> None:
     text = table(rows, args.predictor)
     print(text)
     if args.out:
-        from genexplore.fileio import atomic_write_text
+        from genexplore.core.fileio import atomic_write_text
 
         atomic_write_text(args.out, text)
         atomic_write_text(args.out + ".jsonl", "".join(json.dumps(r) + "\n" for r in rows))

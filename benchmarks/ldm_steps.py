@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> dict:
     import torch
 
     from genexplore.datagen.dataset import SnapshotStore
-    from genexplore.metrics import prediction_metrics
+    from genexplore.world.metrics import prediction_metrics
     from genexplore.predictors import load_predictor
     from genexplore.predictors.data import iter_rows
     from genexplore.predictors.evaluate import select_rows
@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> dict:
     if args.out:
         from pathlib import Path
 
-        from genexplore.fileio import atomic_write_text
+        from genexplore.core.fileio import atomic_write_text
 
         atomic_write_text(Path(args.out), text + "\n")
     return out

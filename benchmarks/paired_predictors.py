@@ -4,10 +4,10 @@ Used to accept a smaller (faster) network in place of a larger one: the candidat
 within the test set's noise of the reference on accuracy and IoU.  For every snapshot of the
 test split at ``--levels`` (at most ``--max-per-level`` each, the same seeded subset as
 ``genexplore predictor evaluate``), both predictors predict on one torch thread and
-:func:`genexplore.metrics.prediction_metrics` scores them.  Snapshots of one map are not
+:func:`genexplore.world.metrics.prediction_metrics` scores them.  Snapshots of one map are not
 independent, so each metric is averaged per map first and the paired difference
 (candidate - reference) is bootstrapped over maps (95 % percentile interval,
-:func:`genexplore.uncertainty.bootstrap_interval`).  The same interval of the reference's own
+:func:`genexplore.experiment.uncertainty.bootstrap_interval`).  The same interval of the reference's own
 per-map mean is printed beside it as the test set's noise.  Timing: median wall time of one
 prediction of a 200 x 200 map, both models in the same loop (so the same machine load).
 
@@ -32,7 +32,7 @@ def measure(data: str, reference: str, candidate: str, levels, max_per_level: in
     import torch
 
     from genexplore.datagen.dataset import SnapshotStore
-    from genexplore.metrics import prediction_metrics
+    from genexplore.world.metrics import prediction_metrics
     from genexplore.predictors import load_predictor
     from genexplore.predictors.data import iter_rows
     from genexplore.predictors.evaluate import select_rows
@@ -60,7 +60,7 @@ def measure(data: str, reference: str, candidate: str, levels, max_per_level: in
 
 
 def table(result: dict, reference: str, candidate: str) -> str:
-    from genexplore.uncertainty import bootstrap_interval
+    from genexplore.experiment.uncertainty import bootstrap_interval
 
     per_map = result["per_map"]
     maps = sorted({m for (_k, _metric, m) in per_map})

@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_choice
+from genexplore.core.config import check_choice
 from genexplore.predictors.lama import LamaPredictor
 from genexplore.predictors.prior import check_resolution
 from genexplore.predictors.registry import register_predictor
@@ -182,7 +182,7 @@ def compare(data: str, models: list[str], *, max_per_level: int = 100, n_boot: i
     import torch
 
     from genexplore.datagen.dataset import SnapshotStore
-    from genexplore.metrics import prediction_metrics
+    from genexplore.world.metrics import prediction_metrics
     from genexplore.predictors.data import iter_rows
     from genexplore.predictors.evaluate import DEFAULT_LEVELS, select_rows
     from genexplore.predictors.registry import load_predictor
@@ -272,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
             result = train(NAME, args.data, args.out, cfg)
             print(f"trained {NAME}: {result}")
         elif args.command == "compare":
-            from genexplore.fileio import atomic_write_text
+            from genexplore.core.fileio import atomic_write_text
 
             table = compare(args.data, [m for m in args.models.split(",") if m],
                             max_per_level=args.max_per_level, n_boot=args.bootstrap)

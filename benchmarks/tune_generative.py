@@ -19,7 +19,7 @@ import numpy as np
 
 
 def variants() -> dict:
-    from genexplore.entropy import EntropyConfig
+    from genexplore.uncertainty.signals import EntropyConfig
     from genexplore.mission import MissionConfig
 
     base = MissionConfig(predictor="lama")
@@ -45,7 +45,7 @@ def variants() -> dict:
 
 
 def main() -> None:
-    from genexplore.experiment import ExperimentConfig, load_logs, run_experiment
+    from genexplore.experiment.run import ExperimentConfig, load_logs, run_experiment
 
     table = variants()
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

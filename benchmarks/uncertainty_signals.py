@@ -1,6 +1,6 @@
 """Offline check of the uncertainty signals: which one points at the prediction's errors?
 
-For each town ``(0, i)`` (:func:`genexplore.town.town_from_seed`, the experiment's towns and
+For each town ``(0, i)`` (:func:`genexplore.world.town.town_from_seed`, the experiment's towns and
 trial generators ``default_rng(SeedSequence([0, i]))``), one real mission trial runs with
 the ``visible`` reward and the shipped ``lama``, recording the team map at every prediction
 step (``MissionConfig(frame_period_s=2.5)``: the frame is taken right after the mission's
@@ -24,7 +24,7 @@ identity view is "the latest prediction", and every signal is fed the same predi
 At the first step with 20 / 35 / 50 % of the observable cells explored, each signal is scored
 as a detector of "this unknown observable cell is wrong in the latest prediction" (wrong =
 ``(p >= 0.5) != truth occupied``): AUROC and average precision
-(:func:`genexplore.metrics.uncertainty_scores`), and the calibration error of ``p`` on those
+(:func:`genexplore.world.metrics.uncertainty_scores`), and the calibration error of ``p`` on those
 cells.  Writes ``uncertainty_signals.csv`` (per town, signal, level) and
 ``uncertainty_signals.md`` (mean over towns, and min-max).  Run (about 10 CPU minutes)::
 
@@ -57,7 +57,7 @@ STREAM_TAUS = (2.0, 4.0, 8.0)
 def record_trial(i: int, predictor, levels=LEVELS):
     """One visible-reward trial on town (0, i), frames at every prediction step."""
     from genexplore.mission import MissionConfig, run_trial
-    from genexplore.town import town_from_seed
+    from genexplore.world.town import town_from_seed
 
     town = town_from_seed((0, i))
     cfg = MissionConfig(predictor="lama", reward="visible", frame_period_s=2.5,
@@ -68,7 +68,7 @@ def record_trial(i: int, predictor, levels=LEVELS):
 
 
 def make_signals(shape):
-    from genexplore.entropy import EntropyConfig, make_signal
+    from genexplore.uncertainty.signals import EntropyConfig, make_signal
 
     signals = {"paper": ("id", make_signal("paper", shape)),
                "predictive": ("id", make_signal("predictive", shape))}
@@ -88,8 +88,8 @@ def replay(truth: np.ndarray, frames: np.ndarray, predictor, levels=LEVELS):
     """Feed every signal the stream; score them at each level. Rows of dicts, and timings."""
     from scipy.ndimage import distance_transform_edt
 
-    from genexplore.grid import OCCUPIED, UNKNOWN, coverage, observable_mask
-    from genexplore.metrics import calibration, uncertainty_scores
+    from genexplore.world.grid import OCCUPIED, UNKNOWN, coverage, observable_mask
+    from genexplore.world.metrics import calibration, uncertainty_scores
     from genexplore.predictors.augment import predict_augmented
 
     observable = observable_mask(truth)
@@ -160,7 +160,7 @@ def main(argv=None) -> None:
 
     import torch
 
-    from genexplore.fileio import atomic_path, atomic_write_text
+    from genexplore.core.fileio import atomic_path, atomic_write_text
     from genexplore.predictors import load_predictor
 
     torch.set_num_threads(args.threads)

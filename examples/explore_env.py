@@ -1,9 +1,9 @@
 """Two policies in the exploration environment: random waypoints, and the mission's ACBBA allocation.
 
 The ACBBA policy does what the mission does every prediction period (``genexplore.mission``):
-it updates a :class:`~genexplore.tasks.TaskPool` from the team map (frontier and uncertainty
+it updates a :class:`~genexplore.allocation.tasks.TaskPool` from the team map (frontier and uncertainty
 tasks), prices the tasks with the mission's reward (``generative`` by default) on the
-uncertainty field, runs an :class:`~genexplore.acbba.Team` with geodesic travel times on the
+uncertainty field, runs an :class:`~genexplore.allocation.acbba.Team` with geodesic travel times on the
 env's planner, and sends every robot toward the first task of its ACBBA path.  Both print the
 simulated time at which the predicted map reaches 99 % accuracy over the observable cells
 (``pred_acc_observable``, the experiment's metric).
@@ -35,9 +35,9 @@ class AcbbaPolicy:
     """The mission's allocation as a policy (task pool, reward, ACBBA team)."""
 
     def __init__(self, env: ExploreParallelEnv, seed: int):
-        from genexplore.acbba import Team
-        from genexplore.rewards import make_reward
-        from genexplore.tasks import TaskPool
+        from genexplore.allocation.acbba import Team
+        from genexplore.allocation.rewards import make_reward
+        from genexplore.allocation.tasks import TaskPool
 
         m = env.config.mission
         self.env, self.m = env, m
@@ -59,7 +59,7 @@ class AcbbaPolicy:
         return np.hypot(*(to_xy - from_xy).T) / self.m.speed_mps
 
     def __call__(self) -> dict:
-        from genexplore.acbba import Task
+        from genexplore.allocation.acbba import Task
 
         env = self.env
         unc = env.uncertainty
@@ -102,7 +102,7 @@ def run(policy_cls, args) -> tuple[float | None, float, float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--town", type=int, default=0, help="town seed (genexplore.town.town_from_seed)")
+    ap.add_argument("--town", type=int, default=0, help="town seed (genexplore.world.town.town_from_seed)")
     ap.add_argument("--seed", type=int, default=0, help="episode seed (starts, predictor)")
     ap.add_argument("--predictor", default="default", help="prior, lama, default or a checkpoint folder")
     ap.add_argument("--target", type=float, default=0.99, help="predicted-map accuracy to reach")

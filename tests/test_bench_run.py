@@ -43,7 +43,7 @@ def test_target_met_and_json(tmp_path):
 def test_floor_plan_is_walled_and_connected():
     from scipy import ndimage
 
-    from genexplore.grid import FREE, OCCUPIED
+    from genexplore.world.grid import FREE, OCCUPIED
 
     cells = _load("bench_mission").floor_plan()
     assert cells.shape == (600, 600)

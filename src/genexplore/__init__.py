@@ -6,7 +6,7 @@ data sets) -> ``predictors`` -> ``entropy`` -> ``tasks`` / ``rewards`` -> ``acbb
 imported lazily inside the modules that need them, so ``import genexplore`` is cheap.
 """
 
-from genexplore.grid import CellState, OccupancyGrid
+from genexplore.world.grid import CellState, OccupancyGrid
 
 __version__ = "0.1.0"
 __all__ = ["CellState", "OccupancyGrid", "__version__"]

@@ -15,11 +15,11 @@ import zarr
 
 from genexplore.cli import main
 from genexplore.cli.dataset_cmd import resolve_config
-from genexplore.config import save_config
+from genexplore.core.config import save_config
 from genexplore.datagen.dataset import SnapshotStore
 from genexplore.datagen.generate import DatasetConfig, SplitConfig, generate_dataset
-from genexplore.lidar import LidarConfig
-from genexplore.town import TownConfig
+from genexplore.robot.lidar import LidarConfig
+from genexplore.world.town import TownConfig
 
 TINY_TOWN = TownConfig(size_m=(20.0, 20.0), n_buildings=(2, 4), building_width_m=(4.0, 7.0),
                        building_depth_m=(3.0, 6.0), arm_thickness_m=(1.5, 2.5))

@@ -8,9 +8,9 @@ import pytest
 @pytest.mark.slow
 def test_demo_experiment_writes_replay_page(tmp_path, capsys):
     from genexplore.cli.demo_cmd import _experiment
-    from genexplore.experiment import ExperimentConfig
+    from genexplore.experiment.run import ExperimentConfig
     from genexplore.mission import MissionConfig
-    from genexplore.town import TownConfig
+    from genexplore.world.town import TownConfig
 
     config = ExperimentConfig(rewards=("constant",), trials=1,
                               mission=MissionConfig(predictor="prior", time_cap_s=5.0),

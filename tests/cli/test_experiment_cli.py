@@ -39,7 +39,7 @@ def _write_experiment_json(monkeypatch, capsys, out, *argv):
     """``out/experiment.json`` exactly as ``genexplore experiment *argv`` writes it, without
     running a trial: the CLI builds its config as usual, and a stand-in for ``run_experiment``
     hands it to the experiment module's own config writer and stops there."""
-    import genexplore.experiment as experiment
+    import genexplore.experiment.run as experiment
 
     class _Stop(Exception):
         pass

@@ -11,8 +11,8 @@ import pandas as pd
 import pytest
 
 from genexplore.cli import main
-from genexplore.grid import FREE, OCCUPIED, OccupancyGrid
-from genexplore.mapio import save_map
+from genexplore.world.grid import FREE, OCCUPIED, OccupancyGrid
+from genexplore.world.mapio import save_map
 
 FAST = ("--predictor", "prior", "--time-cap-s", "5", "--workers", "1", "--no-progress")
 
@@ -102,7 +102,7 @@ def test_bad_maps_are_one_line_and_nothing_is_written(tmp_path, capsys, spec, me
 
 
 def test_glob_selects_maps_and_trials_must_match(tmp_path, capsys, maps_dir):
-    from genexplore.experiment import resolve_maps
+    from genexplore.experiment.run import resolve_maps
 
     assert [p.name for p in resolve_maps(str(maps_dir / "*.npz"))] == ["b_far.npz"]
     assert [p.name for p in resolve_maps(maps_dir)] == ["a_floor.yaml", "b_far.npz"]  # not the PGM
@@ -119,7 +119,7 @@ def test_glob_selects_maps_and_trials_must_match(tmp_path, capsys, maps_dir):
 
 def _config_written(monkeypatch, capsys, tmp_path, *argv) -> dict:
     """The experiment config the CLI builds for ``argv``, captured where it would start work."""
-    import genexplore.experiment as experiment
+    import genexplore.experiment.run as experiment
 
     seen = {}
 

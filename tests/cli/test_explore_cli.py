@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from genexplore.cli import main
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
-from genexplore.mapio import save_map
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from genexplore.world.mapio import save_map
 
 FAST = ("--predictor", "prior", "--time-cap-s", "5", "--no-progress")
 
@@ -125,7 +125,8 @@ def test_animation_of_a_large_map_keeps_frames_small(tmp_path):
 
     from PIL import Image
 
-    from genexplore.cli.explore_cmd import MAX_FRAME_PIXELS, animation
+    from genexplore.cli.explore_cmd import animation
+    from genexplore.experiment.figures import MAX_FRAME_PIXELS
 
     cells = np.ones((3, 300, 2100), dtype=np.uint8)
     for k in range(3):  # frames that differ (identical ones may be merged in the GIF)

@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 
 from genexplore.cli import main
-from genexplore.grid import OccupancyGrid
-from genexplore.mapio import save_map
+from genexplore.world.grid import OccupancyGrid
+from genexplore.world.mapio import save_map
 
 
 @pytest.mark.slow  # a 4-million-cell map: ~20-60 s for 2 simulated seconds
 def test_explore_runs_on_a_2000_by_2000_map_at_0_1_m(tmp_path, capsys):
     from PIL import Image
 
-    from genexplore.experiment_figures import MAX_FRAME_PIXELS
-    from genexplore.town import TownConfig, town_from_seed
+    from genexplore.experiment.figures import MAX_FRAME_PIXELS
+    from genexplore.world.town import TownConfig, town_from_seed
 
     town = town_from_seed((5, 0), TownConfig(size_m=(200.0, 200.0)))  # 400 x 400 cells of 0.5 m
     cells = np.repeat(np.repeat(town.grid.cells, 5, axis=0), 5, axis=1)

@@ -9,7 +9,7 @@ pytest.importorskip("mcap_ros2", reason="needs the ros extra (mcap, mcap-ros2-su
 
 from genexplore.cli import main  # noqa: E402
 from genexplore.mission import MissionConfig, run_trial  # noqa: E402
-from genexplore.town import TownConfig, town_from_seed  # noqa: E402
+from genexplore.world.town import TownConfig, town_from_seed  # noqa: E402
 
 TINY = TownConfig(size_m=(30.0, 30.0), n_buildings=(2, 4), building_width_m=(5.0, 8.0),
                   building_depth_m=(4.0, 7.0))

@@ -8,8 +8,8 @@ import yaml
 
 from genexplore.cli import main
 from genexplore.cli.map_cmd import parse_size_m
-from genexplore.mapio import load_map, load_map_bundle
-from genexplore.town import TownConfig, town_from_seed
+from genexplore.world.mapio import load_map, load_map_bundle
+from genexplore.world.town import TownConfig, town_from_seed
 
 
 def run(capsys, *argv):
@@ -135,8 +135,8 @@ def test_parse_size_m():
 # issue 11: every bad map gets one line naming the file and field, exit 2
 # --------------------------------------------------------------------------------------------
 def _map_yaml(tmp_path, **fields):
-    from genexplore.grid import OccupancyGrid
-    from genexplore.mapio import save_map
+    from genexplore.world.grid import OccupancyGrid
+    from genexplore.world.mapio import save_map
 
     path = save_map(tmp_path / "m.yaml", OccupancyGrid(np.ones((6, 8), np.uint8), 0.5))
     doc = yaml.safe_load(path.read_text())

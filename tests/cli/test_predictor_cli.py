@@ -7,8 +7,7 @@ import pytest
 
 from genexplore.cli import main
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "predictors"))
-from conftest import TINY_LAMA, write_tiny_store  # noqa: E402
+from tests.helpers.predictors import TINY_LAMA, write_tiny_store
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from genexplore.config import from_dict, to_dict
+from genexplore.core.config import from_dict, to_dict
 from genexplore.datagen.dataset import SnapshotStore
 from genexplore.datagen.generate import (
     TEST_LEVELS,
@@ -20,9 +20,9 @@ from genexplore.datagen.generate import (
     rollout_gif,
 )
 from genexplore.datagen.robots import BounceConfig
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN, observable_mask
-from genexplore.lidar import LidarConfig
-from genexplore.town import TownConfig
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, observable_mask
+from genexplore.robot.lidar import LidarConfig
+from genexplore.world.town import TownConfig
 
 TINY_TOWN = TownConfig(size_m=(20.0, 20.0), n_buildings=(2, 4), building_width_m=(4.0, 7.0),
                        building_depth_m=(3.0, 6.0), arm_thickness_m=(1.5, 2.5))

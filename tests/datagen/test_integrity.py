@@ -26,11 +26,10 @@ from genexplore.datagen.dataset import (
     StoreWriter,
     lock_file,
 )
-from genexplore.errors import DataError
-from genexplore.fileio import LockedError, exclusive_lock
+from genexplore.core.errors import DataError
+from genexplore.core.fileio import LockedError, exclusive_lock
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "predictors"))
-from conftest import write_tiny_store  # noqa: E402
+from tests.helpers.predictors import write_tiny_store
 
 H, W = 12, 10
 LEVELS = (0.2, 0.5, 0.8)
@@ -197,10 +196,10 @@ def test_a_damaged_small_chunk_is_written_afresh_on_resume(store):
 
 
 def test_generate_regenerates_maps_that_fail_verification(tmp_path, capsys):
-    from genexplore.config import save_config
+    from genexplore.core.config import save_config
     from genexplore.datagen.generate import DatasetConfig, SplitConfig, generate_dataset
-    from genexplore.lidar import LidarConfig
-    from genexplore.town import TownConfig
+    from genexplore.robot.lidar import LidarConfig
+    from genexplore.world.town import TownConfig
 
     town = TownConfig(size_m=(16.0, 16.0), n_buildings=(1, 2), building_width_m=(4.0, 6.0),
                       building_depth_m=(3.0, 5.0), arm_thickness_m=(1.5, 2.5))
@@ -238,7 +237,7 @@ def test_a_second_writer_is_refused_at_once_naming_the_store(store):
 
 def test_a_lock_left_by_a_killed_process_does_not_block(tmp_path):
     lock = tmp_path / ".x.lock"
-    code = ("import sys, time\nfrom genexplore.fileio import exclusive_lock\n"
+    code = ("import sys, time\nfrom genexplore.core.fileio import exclusive_lock\n"
             f"with exclusive_lock({str(lock)!r}, 'x'):\n    print('held', flush=True)\n"
             "    time.sleep(60)\n")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
@@ -259,10 +258,10 @@ def test_a_lock_left_by_a_killed_process_does_not_block(tmp_path):
 @pytest.mark.slow
 def test_two_generate_runs_on_one_new_out_never_ruin_it(tmp_path):
     """The issue's race: two runs on one new --out deleted each other's .creating-* folders."""
-    from genexplore.config import save_config
+    from genexplore.core.config import save_config
     from genexplore.datagen.generate import DatasetConfig, SplitConfig
-    from genexplore.lidar import LidarConfig
-    from genexplore.town import TownConfig
+    from genexplore.robot.lidar import LidarConfig
+    from genexplore.world.town import TownConfig
 
     town = TownConfig(size_m=(16.0, 16.0), n_buildings=(1, 2), building_width_m=(4.0, 6.0),
                       building_depth_m=(3.0, 5.0), arm_thickness_m=(1.5, 2.5))

@@ -12,8 +12,8 @@ from genexplore.datagen.robots import (
     run_rollout,
     start_cells,
 )
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, coverage, observable_mask
-from genexplore.lidar import Lidar, LidarConfig
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, coverage, observable_mask
+from genexplore.robot.lidar import Lidar, LidarConfig
 
 RES = 0.5
 SHORT_LIDAR = LidarConfig(range_m=4.0, n_rays=180)

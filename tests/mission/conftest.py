@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from genexplore.mission import MissionConfig, run_trial
-from genexplore.town import TownConfig, town_from_seed
+from genexplore.world.town import TownConfig, town_from_seed
 
 TINY = TownConfig(size_m=(30.0, 30.0), n_buildings=(2, 4), building_width_m=(5.0, 8.0),
                   building_depth_m=(4.0, 7.0))

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from genexplore.acbba import NetworkConfig
+from genexplore.allocation.acbba import NetworkConfig
 from genexplore.mission.loop import Simulation
 from genexplore.predictors import load_predictor
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from genexplore.errors import DataError
+from genexplore.core.errors import DataError
 from genexplore.mission import TrialLog
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from genexplore.grid import FREE, OCCUPIED, OccupancyGrid
+from genexplore.world.grid import FREE, OCCUPIED, OccupancyGrid
 from genexplore.mission import choose_starts, run_trial
 
 from .conftest import Exploding, mission_config as _config

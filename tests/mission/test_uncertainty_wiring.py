@@ -8,8 +8,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from genexplore.entropy import EntropyConfig
-from genexplore.grid import FREE, OccupancyGrid
+from genexplore.uncertainty.signals import EntropyConfig
+from genexplore.world.grid import FREE, OccupancyGrid
 from genexplore.mission import (
     DEFAULT_SIGNAL,
     SCORED_SIGNALS,
@@ -18,7 +18,7 @@ from genexplore.mission import (
     available_settings,
     run_trial,
 )
-from genexplore.tasks import TaskConfig
+from genexplore.allocation.tasks import TaskConfig
 
 from .conftest import mission_config as _config
 

@@ -8,11 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from genexplore.errors import InputError
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from genexplore.core.errors import InputError
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.mission import choose_starts, run_trial
-from genexplore.mission.trial import check_starts, region_start_cells, simulation_grid
-from genexplore.town import town_from_seed
+from genexplore.mission.trial import check_starts, simulation_grid
+from genexplore.world.starts import region_start_cells
+from genexplore.world.town import town_from_seed
 
 from .conftest import TINY, Exploding, mission_config
 
@@ -64,7 +65,7 @@ def test_region_start_cells_refuses_a_map_without_room():
     cells = np.full((6, 6), OCCUPIED, dtype=np.uint8)
     cells[2, 2] = FREE
     with pytest.raises(InputError, match="no free cell with room"):
-        region_start_cells(OccupancyGrid(cells, 0.5), mission_config(start="region", robot_radius_m=0.5))
+        region_start_cells(OccupancyGrid(cells, 0.5), 3, 0.5)
 
 
 def test_unknown_cells_are_outside_the_world():
@@ -81,7 +82,7 @@ def test_unknown_cells_are_outside_the_world():
     cfg = mission_config(start="region", robot_radius_m=0.25, time_cap_s=10.0)
     log = run_trial(grid, cfg, np.random.default_rng(1))
     assert log.meta["n_outside"] == int((cells == UNKNOWN).sum())
-    from genexplore.grid import observable_mask
+    from genexplore.world.grid import observable_mask
 
     assert log.meta["n_observable"] == int(observable_mask(grid).sum())
     assert not (observable_mask(grid) & (cells == UNKNOWN)).any()
@@ -95,7 +96,7 @@ def test_unknown_cells_are_outside_the_world():
 
 
 def test_all_cells_metrics_count_only_cells_inside_the_world():
-    from genexplore.metrics import observed_only_accuracy
+    from genexplore.world.metrics import observed_only_accuracy
     from genexplore.mission import Simulation
     from genexplore.predictors import load_predictor
 
@@ -170,7 +171,7 @@ def test_a_fine_map_explores_like_a_coarse_map_of_the_same_metres():
     """The same floor at 0.1 m and 0.5 m, the same starts in metres: 90 % explored at about
     the same time (measured: 42.5 s at 0.5 m, 52.5 s at 0.1 m, prior predictor, 3 robots)."""
     from genexplore.mission import MissionConfig
-    from genexplore.mission.resampled import ResampledPredictor
+    from genexplore.predictors.resampled import ResampledPredictor
     from genexplore.mission.trial import scale_to_resolution
     from genexplore.predictors import load_predictor
 

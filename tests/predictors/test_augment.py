@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from genexplore.errors import InputError
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN
+from genexplore.core.errors import InputError
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 from genexplore.predictors.augment import (
     AugmentedPredictor,
     dihedral_inverse,

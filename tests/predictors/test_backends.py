@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 import torch
 
-from genexplore.errors import InputError
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN
+from genexplore.core.errors import InputError
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 from genexplore.predictors import backends
 from genexplore.predictors.lama import LamaConfig, LamaPredictor, inference_network, shift_sum_head
 from genexplore.predictors.ldm import LatentDiffusionConfig, LatentDiffusionPredictor
 
-from conftest import TINY_LAMA
+from tests.helpers.predictors import TINY_LAMA
 
 #: Largest |p_backend - p_torch| accepted (the shipped models measure 1e-6 to 2e-5).
 TOLERANCE = 1e-4

@@ -5,14 +5,14 @@ import json
 import numpy as np
 import pytest
 
-from genexplore.errors import DataError
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from genexplore.core.errors import DataError
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.predictors import available_predictors, load_predictor, make_predictor
 from genexplore.predictors.base import MapPredictor
 from genexplore.predictors.lama import LamaPredictor
 from genexplore.predictors.prior import PriorPredictor
 
-from conftest import TINY_FAMILIES, TINY_LAMA
+from tests.helpers.predictors import TINY_FAMILIES, TINY_LAMA
 
 FAMILIES = ("prior", "lama", "repaint", "ldm", "sd")
 

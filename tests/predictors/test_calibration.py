@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from genexplore.errors import InputError
+from genexplore.core.errors import InputError
 from genexplore.predictors.calibration import (
     fit_temperature,
     main,
@@ -17,7 +17,7 @@ from genexplore.predictors.calibration import (
 )
 from genexplore.predictors.lama import LamaConfig
 
-from conftest import TINY_LAMA
+from tests.helpers.predictors import TINY_LAMA
 
 
 def test_nll_known_values():
@@ -42,7 +42,7 @@ def test_fit_recovers_the_temperature_that_made_the_labels():
 
 
 def test_lama_temperature_scales_logits_keeps_decisions_and_round_trips(tiny_lama, tmp_path):
-    from genexplore.grid import FREE, UNKNOWN
+    from genexplore.world.grid import FREE, UNKNOWN
     from genexplore.predictors.base import MapPredictor
 
     assert LamaConfig().temperature == 1.0
@@ -96,7 +96,7 @@ def test_logits_calibration_and_main_on_a_tiny_store(tiny_store, tmp_path, capsy
 
 
 def test_bootstrap_of_identical_results_is_zero():
-    from genexplore.metrics import calibration
+    from genexplore.world.metrics import calibration
     from genexplore.predictors.calibration import bootstrap_ece_difference
 
     rng = np.random.default_rng(1)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from genexplore.grid import FREE, OCCUPIED
+from genexplore.world.grid import FREE, OCCUPIED
 from genexplore.predictors import (
     PredictorCheckError,
     available_predictors,
@@ -23,7 +23,7 @@ from genexplore.predictors import registry
 from genexplore.predictors.base import MapPredictor
 from genexplore.predictors.prior import PriorConfig
 
-from conftest import TINY_FAMILIES
+from tests.helpers.predictors import TINY_FAMILIES
 
 
 @pytest.mark.parametrize("name", sorted(set(available_predictors()) - {"default"}))

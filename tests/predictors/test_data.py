@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from genexplore.datagen.dataset import SnapshotStore
-from genexplore.encoding import encode, truth_to_image
+from genexplore.predictors.encoding import encode, truth_to_image
 from genexplore.predictors.data import (BATCH_KEYS, DataConfig, SnapshotBatches, dihedral,
                                         large_mask)
 

@@ -7,7 +7,7 @@ import pytest
 
 from genexplore.predictors.evaluate import evaluate, markdown_tables
 
-from conftest import TINY_LAMA
+from tests.helpers.predictors import TINY_LAMA
 
 
 def block_means(x):
@@ -62,7 +62,7 @@ def test_tables_csv_and_figure(tiny_store, lama_ckpt, tmp_path):
 def test_prior_accuracy_matches_free_fraction(tiny_store, tmp_path):
     """Prior accuracy on unknown cells = the free fraction of the unknown cells (by hand)."""
     from genexplore.datagen.dataset import SnapshotStore
-    from genexplore.grid import FREE, UNKNOWN
+    from genexplore.world.grid import FREE, UNKNOWN
 
     res = evaluate(tiny_store, ["prior"], tmp_path / "e", levels=(0.5,), n_threads=1,
                    figure=False, progress=False, fid=False)
@@ -124,9 +124,9 @@ def test_plugin_name_is_labelled_as_a_name(monkeypatch):
 
 def test_fid_matches_a_hand_computation(tiny_store, tmp_path):
     """FID of the prior's maps = FID of (observation, unknown -> free) against the truths."""
-    from genexplore import fid
+    from genexplore.predictors import fid
     from genexplore.datagen.dataset import SnapshotStore
-    from genexplore.grid import FREE, UNKNOWN
+    from genexplore.world.grid import FREE, UNKNOWN
 
     res = evaluate(tiny_store, ["prior"], tmp_path / "e", levels=(0.35, 0.8), n_threads=1,
                    figure=False, progress=False, fid_model=block_means)
@@ -147,7 +147,7 @@ def test_fid_matches_a_hand_computation(tiny_store, tmp_path):
 
 
 def test_fid_without_the_extra_says_not_installed(tiny_store, tmp_path, monkeypatch):
-    from genexplore import fid
+    from genexplore.predictors import fid
 
     monkeypatch.setattr(fid, "inception_available", lambda: False)
     res = evaluate(tiny_store, ["prior"], tmp_path / "e", levels=(0.5,), n_threads=1,

@@ -6,7 +6,7 @@ import torch
 
 from genexplore.predictors.lama import LamaConfig, LamaPredictor, build_network, sobel_gradient_loss
 
-from conftest import TINY_LAMA
+from tests.helpers.predictors import TINY_LAMA
 
 
 def _batch(n=4, s=32, seed=0):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.predictors.ldm import LatentDiffusionConfig, LatentDiffusionPredictor
 
 TINY = dict(resolution=16, max_scale=2.0, vae_block_out_channels=(8, 16), vae_norm_num_groups=4,

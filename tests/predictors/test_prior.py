@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.predictors import load_predictor, make_predictor
 from genexplore.predictors.prior import PriorConfig, PriorPredictor
 

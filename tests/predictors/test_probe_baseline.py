@@ -61,7 +61,7 @@ def test_config_validation(probe, bad):
 
 
 def test_trains_loads_and_compares(probe, tiny_store, tmp_path):
-    from genexplore.grid import FREE, UNKNOWN
+    from genexplore.world.grid import FREE, UNKNOWN
     from genexplore.predictors.registry import load_predictor
     from genexplore.predictors.train import TrainConfig, train
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.predictors.repaint import RePaintConfig, RePaintPredictor, repaint_keep_mask
 
 TINY = dict(resolution=16, max_scale=2.0, block_out_channels=(8, 16), norm_num_groups=4,

@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 pytest.importorskip("transformers")
 pytest.importorskip("accelerate")
 
-from conftest import SD_RES as RES  # noqa: E402
+from tests.helpers.predictors import SD_RES as RES  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -132,7 +132,7 @@ def test_importing_sd_does_not_import_transformers_or_accelerate():
 
 
 def test_damaged_progress_file_is_one_data_error(tiny_pipeline, tiny_store, tmp_path):
-    from genexplore.errors import DataError
+    from genexplore.core.errors import DataError
     from genexplore.predictors.sd import SDFinetuneConfig, finetune
 
     cfg = SDFinetuneConfig(resolution=RES, steps=1, batch_size=2, cpu=True)

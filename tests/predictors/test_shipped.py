@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 from genexplore.predictors.registry import DEFAULT_PREDICTOR, load_predictor, shipped_checkpoint
 
 SHIPPED = ("lama", "ldm", "repaint")

@@ -10,7 +10,7 @@ import torch
 from genexplore.predictors.base import MapPredictor
 from genexplore.predictors.train import TrainConfig, train
 
-from conftest import TINY_LAMA
+from tests.helpers.predictors import TINY_LAMA
 
 FAST = dict(batch_size=4, checkpoint_every=2, log_every=1, progress=False, threads=1,
             warmup_steps=0)

@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from genexplore.cli import main
-from genexplore.errors import DataError, InputError
+from genexplore.core.errors import DataError, InputError
 from genexplore.predictors.train import (
     CHECKPOINT_NAME,
     LEGACY_CHECKPOINT_NAME,
@@ -25,7 +25,7 @@ from genexplore.predictors.train import (
 )
 from genexplore.predictors.train_state import load_state, save_state
 
-from conftest import TINY_LAMA
+from tests.helpers.predictors import TINY_LAMA
 
 FAST = dict(batch_size=4, checkpoint_every=1, log_every=1, progress=False, threads=1,
             warmup_steps=0)
@@ -247,9 +247,8 @@ def test_kill_9_during_a_checkpoint_write_then_resume(tiny_store, tmp_path):
     out = tmp_path / "run"
     script = f"""
 import os, sys
-sys.path.insert(0, {str(Path(__file__).parent)!r})
 import safetensors.torch as st
-from conftest import TINY_LAMA
+from tests.helpers.predictors import TINY_LAMA
 from genexplore.predictors.train import TrainConfig, train
 real = st.save_file
 calls = []
@@ -274,7 +273,7 @@ train("lama", {str(tiny_store)!r}, {str(out)!r},
 def test_a_second_writer_is_refused(tiny_store, tmp_path):
     import filelock
 
-    from genexplore.fileio import LockedError
+    from genexplore.core.fileio import LockedError
 
     out = tmp_path / "run"
     out.mkdir()

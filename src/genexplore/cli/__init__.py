@@ -13,7 +13,7 @@ import sys
 import click
 import typer
 
-from genexplore.errors import InputError
+from genexplore.core.errors import InputError
 
 # typer >= 0.29 vendors its own click; catch both families of exceptions.
 try:  # pragma: no cover - depends on the installed typer

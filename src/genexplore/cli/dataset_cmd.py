@@ -18,7 +18,7 @@ from typing import Optional
 
 import typer
 
-from genexplore.errors import DataError, InputError
+from genexplore.core.errors import DataError, InputError
 
 app = typer.Typer(
     help="Generate and inspect the snapshot data set (maps + exploration snapshots).",
@@ -31,15 +31,15 @@ app = typer.Typer(
 def _load_config_file(path: Path):
     """A DatasetConfig from a JSON or YAML file (a bare config or ``{"config": {...}}``).
 
-    The file is read with :func:`genexplore.mapio.read_yaml_file` (regular UTF-8 files of a
+    The file is read with :func:`genexplore.world.mapio.read_yaml_file` (regular UTF-8 files of a
     bounded size only, no YAML aliases: a few hundred bytes of nested anchors would otherwise
     fill the memory), and every refused field names the file, so that e.g. a 1e6 m town says
     which file asked for it.
     """
-    from genexplore.config import from_dict
+    from genexplore.core.config import from_dict
     from genexplore.datagen.generate import DatasetConfig
-    from genexplore.fileio import read_json_file
-    from genexplore.mapio import read_yaml_file
+    from genexplore.core.fileio import read_json_file
+    from genexplore.world.mapio import read_yaml_file
 
     path = Path(path)
     if path.suffix.lower() == ".json":  # YAML 1.1 would read JSON's 5e-1 as a string

@@ -56,12 +56,12 @@ def demo(
 def _check_options(out: Path, seed: int, trials: int, time_cap_s: float, predictor: str,
                    workers: int, skip_experiment: bool):
     """The experiment's config (``None`` with ``skip_experiment``) once every option is valid;
-    :class:`~genexplore.errors.InputError` naming the option otherwise."""
+    :class:`~genexplore.core.errors.InputError` naming the option otherwise."""
     import dataclasses
 
-    from genexplore.config import check_int, check_positive
-    from genexplore.errors import InputError
-    from genexplore.experiment import ExperimentConfig
+    from genexplore.core.config import check_int, check_positive
+    from genexplore.core.errors import InputError
+    from genexplore.experiment.run import ExperimentConfig
     from genexplore.mission import MissionConfig, check_predictor_name
 
     if out.exists() and not out.is_dir():
@@ -81,8 +81,8 @@ def _check_options(out: Path, seed: int, trials: int, time_cap_s: float, predict
 
 
 def _experiment(out: Path, config, workers: int) -> list[Path]:
-    from genexplore.experiment import run_experiment, trial_dir
-    from genexplore.replay import write_replay
+    from genexplore.experiment.run import run_experiment, trial_dir
+    from genexplore.interfaces.replay import write_replay
 
     result = run_experiment(config, out, workers=workers, progress=True)
     # the replay page of the trial that recorded animation frames

@@ -15,11 +15,11 @@ from typing import Optional
 
 import typer
 
-from genexplore.errors import InputError
+from genexplore.core.errors import InputError
 
 def parse_rewards(text: str) -> tuple[str, ...]:
     """``--rewards``: comma-separated reward settings (every reward registered in
-    :mod:`genexplore.rewards`, and ``generative-paper``)."""
+    :mod:`genexplore.allocation.rewards`, and ``generative-paper``)."""
     from genexplore.mission import available_settings
 
     allowed = available_settings()
@@ -39,7 +39,7 @@ MAX_COMM_RANGE_M = 10_000.0
 
 def parse_robots(text: str) -> tuple[int, ...]:
     """``--robots``: one team size, or a comma-separated list of them (a sweep), each 1-30."""
-    from genexplore.experiment import MAX_ROBOTS, check_team_sizes
+    from genexplore.experiment.run import MAX_ROBOTS, check_team_sizes
 
     parts = [p.strip() for p in str(text).split(",")]
     try:
@@ -53,11 +53,11 @@ def parse_robots(text: str) -> tuple[int, ...]:
 
 
 def comm_network(network, range_m: float | None):
-    """``network`` (a :class:`genexplore.acbba.NetworkConfig`) with ``range_m`` set from
+    """``network`` (a :class:`genexplore.allocation.acbba.NetworkConfig`) with ``range_m`` set from
     ``--comm-range-m`` (metres, > 0); ``None`` keeps it as it is (everyone hears everyone)."""
     import dataclasses
 
-    from genexplore.config import check_number, check_positive
+    from genexplore.core.config import check_number, check_positive
 
     if range_m is None:
         return network
@@ -117,16 +117,16 @@ def experiment(
     outputs it wrote."""
     import dataclasses
 
-    from genexplore.experiment import ExperimentConfig, grid_digest, load_maps, resolve_maps, run_experiment, run_sweep
-    from genexplore.parallel import check_backend
+    from genexplore.experiment.run import ExperimentConfig, grid_digest, load_maps, resolve_maps, run_experiment, run_sweep
+    from genexplore.core.parallel import check_backend
     from genexplore.mission import MissionConfig
-    from genexplore.town import TownConfig
+    from genexplore.world.town import TownConfig
 
     check_backend(backend, workers, address)
     names = parse_rewards(rewards)
     sizes = parse_robots(robots) if robots is not None else None
-    from genexplore.config import check_choice
-    from genexplore.mission.resampled import LARGE_MODES
+    from genexplore.core.config import check_choice
+    from genexplore.predictors.resampled import LARGE_MODES
 
     check_choice("--large-maps", large_maps, LARGE_MODES)
     if maps is None and large_maps != "tile":
@@ -147,8 +147,8 @@ def experiment(
     overrides = {k: v for k, v in (("speed_mps", speed_mps), ("time_cap_s", time_cap_s), ("dt_s", dt_s),
                                    ("n_samples", n_samples)) if v is not None}
     if entropy is not None:
-        from genexplore.entropy import available_signals
-        from genexplore.config import check_choice
+        from genexplore.uncertainty.signals import available_signals
+        from genexplore.core.config import check_choice
 
         check_choice("--entropy", entropy, available_signals())
         overrides["entropy"] = dataclasses.replace(MissionConfig().entropy, signal=entropy)
@@ -188,8 +188,8 @@ def experiment(
 
 def _write_mcap(out: Path, names: tuple[str, ...], trials: int) -> None:
     """``trial.mcap`` into each finished trial folder of ``out`` that lacks one."""
-    from genexplore.experiment import trial_dir
-    from genexplore.mcap_export import export_mcap
+    from genexplore.experiment.run import trial_dir
+    from genexplore.interfaces.mcap import export_mcap
 
     written = 0
     for name in names:

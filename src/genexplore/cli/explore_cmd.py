@@ -1,6 +1,6 @@
 """``genexplore explore --map PATH --out DIR``: one exploration mission on the user's own map.
 
-The map (any file :mod:`genexplore.mapio` reads: a ROS map_server YAML with its PGM/PNG,
+The map (any file :mod:`genexplore.world.mapio` reads: a ROS map_server YAML with its PGM/PNG,
 ``.npy``, ``.npz``) is the simulation's ground truth.  Cells unknown in the file (a ROS map's
 unmapped surroundings) are outside the world: walls to the robots and never counted (see
 :class:`genexplore.mission.loop._World`).  The robots start at ``--start X,Y`` (metres, map
@@ -16,7 +16,7 @@ from typing import List, Optional
 import typer
 
 from genexplore.cli.experiment_cmd import COMM_RANGE_HELP, LARGE_MAPS_HELP
-from genexplore.errors import InputError
+from genexplore.core.errors import InputError
 
 #: The team sizes ``--robots`` accepts (the issue's range; ACBBA is benchmarked up to 30).
 MAX_ROBOTS = 30
@@ -75,19 +75,19 @@ def explore(
 
     import numpy as np
 
-    from genexplore.config import check_choice, check_int
-    from genexplore.grid import UNKNOWN
-    from genexplore.mapio import load_map
+    from genexplore.core.config import check_choice, check_int
+    from genexplore.world.grid import UNKNOWN
+    from genexplore.world.mapio import load_map
     from genexplore.mission import MissionConfig, apply_setting, available_settings, run_trial
     from genexplore.mission.trial import check_predictor_name, check_starts, choose_starts, scale_to_resolution
 
     # -- every option is checked here, before any work or any file --------------------------
-    from genexplore.mission.resampled import LARGE_MODES
+    from genexplore.predictors.resampled import LARGE_MODES
 
     check_choice("--reward", reward, available_settings())
     check_choice("--large-maps", large_maps, LARGE_MODES)
     if entropy is not None:
-        from genexplore.entropy import available_signals
+        from genexplore.uncertainty.signals import available_signals
 
         check_choice("--entropy", entropy, available_signals())
     starts = [parse_start(s) for s in (start or [])]
@@ -125,7 +125,7 @@ def explore(
                f"({w:g} m x {h:g} m, origin {ox:g}, {oy:g})")
     if n_outside:
         typer.echo(f"{n_outside} cells unknown in the map are outside the world: not traversable, not counted")
-    from genexplore.mission.resampled import TRAINING_RESOLUTION_M, ResampledPredictor
+    from genexplore.predictors.resampled import TRAINING_RESOLUTION_M, ResampledPredictor
     from genexplore.predictors import load_predictor
 
     model = ResampledPredictor(load_predictor(predictor), res, large=large_maps)
@@ -143,7 +143,7 @@ def explore(
     log = run_trial(grid, config, rng, predictor=model, progress=progress, starts_m=starts_m)
 
     # -- outputs ----------------------------------------------------------------------------
-    from genexplore import experiment_figures as figs
+    from genexplore.experiment import figures as figs
 
     out.mkdir(parents=True, exist_ok=True)
     written = [log.save(out / "trial")]
@@ -166,8 +166,8 @@ def explore(
 
 def final_map_figure(log, path: Path) -> Path:
     """The team's final map with every robot's path (start circle, end triangle), beside the truth."""
-    from genexplore.grid import OccupancyGrid
-    from genexplore.viz import draw_grid, draw_paths, new_figure, save_figure
+    from genexplore.world.grid import OccupancyGrid
+    from genexplore.world.viz import draw_grid, draw_paths, new_figure, save_figure
 
     truth = OccupancyGrid(log.truth, log.resolution_m, log.origin_m)
     team = OccupancyGrid(log.team_map, log.resolution_m, log.origin_m)
@@ -184,12 +184,10 @@ def final_map_figure(log, path: Path) -> Path:
     return save_figure(fig, path)
 
 
-from genexplore.experiment_figures import MAX_FRAME_PIXELS  # noqa: E402  (kept importable here)
-
-
 def animation(log, path: Path, fps: float = 8.0) -> Path:
-    """:func:`genexplore.experiment_figures.animation` (frames of a large map taken at every
-    k-th cell, a frame's longest side within :data:`MAX_FRAME_PIXELS`)."""
-    from genexplore.experiment_figures import animation as draw
+    """:func:`genexplore.experiment.figures.animation` (frames of a large map taken at every
+    k-th cell, a frame's longest side within
+    :data:`genexplore.experiment.figures.MAX_FRAME_PIXELS`)."""
+    from genexplore.experiment.figures import animation as draw
 
     return draw(log, path, fps=fps)

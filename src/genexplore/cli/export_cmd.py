@@ -1,7 +1,7 @@
 """``genexplore export``: a trial log in other tools' formats.
 
 ``export mcap RUN_DIR --out trial.mcap`` writes a ROS 2 recording (see
-:mod:`genexplore.mcap_export` for its topics) that Foxglove or ``ros2 bag`` open directly.
+:mod:`genexplore.interfaces.mcap` for its topics) that Foxglove or ``ros2 bag`` open directly.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ def mcap_cmd(
     out: Optional[Path] = typer.Option(None, "--out", help="Output .mcap file (default RUN_DIR/trial.mcap)."),
 ) -> None:
     """Write the trial as a ROS 2 MCAP recording (maps, poses, paths, tasks, tf; simulated time)."""
-    from genexplore.mcap_export import export_mcap
+    from genexplore.interfaces.mcap import export_mcap
 
     path = export_mcap(run_dir, out if out is not None else run_dir / "trial.mcap")
     typer.echo(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")

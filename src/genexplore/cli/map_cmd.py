@@ -1,6 +1,6 @@
 """``genexplore map``: generate, convert and draw occupancy maps.
 
-* ``generate`` draws a town (:mod:`genexplore.town`) and writes it in ROS ``map_server``
+* ``generate`` draws a town (:mod:`genexplore.world.town`) and writes it in ROS ``map_server``
   format (YAML + PGM/PNG, labels in ``<stem>.labels.npz``) or as ``.npz`` / ``.npy``;
 * ``convert`` rewrites a map in another format (e.g. a user's ROS map to ``.npz``);
 * ``show`` draws a map as a picture, optionally with a data-generation rollout on it.
@@ -13,7 +13,7 @@ from typing import Optional
 
 import typer
 
-from genexplore.errors import InputError
+from genexplore.core.errors import InputError
 
 app = typer.Typer(
     help="Generate, convert and draw occupancy maps (ROS map_server YAML, .npz, .npy).",
@@ -25,7 +25,7 @@ app = typer.Typer(
 
 def parse_size_m(text: str) -> tuple[float, float]:
     """``"100"`` -> (100, 100); ``"120x80"`` -> (120, 80) (width along x, height along y)."""
-    from genexplore.config import check_positive
+    from genexplore.core.config import check_positive
 
     parts = text.lower().split("x")
     try:
@@ -48,8 +48,8 @@ def generate(
     image_format: str = typer.Option("pgm", "--image-format", help="Image of a YAML map: pgm or png."),
 ) -> None:
     """Generate a town map (paper default: 100 m x 100 m at 0.5 m per cell)."""
-    from genexplore.mapio import YAML_SUFFIXES, labels_path, save_map
-    from genexplore.town import TownConfig, town_from_seed
+    from genexplore.world.mapio import YAML_SUFFIXES, labels_path, save_map
+    from genexplore.world.town import TownConfig, town_from_seed
 
     config = TownConfig(size_m=parse_size_m(size_m), resolution_m=resolution_m)
     town = town_from_seed(seed, config)
@@ -68,7 +68,7 @@ def convert(
     image_format: str = typer.Option("pgm", "--image-format", help="Image of a YAML map: pgm or png."),
 ) -> None:
     """Rewrite a map in another format (labels and metadata kept where the format allows)."""
-    from genexplore.mapio import load_map_bundle, save_map
+    from genexplore.world.mapio import load_map_bundle, save_map
 
     bundle = load_map_bundle(src)
     extra = {} if out.suffix.lower() == ".npy" else {"labels": bundle.labels, "metadata": bundle.metadata}
@@ -102,9 +102,9 @@ def show(
     """Draw a map: unknown gray, free white, occupied black, north up."""
     import numpy as np
 
-    from genexplore.grid import OCCUPIED, UNKNOWN
-    from genexplore.mapio import load_map_bundle
-    from genexplore.viz import draw_grid, draw_paths, new_figure, save_figure
+    from genexplore.world.grid import OCCUPIED, UNKNOWN
+    from genexplore.world.mapio import load_map_bundle
+    from genexplore.world.viz import draw_grid, draw_paths, new_figure, save_figure
 
     bundle = load_map_bundle(path)
     grid = bundle.grid

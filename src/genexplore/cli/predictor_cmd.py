@@ -10,7 +10,7 @@ Examples::
 
 Bad input (an unknown model name, a missing store or checkpoint, a checkpoint of another
 model or a damaged one, a bad option value, a run whose loss diverged) raises
-:class:`~genexplore.errors.InputError` / ``FileNotFoundError``; ``genexplore``'s ``main``
+:class:`~genexplore.core.errors.InputError` / ``FileNotFoundError``; ``genexplore``'s ``main``
 prints it as one line and exits with status 2.
 """
 
@@ -22,7 +22,7 @@ from typing import Optional
 
 import typer
 
-from genexplore.errors import InputError
+from genexplore.core.errors import InputError
 
 app = typer.Typer(help="Train, evaluate and list map predictors.", no_args_is_help=True,
                   add_completion=False, pretty_exceptions_enable=False)

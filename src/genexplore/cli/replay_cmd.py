@@ -1,5 +1,5 @@
 """``genexplore replay RUN_DIR --out replay.html``: a trial log as one self-contained page
-(see :mod:`genexplore.replay`) to scrub through in a browser."""
+(see :mod:`genexplore.interfaces.replay`) to scrub through in a browser."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ def replay(
     out: Optional[Path] = typer.Option(None, "--out", help="Output .html file (default RUN_DIR/replay.html)."),
 ) -> None:
     """Write a replay page: time slider, map layers, paths, tasks and curves in one HTML file."""
-    from genexplore.replay import write_replay
+    from genexplore.interfaces.replay import write_replay
 
     path = write_replay(run_dir, out if out is not None else run_dir / "replay.html")
     typer.echo(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")

@@ -9,7 +9,7 @@ Schema (``format = "genexplore-dataset-v2"``; readers may rely on every name bel
 
     root attrs: format        "genexplore-dataset-v2"
                 town_version  version of the town generator that drew the maps
-                config        resolved DatasetConfig as a dict (genexplore.config.to_dict)
+                config        resolved DatasetConfig as a dict (genexplore.core.config.to_dict)
                 seed          the data set seed
                 created_by    "genexplore <version>"
     <split>/   (one group per split, e.g. "train", "test")
@@ -36,7 +36,7 @@ without a word, and a damaged one ends in a codec error, so neither may reach a 
 read of a finished map is checked against its checksums (hashing a snapshot costs about a
 tenth of decoding it), and the small per-map arrays are written in full when the store is
 created, so a chunk file missing later is damage, not "not written yet".  A mismatch, a missing
-chunk or an undecodable chunk raises :class:`~genexplore.errors.DataError` naming the store,
+chunk or an undecodable chunk raises :class:`~genexplore.core.errors.DataError` naming the store,
 the map and the array.  :meth:`SnapshotStore.verify` (``genexplore dataset verify``) checks a
 whole store, and a resumed writer regenerates the maps that fail it.  Format v1 stores have no
 checksums and are refused with the advice to regenerate them.
@@ -55,7 +55,7 @@ idempotent).  The store skeleton itself is created in a temporary directory
 (``.<name>.creating-*``) and renamed into place, so a half-created store never exists.
 
 One writer at a time.  :meth:`StoreWriter.open_or_create` holds an OS file lock
-(:func:`genexplore.fileio.exclusive_lock`) on ``.<name>.lock`` beside the store until the
+(:func:`genexplore.core.fileio.exclusive_lock`) on ``.<name>.lock`` beside the store until the
 writer is closed; a second writer is refused at once.  The lock dies with its process, so a
 store left by a ``kill -9`` resumes without help.  Only the lock holder removes leftovers (the
 ``.creating-*`` folders and zarr's ``*.partial`` files of a killed run), so two runs can never
@@ -77,9 +77,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from genexplore.config import check_int
-from genexplore.errors import DataError, InputError
-from genexplore.fileio import exclusive_lock
+from genexplore.core.config import check_int
+from genexplore.core.errors import DataError, InputError
+from genexplore.core.fileio import exclusive_lock
 
 DATASET_FORMAT = "genexplore-dataset-v2"
 OLD_FORMATS = ("genexplore-dataset-v1",)
@@ -383,7 +383,7 @@ class StoreWriter:
         rerun with another seed or config is refused instead of mixing two data sets.  An
         existing store is verified (a progress bar with ``progress``) and its damaged maps
         are reset, to be generated again.  A store locked by another writer is refused with
-        :class:`~genexplore.fileio.LockedError`.
+        :class:`~genexplore.core.fileio.LockedError`.
 
         ``flush_maps``: the small rows (coverage, time, validity, checksums, ``done``) of this
         many maps are buffered and written together (:meth:`flush`, also at :meth:`close`),

@@ -34,14 +34,14 @@ from typing import Any, Callable
 
 import numpy as np
 
-from genexplore.config import check_instance, check_int, check_number, check_positive, to_dict
+from genexplore.core.config import check_instance, check_int, check_number, check_positive, to_dict
 from genexplore.datagen.dataset import FLUSH_MAPS, MapBlock, SplitLayout, StoreWriter
 from genexplore.datagen.robots import BounceConfig, map_field, run_rollout, start_cells
-from genexplore.errors import InputError
-from genexplore.grid import observable_mask
-from genexplore.lidar import LidarConfig
-from genexplore.parallel import check_backend, run_jobs
-from genexplore.town import TOWN_VERSION, TownConfig, generate_town
+from genexplore.core.errors import InputError
+from genexplore.world.grid import observable_mask
+from genexplore.robot.lidar import LidarConfig
+from genexplore.core.parallel import check_backend, run_jobs
+from genexplore.world.town import TOWN_VERSION, TownConfig, generate_town
 
 TRAIN_LEVELS: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 TEST_LEVELS: tuple[float, ...] = (0.2, 0.35, 0.5, 0.65, 0.8)
@@ -352,7 +352,7 @@ def rollout_gif(
     ``levels`` is reached.  Unknown is gray, free white, occupied black, robots coloured
     5 x 5-cell squares; north is up.  Written atomically (a failed run leaves no file).
     """
-    from genexplore.viz import grid_rgb, robot_colours, save_gif
+    from genexplore.world.viz import grid_rgb, robot_colours, save_gif
 
     if Path(out).suffix.lower() != ".gif":
         raise InputError(f"GIF path must end in .gif, got {out}")

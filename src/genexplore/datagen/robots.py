@@ -25,7 +25,7 @@ Decisions the paper leaves open (tested in ``tests/datagen/test_robots.py``):
   ``stuck_window_steps`` steps): uniform in [0, 2 pi).
 * **Fusion and coverage.** Observations are fused perfectly into one team map (robots' own
   maps are not needed for data generation).  Coverage is the fraction of observable cells
-  (``genexplore.grid.observable_mask``) known, tracked incrementally by the lidar kernel.
+  (``genexplore.world.grid.observable_mask``) known, tracked incrementally by the lidar kernel.
   Robots do not collide with each other.
 * **Snapshots.** A snapshot is taken after the step at which coverage first reaches a level;
   if one step passes several levels they share the same map and record the actual coverage.
@@ -37,7 +37,7 @@ Decisions the paper leaves open (tested in ``tests/datagen/test_robots.py``):
 The whole step loop (field look-up, collision check, lidar) runs in one numba kernel; Python
 only regains control to take snapshots and frames.  The lidar is most of the time (the walk
 about 2 %), so a scan is skipped when no cell in its reach is left to see, and the others cast
-only the rays that can still enter an unknown cell (:func:`~genexplore.lidar.scan_pending_kernel`);
+only the rays that can still enter an unknown cell (:func:`~genexplore.robot.lidar.scan_pending_kernel`);
 both give exactly the maps of scanning every step with every ray.  What every rollout on one
 map shares (potential field, start cells, scan blocks) is computed once (:func:`map_field`).
 """
@@ -51,10 +51,11 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
-from genexplore.config import check_bool, check_int, check_number, check_positive, check_range
-from genexplore.errors import InputError
-from genexplore.grid import OCCUPIED, OccupancyGrid, dilate_cross, observable_mask
-from genexplore.lidar import (
+from genexplore.core.config import check_bool, check_int, check_number, check_positive, check_range
+from genexplore.core.errors import InputError
+from genexplore.world.grid import OCCUPIED, OccupancyGrid, dilate_cross, observable_mask
+from genexplore.world.starts import clearance_cells, edge_start_cells, obstacle_distance
+from genexplore.robot.lidar import (
     LidarConfig,
     inverse_directions,
     ray_directions,
@@ -208,7 +209,7 @@ def _advance(
     map ``observed`` and ``block_left`` in place; returns ``(step, known)``.  A scan is skipped
     when no cell of ``observable`` (the scan mask, :attr:`MapField.scan_mask`) within its reach
     is still unknown (it could not change the map); with ``pending_only`` the others cast only
-    the rays that can (:func:`~genexplore.lidar.scan_pending_kernel`, scratch ``ray_reach``).
+    the rays that can (:func:`~genexplore.robot.lidar.scan_pending_kernel`, scratch ``ray_reach``).
     """
     n_rows, n_cols = truth.shape
     n_robots = pos.shape[0]
@@ -274,7 +275,7 @@ def _advance(
 # --------------------------------------------------------------------------------------------
 _BLOCK_SHIFT = 3  # 8 x 8-cell blocks for skipping scans that cannot see anything new
 _GROUP_LIMITS = (2, 8, 32)
-"""``cell_limit, group_limit, block_limit`` of :func:`~genexplore.lidar.scan_pending_kernel`: a
+"""``cell_limit, group_limit, block_limit`` of :func:`~genexplore.robot.lidar.scan_pending_kernel`: a
 block with at most 2 cells still to see bounds the rays cell by cell, with up to 8 by 2 x 2
 groups, up to 32 by 4 x 4 groups, with more as a whole (fastest of those tried on town maps;
 the result does not depend on them)."""
@@ -290,54 +291,17 @@ def _block_counts(mask: np.ndarray, shift: int) -> np.ndarray:
     return padded.reshape(n_br, size, n_bc, size).sum(axis=(1, 3))
 
 
-def _clearance_cells(config: BounceConfig, resolution_m: float) -> float:
-    return config.robot_radius_m / resolution_m + 0.5
-
-
-def _obstacle_distance(truth: OccupancyGrid) -> np.ndarray:
-    """Distance (cells, centre to centre) from each cell to the nearest true obstacle."""
-    from scipy.ndimage import distance_transform_edt
-
-    free = truth.cells != OCCUPIED
-    if free.all():
-        return np.full(truth.shape, float(sum(truth.shape)), dtype=np.float64)
-    return distance_transform_edt(free)
-
-
 def start_cells(truth: OccupancyGrid, config: BounceConfig = BounceConfig()) -> np.ndarray:
-    """Candidate start cells: ``[k, 2]`` (row, col) on the map's outer ring that are free with clearance.
-
-    Raises ``ValueError`` when the map has no free edge cell, or fewer than ``n_robots`` edge
-    cells where a robot of ``robot_radius_m`` fits.
-    """
-    return _start_cells(truth, config, None)
-
-
-def _start_cells(truth: OccupancyGrid, config: BounceConfig, dist: np.ndarray | None) -> np.ndarray:
-    cells = truth.cells
-    n_rows, n_cols = cells.shape
-    ring = np.zeros(cells.shape, dtype=bool)
-    ring[0, :] = ring[-1, :] = ring[:, 0] = ring[:, -1] = True
-    free_edge = ring & (cells != OCCUPIED)
-    if not free_edge.any():
-        raise InputError(f"map of shape {cells.shape} has no free cell on its edge to start robots from")
-    if dist is None:
-        dist = _obstacle_distance(truth)
-    ok = free_edge & (dist >= _clearance_cells(config, truth.resolution_m))
-    rows, cols = np.nonzero(ok)
-    if rows.size < config.n_robots:
-        raise InputError(
-            f"map has {rows.size} edge cell(s) with room for a robot of radius "
-            f"{config.robot_radius_m} m, fewer than n_robots={config.n_robots}"
-        )
-    return np.stack([rows, cols], axis=1)
+    """Candidate start cells ``[k, 2]`` (row, col) of the bounce walk: free edge cells with
+    room for a robot (:func:`genexplore.world.starts.edge_start_cells`)."""
+    return edge_start_cells(truth, config.n_robots, config.robot_radius_m)
 
 
 def _enterable(cells: np.ndarray) -> np.ndarray:
     """Cells a lidar ray can enter: the non-occupied cells and the occupied cells 4-adjacent to
     one (a ray moves between 4-adjacent cells and stops in the first occupied one).  An
     occupied cell touching free space only at a corner (inside a concave building corner) is
-    observable by :func:`~genexplore.grid.observable_mask` but never seen."""
+    observable by :func:`~genexplore.world.grid.observable_mask` but never seen."""
     return dilate_cross(cells != OCCUPIED)
 
 
@@ -375,19 +339,19 @@ def map_field(truth: OccupancyGrid, config: BounceConfig = BounceConfig(),
     does), the scans track only those enterable cells (``scan_mask``): every cell a scan
     newly knows was entered, so the count of newly known observable cells is the same, while
     observable cells no ray can enter no longer keep scans and rays going in vain
-    (:func:`~genexplore.lidar.scan_pending_kernel`).  Otherwise they track ``observable`` and
+    (:func:`~genexplore.robot.lidar.scan_pending_kernel`).  Otherwise they track ``observable`` and
     cast every ray.
     """
     if observable is None:
         observable = observable_mask(truth)
-    dist = _obstacle_distance(truth)
+    dist = obstacle_distance(truth)
     grad_r, grad_c = np.gradient(dist)
     enterable = _enterable(truth.cells)
     pending_only = bool(np.all(observable[enterable]))
     scan_mask = enterable if pending_only else observable
     return MapField(
         dist=dist, grad_r=grad_r, grad_c=grad_c,
-        start_cells=_start_cells(truth, config, dist),
+        start_cells=edge_start_cells(truth, config.n_robots, config.robot_radius_m, dist),
         scan_mask=scan_mask,
         block_counts=_block_counts(scan_mask, _BLOCK_SHIFT),
         pending_only=pending_only,
@@ -469,7 +433,7 @@ def run_rollout(
         )  # fmt: skip
 
     speed_cells = config.speed_mps * config.dt_s / res
-    clearance = _clearance_cells(config, res)
+    clearance = clearance_cells(config.robot_radius_m, res)
     rep_range = max(config.repulsion_range_m / res, clearance + 1e-6)
     stuck_dist = config.stuck_progress * config.stuck_window_steps * speed_cells
 

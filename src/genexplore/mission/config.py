@@ -14,8 +14,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from genexplore.acbba import ACBBAConfig, NetworkConfig
-from genexplore.config import (
+from genexplore.allocation.acbba import ACBBAConfig, NetworkConfig
+from genexplore.core.config import (
     check_bool,
     check_choice,
     check_instance,
@@ -26,10 +26,10 @@ from genexplore.config import (
     from_dict,
     to_dict,
 )
-from genexplore.entropy import EntropyConfig
-from genexplore.errors import InputError
-from genexplore.lidar import LidarConfig
-from genexplore.tasks import TaskConfig
+from genexplore.uncertainty.signals import EntropyConfig
+from genexplore.core.errors import InputError
+from genexplore.robot.lidar import LidarConfig
+from genexplore.allocation.tasks import TaskConfig
 
 START_MODES = ("together", "scattered", "region")
 TRAVEL_MODES = ("geodesic", "straight")
@@ -64,9 +64,9 @@ SETTINGS: dict[str, dict[str, Any]] = {
 
 
 def available_rewards() -> tuple[str, ...]:
-    """The reward functions of :mod:`genexplore.rewards`' registry (read now, so rewards
+    """The reward functions of :mod:`genexplore.allocation.rewards`' registry (read now, so rewards
     registered later count)."""
-    from genexplore.rewards import available_rewards as registered
+    from genexplore.allocation.rewards import available_rewards as registered
 
     return registered()
 
@@ -92,7 +92,7 @@ def apply_setting(config: "MissionConfig", name: str) -> "MissionConfig":
 
 def _task_preset(name: str, base: TaskConfig | None = None) -> TaskConfig:
     """The task preset ``name``, keeping ``base``'s fields that no preset sets (counts, radii)."""
-    from genexplore.tasks import TASK_PRESETS
+    from genexplore.allocation.tasks import TASK_PRESETS
 
     check_choice("task preset", name, TASK_PRESETS)
     covering = set().union(*(set(v) for v in TASK_PRESETS.values()))
@@ -133,7 +133,7 @@ class MissionConfig:
     ``snapshot_coverages`` are the explored fractions at which the team map, the entropy and
     the tasks are kept for the paper's Figures 1-2, with every signal of ``scored_signals``
     evaluated on the same predictions (``signal/<name>``) so that the uncertainty can be scored
-    afterwards (:mod:`genexplore.uncertainty`).
+    afterwards (:mod:`genexplore.experiment.uncertainty`).
 
     The uncertainty signal that drives the ``generative`` reward is ``entropy.signal``
     (``entropy`` may be given as a signal name); the default is the best measured
@@ -206,7 +206,7 @@ class MissionConfig:
         check_bool("augment", self.augment)
         if isinstance(self.entropy, str):
             object.__setattr__(self, "entropy", EntropyConfig(signal=self.entropy))
-        from genexplore.entropy import available_signals
+        from genexplore.uncertainty.signals import available_signals
 
         if not isinstance(self.scored_signals, (tuple, list)):
             raise InputError(f"scored_signals must be a list of signal names, got {self.scored_signals!r}")

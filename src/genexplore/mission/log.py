@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.errors import DataError, InputError
+from genexplore.core.errors import DataError, InputError
 from genexplore.mission.config import MissionConfig
 
 LOG_FORMAT = "genexplore-trial-v2"
@@ -31,7 +31,7 @@ LOG_FORMAT = "genexplore-trial-v2"
 _V1_FORMAT = "genexplore-trial-v1"
 _V1_DEFAULTS = {"reward_fallback_weight": 0.0, "augment": False, "scored_signals": []}
 
-#: The logged metrics (keys of :func:`genexplore.metrics.exploration_metrics`).
+#: The logged metrics (keys of :func:`genexplore.world.metrics.exploration_metrics`).
 METRIC_COLUMNS = ("explored", "pred_acc_observable", "pred_acc_all", "obs_acc_observable", "obs_acc_all")
 SERIES_COLUMNS = (
     "time_s",
@@ -140,7 +140,7 @@ class TrialLog:
         path = folder / "log.json"
         if not path.is_file():
             raise FileNotFoundError(f"no trial log in {folder} (missing log.json)")
-        from genexplore.fileio import read_json_file
+        from genexplore.core.fileio import read_json_file
 
         payload = read_json_file(path, "trial log", max_bytes=64 << 20, error=DataError)
         if not isinstance(payload, dict) or payload.get("format") not in (LOG_FORMAT, _V1_FORMAT):

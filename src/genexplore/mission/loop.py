@@ -16,17 +16,17 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from genexplore.entropy import make_signal
-from genexplore.grid import OCCUPIED, UNKNOWN, OccupancyGrid, observable_mask
-from genexplore.lidar import Lidar
+from genexplore.uncertainty.signals import make_signal
+from genexplore.world.grid import OCCUPIED, UNKNOWN, OccupancyGrid, observable_mask
+from genexplore.robot.lidar import Lidar
 from genexplore.mission.config import MissionConfig
 from genexplore.mission.log import TrialLog, TrialRecorder
-from genexplore.planner import polyline_hits, segment_hits, stamp_offsets
+from genexplore.robot.planner import polyline_hits, segment_hits, stamp_offsets
 
 TIMED_PARTS = ("predict", "entropy", "tasks", "reward", "allocate", "motion", "scan", "metrics", "scoring")
 
 #: The cell size (m) of the search behind the travel times ACBBA prices, on maps with finer
-#: cells (:meth:`genexplore.planner.GridPlanner.travel_time_s`; the paths are still planned on
+#: cells (:meth:`genexplore.robot.planner.GridPlanner.travel_time_s`; the paths are still planned on
 #: the map's own cells): a 0.1 m floor plan then costs the allocator what the same floor at the
 #: towns' 0.5 m does, and a town's travel times stay those of its own cells.  A module constant
 #: rather than a config field, so that configs, trial logs and experiment folders stay as they were.
@@ -115,10 +115,10 @@ class Simulation:
 
     def __init__(self, truth: OccupancyGrid, config: MissionConfig, predictor: Any, starts_m: np.ndarray,
                  town_meta: dict | None, streams: list[np.random.Generator]):
-        from genexplore.acbba import Team
-        from genexplore.planner import GridPlanner
-        from genexplore.rewards import make_reward
-        from genexplore.tasks import TaskPool
+        from genexplore.allocation.acbba import Team
+        from genexplore.robot.planner import GridPlanner
+        from genexplore.allocation.rewards import make_reward
+        from genexplore.allocation.tasks import TaskPool
 
         self.cfg = config
         self.predictor = predictor
@@ -229,7 +229,7 @@ class Simulation:
         the team before each run: with ``network.range_m`` they decide who can hear whom
         (messages are relayed through teammates), so a team that splits allocates within each
         group."""
-        from genexplore.acbba import Task
+        from genexplore.allocation.acbba import Task
 
         with self._timed("tasks"):
             passed = np.concatenate([self.positions(), *self.visited]) if self.visited else self.positions()
@@ -265,10 +265,10 @@ class Simulation:
     def check_paths(self) -> None:
         """Re-plan every robot whose remaining path passes too close to a newly seen obstacle.
 
-        The planner's rule (:mod:`genexplore.planner`): a cell is blocked when its centre lies
+        The planner's rule (:mod:`genexplore.robot.planner`): a cell is blocked when its centre lies
         closer than ``robot_radius_m / res + 0.5`` cells (at least its 8 neighbours) to an
         occupied cell's centre.  Only the obstacles seen since the last check can newly block a
-        path, so their footprints (:func:`genexplore.planner.inflation_offsets`) are stamped
+        path, so their footprints (:func:`genexplore.robot.planner.inflation_offsets`) are stamped
         into a mask that is tested at points sampled every quarter cell along the rest of each
         path; this avoids rebuilding the planner's obstacle map every step.
         """
@@ -287,7 +287,7 @@ class Simulation:
                     robot.clear_path()
 
     def metrics(self) -> dict[str, float]:
-        from genexplore.metrics import exploration_metrics
+        from genexplore.world.metrics import exploration_metrics
 
         with self._timed("metrics"):
             # the "all cells" figures count only the cells inside the world when some are outside

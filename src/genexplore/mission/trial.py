@@ -11,9 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_instance
-from genexplore.errors import InputError
-from genexplore.grid import OccupancyGrid
+from genexplore.core.config import check_instance
+from genexplore.core.errors import InputError
+from genexplore.world.grid import OccupancyGrid
 from genexplore.mission.config import MissionConfig
 from genexplore.mission.log import TrialLog
 from genexplore.mission.loop import Simulation
@@ -22,42 +22,13 @@ from genexplore.mission.loop import Simulation
 def simulation_grid(truth: OccupancyGrid) -> OccupancyGrid:
     """``truth`` as the simulation sees it: cells UNKNOWN in the map file (a ROS map's unmapped
     surroundings) are outside the world, so they are walls; a map without any is returned as it is."""
-    from genexplore.grid import OCCUPIED, UNKNOWN
+    from genexplore.world.grid import OCCUPIED, UNKNOWN
 
     outside = truth.cells == UNKNOWN
     if not outside.any():
         return truth
     return OccupancyGrid(np.where(outside, OCCUPIED, truth.cells).astype(np.uint8), truth.resolution_m,
                          truth.origin_m)
-
-
-def region_start_cells(truth: OccupancyGrid, config: MissionConfig) -> np.ndarray:
-    """Candidate start cells ``[k, 2]`` (row, col): the cells of the largest 8-connected region
-    of free cells where a robot of ``robot_radius_m`` fits (a floor plan walled all round has no
-    free edge cell; the largest region is the building's main floor, not a closet)."""
-    from scipy.ndimage import label
-
-    from genexplore.datagen.robots import BounceConfig, _clearance_cells, _obstacle_distance
-
-    grid = simulation_grid(truth)
-    from genexplore.grid import FREE
-
-    ok = (grid.cells == FREE) & (_obstacle_distance(grid) >= _clearance_cells(
-        BounceConfig(n_robots=config.n_robots, robot_radius_m=config.robot_radius_m), grid.resolution_m))
-    labels, n = label(ok, structure=np.ones((3, 3), dtype=bool))
-    if n == 0:
-        raise InputError(
-            f"map of shape {truth.shape} has no free cell with room for a robot of radius "
-            f"{config.robot_radius_m} m"
-        )
-    sizes = np.bincount(labels.ravel())[1:]
-    rows, cols = np.nonzero(labels == int(np.argmax(sizes)) + 1)
-    if rows.size < config.n_robots:
-        raise InputError(
-            f"the largest free region of the map has {rows.size} cell(s) with room for a robot, "
-            f"fewer than n_robots={config.n_robots}"
-        )
-    return np.stack([rows, cols], axis=1)
 
 
 def choose_starts(truth: OccupancyGrid, config: MissionConfig, rng: np.random.Generator) -> np.ndarray:
@@ -67,17 +38,17 @@ def choose_starts(truth: OccupancyGrid, config: MissionConfig, rng: np.random.Ge
     edge neighbours at least ``start_spacing_m`` apart (a team dropped off at the map
     boundary); ``"scattered"`` picks distinct random edge cells; ``"region"`` deploys the team
     together (as ``"together"``) from a random cell of the largest free region
-    (:func:`region_start_cells`), for maps whose edge is all wall.  Cells unknown in the map
+    (:func:`genexplore.world.starts.region_start_cells`), for maps whose edge is all wall.  Cells unknown in the map
     are outside the world and never a start.  Raises :class:`InputError` when the map has no
     candidate cell or too few for the team.
     """
-    from genexplore.datagen.robots import BounceConfig, start_cells
+    from genexplore.world.starts import edge_start_cells, region_start_cells
 
     grid = simulation_grid(truth)
     if config.start == "region":
-        cand = region_start_cells(grid, config)
+        cand = region_start_cells(grid, config.n_robots, config.robot_radius_m)
     else:
-        cand = start_cells(grid, BounceConfig(n_robots=config.n_robots, robot_radius_m=config.robot_radius_m))
+        cand = edge_start_cells(grid, config.n_robots, config.robot_radius_m)
     n = config.n_robots
     where = "region" if config.start == "region" else "edge"
     if config.start == "scattered":
@@ -107,7 +78,7 @@ def check_starts(truth: OccupancyGrid, starts_m: Any, n_robots: int) -> np.ndarr
     """Given starts ``[n_robots, 2]`` (x_m, y_m in the map frame) as float64; a start outside
     the map, in an obstacle or outside the world (a cell unknown in the map file), or a count
     other than ``n_robots``, raises :class:`InputError` naming it."""
-    from genexplore.grid import FREE
+    from genexplore.world.grid import FREE
 
     arr = np.asarray(starts_m, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] != 2 or not np.isfinite(arr).all():
@@ -156,8 +127,8 @@ def run_trial(
     progress: bool = False,
     starts_m: Any = None,
 ) -> TrialLog:
-    """Run one exploration trial on ``truth`` (a :class:`~genexplore.town.Town` or an
-    :class:`~genexplore.grid.OccupancyGrid`) and return its :class:`TrialLog`.
+    """Run one exploration trial on ``truth`` (a :class:`~genexplore.world.town.Town` or an
+    :class:`~genexplore.world.grid.OccupancyGrid`) and return its :class:`TrialLog`.
 
     ``predictor`` overrides ``config.predictor`` (an already loaded predictor, so that a batch of
     trials loads the model once); otherwise ``config.predictor`` is loaded here, and a name that
@@ -207,7 +178,7 @@ def scale_to_resolution(config: MissionConfig, resolution_m: float,
     ``config`` itself."""
     import dataclasses
 
-    from genexplore.config import check_number
+    from genexplore.core.config import check_number
 
     res = check_number("resolution_m", resolution_m, low=1e-3, high=100.0)
     if abs(res - reference_m) < 1e-12:

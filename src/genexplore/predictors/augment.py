@@ -1,7 +1,7 @@
 """Test-time augmentation: K = 8 predictions from a deterministic predictor.
 
 A deterministic predictor (``lama``) returns the same map for every sample, so the
-``samples`` uncertainty signal (:class:`genexplore.entropy.SampleEntropy`) sees no
+``samples`` uncertainty signal (:class:`genexplore.uncertainty.signals.SampleEntropy`) sees no
 disagreement.  Test-time augmentation makes the disagreement: the observed map is
 transformed by each of the 8 symmetries of the square (the dihedral group: 0-3 quarter
 turns, each with and without a left-right flip; :func:`genexplore.predictors.data.dihedral`,
@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_int
-from genexplore.errors import InputError
-from genexplore.grid import OccupancyGrid
+from genexplore.core.config import check_int
+from genexplore.core.errors import InputError
+from genexplore.world.grid import OccupancyGrid
 from genexplore.predictors.base import _as_cells
 from genexplore.predictors.data import dihedral
 

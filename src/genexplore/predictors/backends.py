@@ -21,7 +21,7 @@ predictor runs, and then calls the converted graph with numpy arrays:
 Both use as many threads as torch does (``torch.get_num_threads()`` when the graph is built),
 so ``torch.set_num_threads(1)`` keeps them on one core too.  The packages come with the
 ``fast`` extra (``pip install 'genexplore[fast]'``); without them choosing the backend raises
-:class:`~genexplore.errors.InputError` saying so.  ``docs/predictors.md`` has the measured
+:class:`~genexplore.core.errors.InputError` saying so.  ``docs/predictors.md`` has the measured
 speed and the largest difference of the probabilities from torch eager.
 """
 
@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_choice
-from genexplore.errors import InputError
+from genexplore.core.config import check_choice
+from genexplore.core.errors import InputError
 
 #: The inference backends a torch predictor accepts.
 BACKENDS = ("torch", "onnx", "openvino")
@@ -106,7 +106,7 @@ def _read_cached(path: Path) -> bytes | None:
 
 
 def _write_cached(path: Path, data: bytes) -> None:
-    from genexplore.fileio import atomic_path, atomic_write_text
+    from genexplore.core.fileio import atomic_path, atomic_write_text
 
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:

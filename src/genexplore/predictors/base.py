@@ -5,7 +5,7 @@ A predictor maps a partial occupancy grid to ``n_samples`` completed maps, retur
 0.5 for a binary map).  Every observed cell is restored exactly from the observation
 (occupied -> 1.0, free -> 0.0).  Internally the grid is encoded as in the paper (grayscale
 image: occupied 0, free 1, unknown 0.5, plus a mask with 1 = unknown) at the model's
-resolution by :mod:`genexplore.encoding`, inpainted by :meth:`MapPredictor._inpaint`, and
+resolution by :mod:`genexplore.predictors.encoding`, inpainted by :meth:`MapPredictor._inpaint`, and
 decoded back to the grid.
 
 Checkpoints follow the diffusers convention: ``save_pretrained(folder)`` writes
@@ -23,9 +23,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from genexplore.config import check_int
-from genexplore.errors import DataError, InputError
-from genexplore.grid import OccupancyGrid, _check_cells
+from genexplore.core.config import check_int
+from genexplore.core.errors import DataError, InputError
+from genexplore.world.grid import OccupancyGrid, _check_cells
 from genexplore.predictors.registry import CHECKPOINT_FORMAT, CONFIG_NAME, checkpoint_class
 
 __all__ = ["MapPredictor", "CHECKPOINT_FORMAT", "CONFIG_NAME", "WEIGHTS_NAME", "check_generator",
@@ -124,7 +124,7 @@ class MapPredictor(ABC):
 
         ``observed`` is a sequence of grids (or a ``uint8 [B, H, W]`` array).
         """
-        from genexplore.encoding import decode, encode
+        from genexplore.predictors.encoding import decode, encode
 
         check_int("n_samples", n_samples, 1)
         check_generator(generator)
@@ -175,8 +175,8 @@ class MapPredictor(ABC):
 
     def save_pretrained(self, folder: str | Path, **card: Any) -> Path:
         """Write ``config.json`` and ``model.safetensors`` into ``folder`` (atomically)."""
-        from genexplore.config import to_dict
-        from genexplore.fileio import atomic_path, atomic_write_text
+        from genexplore.core.config import to_dict
+        from genexplore.core.fileio import atomic_path, atomic_write_text
 
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
@@ -202,7 +202,7 @@ class MapPredictor(ABC):
         Called on the base class it builds whatever family the folder holds; called on a
         family (or with ``expect=``) it refuses a checkpoint of another family.
         """
-        from genexplore.config import from_dict
+        from genexplore.core.config import from_dict
 
         folder = Path(folder)
         # the registry decides which class the folder holds (installed plug-ins included)

@@ -1,6 +1,6 @@
 """Temperature scaling of ``lama``: one scalar that makes its probabilities honest.
 
-The uncertainty signals (:mod:`genexplore.entropy`) read the predicted occupancy probability
+The uncertainty signals (:mod:`genexplore.uncertainty.signals`) read the predicted occupancy probability
 ``p``, so an over- or under-confident ``p`` misplaces them.  Temperature scaling (Guo et al.
 2017, "On Calibration of Modern Neural Networks") divides the network's logits by one
 scalar ``T`` fitted on held-out data: it changes no decision (``p > 0.5`` iff the logit is
@@ -8,14 +8,14 @@ scalar ``T`` fitted on held-out data: it changes no decision (``p > 0.5`` iff th
 
 * :func:`snapshot_logits` runs the network (``T = 1``) on held-out snapshots and keeps, for
   the **unknown** pixels at model resolution (mask 1: the pixels the model inpaints), the logit
-  and the target (the area-averaged true occupancy, :func:`genexplore.encoding.truth_to_image`,
+  and the target (the area-averaged true occupancy, :func:`genexplore.predictors.encoding.truth_to_image`,
   the same soft target the training loss uses).
 * :func:`fit_temperature` minimises the mean binary cross-entropy (the NLL) of
   ``sigmoid(logit / T)`` over those pixels with :func:`scipy.optimize.minimize_scalar`
   (bounded, on ``log T``).
 * :func:`unknown_cell_calibration` scores the result where it matters: the full
   ``predict`` pipeline (decoding back to the grid included) with ``LamaConfig.temperature``
-  set, ECE on the unknown cells (:func:`genexplore.metrics.calibration`), pooled.
+  set, ECE on the unknown cells (:func:`genexplore.world.metrics.calibration`), pooled.
 
 The fit is done on model pixels because the temperature acts on logits there (decoding
 interpolates probabilities, so it cannot be applied after), and judged on grid cells.
@@ -35,7 +35,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from genexplore.errors import InputError
+from genexplore.core.errors import InputError
 
 #: The search interval of the temperature.
 T_BOUNDS = (0.05, 20.0)
@@ -50,7 +50,7 @@ def snapshot_logits(predictor: Any, snaps: np.ndarray, truths: np.ndarray, *,
     """
     import torch
 
-    from genexplore.encoding import encode, truth_to_image
+    from genexplore.predictors.encoding import encode, truth_to_image
 
     if not hasattr(predictor, "forward_logits"):
         raise InputError(f"temperature scaling needs a lama predictor, got {predictor.name!r}")
@@ -109,11 +109,11 @@ def with_temperature(predictor: Any, temperature: float) -> Any:
 
 def snapshot_calibrations(predictor: Any, snaps: np.ndarray, truths: np.ndarray, *,
                           observable_only: bool = False, n_bins: int = 10) -> list[dict[str, Any]]:
-    """:func:`genexplore.metrics.calibration` of ``predictor.predict`` per snapshot, on its
+    """:func:`genexplore.world.metrics.calibration` of ``predictor.predict`` per snapshot, on its
     unknown cells (with ``observable_only``: its unknown cells a lidar can ever see,
-    :func:`genexplore.grid.observable_mask`, the cells the mission's accuracy counts)."""
-    from genexplore.grid import OCCUPIED, UNKNOWN, observable_mask
-    from genexplore.metrics import calibration
+    :func:`genexplore.world.grid.observable_mask`, the cells the mission's accuracy counts)."""
+    from genexplore.world.grid import OCCUPIED, UNKNOWN, observable_mask
+    from genexplore.world.metrics import calibration
 
     results = []
     for i in range(0, len(snaps), 16):
@@ -129,7 +129,7 @@ def snapshot_calibrations(predictor: Any, snaps: np.ndarray, truths: np.ndarray,
 def unknown_cell_calibration(predictor: Any, snaps: np.ndarray, truths: np.ndarray,
                              n_bins: int = 10, *, observable_only: bool = False) -> dict[str, Any]:
     """Pooled :func:`snapshot_calibrations`: the ECE and reliability bins over all snapshots."""
-    from genexplore.metrics import pool_calibration
+    from genexplore.world.metrics import pool_calibration
 
     return pool_calibration(snapshot_calibrations(predictor, snaps, truths, n_bins=n_bins,
                                                   observable_only=observable_only))
@@ -140,7 +140,7 @@ def bootstrap_ece_difference(before: list[dict[str, Any]], after: list[dict[str,
                              seed: int = 0) -> tuple[float, float]:
     """95 % interval of pooled ECE(after) - ECE(before), resampling ``groups`` (the maps:
     snapshots of one map are not independent) with replacement, paired."""
-    from genexplore.metrics import pool_calibration
+    from genexplore.world.metrics import pool_calibration
 
     groups = np.asarray(groups)
     ids = np.unique(groups)
@@ -189,7 +189,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     t = fit_temperature(logits, targets)
     esnaps, etruths = store.read(args.split, eval_rows)
     elog, etgt = snapshot_logits(predictor, esnaps, etruths)
-    from genexplore.metrics import pool_calibration
+    from genexplore.world.metrics import pool_calibration
 
     ece = {}
     for cells, observable_only in (("unknown", False), ("unknown_observable", True)):

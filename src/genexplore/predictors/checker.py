@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.grid import FREE, OCCUPIED, UNKNOWN
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 
 
 class PredictorCheckError(AssertionError):

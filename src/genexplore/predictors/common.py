@@ -17,8 +17,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from genexplore.config import check_int, check_range
-from genexplore.errors import InputError
+from genexplore.core.config import check_int, check_range
+from genexplore.core.errors import InputError
 
 BETA_SCHEDULES = ("linear", "scaled_linear", "squaredcos_cap_v2")
 

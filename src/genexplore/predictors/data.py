@@ -9,7 +9,7 @@ Order and memory.  Each epoch permutes the maps, cuts the permutation into *chun
 consecutive runs of that order.  A chunk is read when the first batch needs it, with one read
 of each map's shard (:func:`read_by_map`; the same result as :meth:`SnapshotStore.read`, and
 like it checked against the map's checksums, so a damaged store raises
-:class:`~genexplore.errors.DataError` instead of training on zeros), and
+:class:`~genexplore.core.errors.DataError` instead of training on zeros), and
 at most two chunks are held at once, so peak memory is about ``2 x maps_per_chunk x rollouts
 x levels x H x W x 2`` bytes (about 0.3 GB for 16 maps x 90 snapshots of 200 x 200).
 
@@ -22,7 +22,7 @@ the batches an uninterrupted one would have.
 Batch format (a ``dict`` of CPU tensors; ``S`` is the model resolution, ``B`` the batch size;
 every family's ``training_loss`` receives this, moved to its device)::
 
-    image        float32 [B, 1, S, S]  encoded observation (genexplore.encoding.encode):
+    image        float32 [B, 1, S, S]  encoded observation (genexplore.predictors.encoding.encode):
                                        occupied 0, free 1, unknown 0.5 (area-averaged)
     mask         float32 [B, 1, S, S]  1 = unknown (to inpaint), 0 = known
     target       float32 [B, 1, S, S]  truth occupancy probability (encoding.truth_to_image:
@@ -49,9 +49,9 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 
-from genexplore.config import check_bool, check_int, check_number, check_range
-from genexplore.errors import InputError
-from genexplore.grid import UNKNOWN
+from genexplore.core.config import check_bool, check_int, check_number, check_range
+from genexplore.core.errors import InputError
+from genexplore.world.grid import UNKNOWN
 
 BATCH_KEYS = ("image", "mask", "target", "truth_image", "level", "index")
 
@@ -142,7 +142,7 @@ def make_batch(
     """Encode ``snapshots``/``truths`` (``uint8 [B, H, W]``) into one batch (module docstring)."""
     import torch
 
-    from genexplore.encoding import encode, truth_to_image
+    from genexplore.predictors.encoding import encode, truth_to_image
 
     b = len(snapshots)
     s = int(resolution)
@@ -306,7 +306,7 @@ def read_by_map(store: Any, split: str, rows: np.ndarray) -> tuple[np.ndarray, n
     from it is far faster than one read per snapshot when a chunk holds many of a map's
     snapshots, as training chunks do.  ``rows`` must be sorted by map.  Every map read is
     checked against its checksums (:meth:`SnapshotStore.map_snapshots`), so a damaged map
-    raises :class:`~genexplore.errors.DataError` naming the store, the map and the array.
+    raises :class:`~genexplore.core.errors.DataError` naming the store, the map and the array.
     """
     rows = np.asarray(rows)
     h, w = store.shape(split)

@@ -4,7 +4,7 @@
 (or at most ``max_per_level``) test snapshot at each coverage level with each model and writes
 
 * ``results.csv``: one row per model and level (and ``all`` levels pooled) with the metrics
-  of :func:`genexplore.metrics.prediction_metrics`, pooled over snapshots by summing their
+  of :func:`genexplore.world.metrics.prediction_metrics`, pooled over snapshots by summing their
   confusion counts, plus the inference time;
 * ``results.md``: the same as Markdown tables (models x levels, one table per metric);
 * ``comparison.png``: the paper's Figure 3 for one test rollout: one row per coverage level,
@@ -19,16 +19,16 @@ cells set to "occupied" where the predicted probability is > 0.5; K samples are 
 accuracy over all cells and over the unknown cells; IoU and F1 of the occupied class among
 the unknown cells (and IoU over all cells); the recall of buildings with no observed cell
 (found when more than half of their cells are predicted occupied); the completion recall and
-completion ceiling of the partly seen buildings (:mod:`genexplore.metrics`); the expected
+completion ceiling of the partly seen buildings (:mod:`genexplore.world.metrics`); the expected
 calibration error of the predicted occupancy probability on the unknown cells (10 equal-width
-bins, pooled over the snapshots of a level; :func:`genexplore.metrics.calibration`: the
+bins, pooled over the snapshots of a level; :func:`genexplore.world.metrics.calibration`: the
 uncertainty signals read the probability, so how far it is from the observed frequency
 matters); and the mean wall
 time of one ``predict`` call per map on this machine, encoding and decoding included, with
 ``torch.set_num_threads(n_threads)``, and its process CPU time (summed over threads; on a
 shared machine wall time also counts waiting for a core, CPU time does not).
 
-FID (the paper's Table II; :mod:`genexplore.fid`): per level and over all levels, the
+FID (the paper's Table II; :mod:`genexplore.predictors.fid`): per level and over all levels, the
 Fréchet Inception Distance between the predicted maps (thresholded as above, rendered as the
 paper's grayscale images) and the ground-truth maps of the same snapshots, with ``fid_n``
 images in each set; it needs the Inception of the ``metrics`` extra, and without it the
@@ -48,9 +48,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from genexplore.config import check_bool, check_int
-from genexplore.errors import InputError
-from genexplore.fileio import atomic_path, atomic_write_text
+from genexplore.core.config import check_bool, check_int
+from genexplore.core.errors import InputError
+from genexplore.core.fileio import atomic_path, atomic_write_text
 
 DEFAULT_LEVELS = (0.2, 0.35, 0.5, 0.65, 0.8)
 #: Columns of results.csv after the metric columns: FID and the images in each of its sets.
@@ -156,13 +156,13 @@ def evaluate(
     when the Inception of the metrics extra is installed; False: columns say "not computed";
     True without the extra or a ``fid_model``: columns say "not installed").
     ``fid_model`` replaces the shipped Inception by any callable mapping an
-    :func:`genexplore.fid.inception_batch` to [N, D] features (tests use a tiny one).
+    :func:`genexplore.predictors.fid.inception_batch` to [N, D] features (tests use a tiny one).
     """
     from tqdm.auto import tqdm
 
     from genexplore.datagen.dataset import SnapshotStore
-    from genexplore.grid import OCCUPIED, UNKNOWN
-    from genexplore.metrics import (
+    from genexplore.world.grid import OCCUPIED, UNKNOWN
+    from genexplore.world.metrics import (
         calibration,
         pool_calibration,
         pool_prediction_metrics,
@@ -177,7 +177,7 @@ def evaluate(
         max_per_level = check_int("max_per_level", max_per_level, low=1)
     n_threads = check_int("n_threads", n_threads, low=1)
     fid_batch_size = check_int("fid_batch_size", fid_batch_size, low=1)
-    from genexplore import fid as fidlib
+    from genexplore.predictors import fid as fidlib
 
     if fid is not None:
         fid = check_bool("fid", fid)
@@ -289,7 +289,7 @@ def evaluate(
     if figure:
         fig_path = comparison_figure(store, split, predictors, labels, levels,
                                      out_dir / "comparison.png", n_samples=n_samples, seed=seed)
-        from genexplore.viz import reliability_figure
+        from genexplore.world.viz import reliability_figure
 
         reliability_figure(
             {lab: pool_calibration([c for lv in levels for c in calib.get((lab, lv), [])])
@@ -318,7 +318,7 @@ def _fid_values(state: str, model: Any, labels: Sequence[str], levels: Sequence[
     every snapshot of it, so the reference set of a level has one entry per snapshot (the
     same N as the predicted set) at the cost of one forward pass per distinct map.
     """
-    from genexplore import fid as fidlib
+    from genexplore.predictors import fid as fidlib
 
     if state != "compute" or not truth_images:
         return {}
@@ -383,7 +383,7 @@ def markdown_tables(rows: list[dict[str, Any]], levels: Sequence[float], store: 
             out.append(f"| {m} | " + " | ".join(cells) + " |")
         out.append("")
     if any("fid" in r for r in rows):
-        from genexplore.fid import MIN_UNBIASED_N
+        from genexplore.predictors.fid import MIN_UNBIASED_N
 
         out += [f"### {FID_TITLE}", "", head, sep]
         for m in models:
@@ -399,8 +399,8 @@ def comparison_figure(store: Any, split: str, predictors: Sequence[Any], labels:
                       levels: Sequence[float], path: Path, *, n_samples: int = 1,
                       seed: int = 0) -> Path | None:
     """The paper's Figure 3 for the first test rollout that reached every level."""
-    from genexplore.metrics import predicted_occupied
-    from genexplore.viz import draw_grid, new_figure, prediction_error_image, save_figure
+    from genexplore.world.metrics import predicted_occupied
+    from genexplore.world.viz import draw_grid, new_figure, prediction_error_image, save_figure
 
     stored = store.levels(split)
     level_idx = [int(np.flatnonzero(np.isclose(stored, lv))[0]) for lv in levels

@@ -45,8 +45,8 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_choice, check_int, check_positive, check_range
-from genexplore.errors import InputError
+from genexplore.core.config import check_choice, check_int, check_positive, check_range
+from genexplore.core.errors import InputError
 from genexplore.predictors.backends import BACKENDS
 from genexplore.predictors.common import check_resolution
 from genexplore.predictors.torch_base import TorchPredictor

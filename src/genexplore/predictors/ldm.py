@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_choice, check_int, check_positive, check_range
+from genexplore.core.config import check_choice, check_int, check_positive, check_range
 from genexplore.predictors.backends import BACKENDS
 from genexplore.predictors.common import (
     BETA_SCHEDULES,

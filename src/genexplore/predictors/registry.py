@@ -13,7 +13,7 @@ import importlib
 from pathlib import Path
 from typing import Any
 
-from genexplore.errors import DataError, InputError
+from genexplore.core.errors import DataError, InputError
 
 #: ``config.json``'s ``"format"`` of a predictor checkpoint folder, and the file's name.
 CHECKPOINT_FORMAT = "genexplore-predictor-v1"
@@ -113,7 +113,7 @@ def read_checkpoint_config(folder: str | Path) -> dict[str, Any]:
         raise FileNotFoundError(f"checkpoint folder not found: {folder}")
     if not cfg_path.is_file():
         raise FileNotFoundError(f"checkpoint {folder} has no {CONFIG_NAME}")
-    from genexplore.fileio import read_json_file
+    from genexplore.core.fileio import read_json_file
 
     payload = read_json_file(cfg_path, "checkpoint config", error=DataError)
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:

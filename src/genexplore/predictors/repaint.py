@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_bool, check_choice, check_int, check_range
+from genexplore.core.config import check_bool, check_choice, check_int, check_range
 from genexplore.predictors.common import (  # noqa: F401  (also importable from here, as before)
     BETA_SCHEDULES,
     batch_tensors,

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import (
+from genexplore.core.config import (
     check_bool,
     check_choice,
     check_instance,
@@ -44,7 +44,7 @@ from genexplore.config import (
     check_positive,
     check_range,
 )
-from genexplore.errors import DataError, InputError
+from genexplore.core.errors import DataError, InputError
 from genexplore.predictors.data import DataConfig
 from genexplore.predictors.common import check_resolution
 from genexplore.predictors.torch_base import TorchPredictor, torch_generator
@@ -214,7 +214,7 @@ def _load_scheduler(path: Path):
     """The pipeline's own noise scheduler class, read from its ``scheduler/`` config."""
     import diffusers
 
-    from genexplore.fileio import read_json_file
+    from genexplore.core.fileio import read_json_file
 
     cfg = read_json_file(path / "scheduler" / "scheduler_config.json", "scheduler config",
                          error=DataError)
@@ -250,9 +250,9 @@ def finetune(
     from diffusers import DDPMScheduler
     from tqdm.auto import tqdm
 
-    from genexplore.config import to_dict
+    from genexplore.core.config import to_dict
     from genexplore.datagen.dataset import SnapshotStore
-    from genexplore.fileio import atomic_write_text, read_json_file
+    from genexplore.core.fileio import atomic_write_text, read_json_file
     from genexplore.predictors.data import SnapshotBatches
 
     config = config or SDFinetuneConfig()

@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import check_int
-from genexplore.errors import InputError
+from genexplore.core.config import check_int
+from genexplore.core.errors import InputError
 from genexplore.predictors.base import MapPredictor
 
 

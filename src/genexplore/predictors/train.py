@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.config import (
+from genexplore.core.config import (
     check_bool,
     check_choice,
     check_instance,
@@ -56,8 +56,8 @@ from genexplore.config import (
     from_dict,
     to_dict,
 )
-from genexplore.errors import DataError, InputError
-from genexplore.fileio import atomic_path, atomic_write_text, exclusive_lock
+from genexplore.core.errors import DataError, InputError
+from genexplore.core.fileio import atomic_path, atomic_write_text, exclusive_lock
 from genexplore.predictors.data import DataConfig
 
 CHECKPOINT_NAME = "checkpoint.safetensors"

@@ -19,8 +19,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from genexplore.errors import DataError
-from genexplore.fileio import atomic_path
+from genexplore.core.errors import DataError
+from genexplore.core.fileio import atomic_path
 
 STATE_FORMAT = "genexplore-trainer-state-v1"
 #: The tensor groups a trainer state may hold.
