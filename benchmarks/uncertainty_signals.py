@@ -24,7 +24,7 @@ identity view is "the latest prediction", and every signal is fed the same predi
 At the first step with 20 / 35 / 50 % of the observable cells explored, each signal is scored
 as a detector of "this unknown observable cell is wrong in the latest prediction" (wrong =
 ``(p >= 0.5) != truth occupied``): AUROC and average precision
-(:func:`genexplore.world.metrics.uncertainty_scores`), and the calibration error of ``p`` on those
+(:func:`genexplore.uncertainty.scores.uncertainty_scores`), and the calibration error of ``p`` on those
 cells.  Writes ``uncertainty_signals.csv`` (per town, signal, level) and
 ``uncertainty_signals.md`` (mean over towns, and min-max).  Run (about 10 CPU minutes)::
 
@@ -89,7 +89,7 @@ def replay(truth: np.ndarray, frames: np.ndarray, predictor, levels=LEVELS):
     from scipy.ndimage import distance_transform_edt
 
     from genexplore.world.grid import OCCUPIED, UNKNOWN, coverage, observable_mask
-    from genexplore.world.metrics import calibration, uncertainty_scores
+    from genexplore.uncertainty.scores import calibration, uncertainty_scores
     from genexplore.predictors.augment import predict_augmented
 
     observable = observable_mask(truth)

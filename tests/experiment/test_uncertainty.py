@@ -11,7 +11,7 @@ import pytest
 from genexplore.experiment import uncertainty as unc
 from genexplore.core.errors import DataError
 from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, observable_mask
-from genexplore.world.metrics import calibration
+from genexplore.uncertainty.scores import calibration
 
 
 def _truth() -> np.ndarray:

@@ -96,7 +96,7 @@ def test_logits_calibration_and_main_on_a_tiny_store(tiny_store, tmp_path, capsy
 
 
 def test_bootstrap_of_identical_results_is_zero():
-    from genexplore.world.metrics import calibration
+    from genexplore.uncertainty.scores import calibration
     from genexplore.predictors.calibration import bootstrap_ece_difference
 
     rng = np.random.default_rng(1)

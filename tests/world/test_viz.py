@@ -101,7 +101,7 @@ def test_save_gif(tmp_path):
 def test_reliability_figure(tmp_path):
     import numpy as np
 
-    from genexplore.world.metrics import calibration
+    from genexplore.uncertainty.scores import calibration
     from genexplore.world.viz import reliability_figure
 
     rng = np.random.default_rng(0)

@@ -13,10 +13,10 @@ are left out because the predicted map takes them from the observation, so no si
 wrong or right about them.  The threshold ``>= 0.5`` is the ``oracle`` signal's
 (:class:`genexplore.uncertainty.signals.OracleError`), so the oracle scores AUROC 1 by construction.
 
-The scores are AUROC and average precision (:func:`genexplore.world.metrics.uncertainty_scores`,
+The scores are AUROC and average precision (:func:`genexplore.uncertainty.scores.uncertainty_scores`,
 scikit-learn): AUROC 0.5 is a random signal, and the AP of a random signal is the share of
 wrong cells.  Beside them, the calibration of ``prediction`` on the same cells
-(:func:`genexplore.world.metrics.calibration`: expected calibration error and reliability bins that
+(:func:`genexplore.uncertainty.scores.calibration`: expected calibration error and reliability bins that
 pool exactly over trials).  The ``oracle`` reads the ground truth, so it is an upper bound, not
 a signal a robot could have; it is labelled so wherever it is printed (:func:`signal_label`).
 
@@ -97,7 +97,7 @@ def score_trial(log: Any, *, setting: str = "", trial: int = 0) -> list[dict[str
     AUROC, AP, scored and wrong cells, their share (the AP of a random signal) and the ECE of
     the prediction on the level's cells (the same for every signal of a level)."""
     from genexplore.world.grid import observable_mask
-    from genexplore.world.metrics import calibration, uncertainty_scores
+    from genexplore.uncertainty.scores import calibration, uncertainty_scores
 
     rows: list[dict[str, Any]] = []
     observable = observable_mask(np.asarray(log.truth))
@@ -130,10 +130,10 @@ def score_trial(log: Any, *, setting: str = "", trial: int = 0) -> list[dict[str
 
 
 def calibrate_trial(log: Any) -> dict[str, dict[str, Any]]:
-    """Per snapshot level, :func:`genexplore.world.metrics.calibration` of the prediction on the
+    """Per snapshot level, :func:`genexplore.uncertainty.scores.calibration` of the prediction on the
     unknown observable cells (with the per-bin sums that pool over trials)."""
     from genexplore.world.grid import observable_mask
-    from genexplore.world.metrics import calibration
+    from genexplore.uncertainty.scores import calibration
 
     observable = observable_mask(np.asarray(log.truth))
     out = {}
@@ -147,7 +147,7 @@ def calibrate_trial(log: Any) -> dict[str, dict[str, Any]]:
 class CalibrationSummary:
     """``per_trial``: a DataFrame (setting, trial, level, ece, n_cells); ``pooled``:
     ``{(setting, level): calibration}`` pooled over the trials
-    (:func:`genexplore.world.metrics.pool_calibration`, exact: the per-bin sums are added)."""
+    (:func:`genexplore.uncertainty.scores.pool_calibration`, exact: the per-bin sums are added)."""
 
     per_trial: Any
     pooled: dict[tuple[str, str], dict[str, Any]]
@@ -158,7 +158,7 @@ def score_experiment(logs: dict[str, Sequence[Any]]) -> tuple[Any, CalibrationSu
     (columns :data:`COLUMNS`) and the prediction's calibration (:class:`CalibrationSummary`)."""
     import pandas as pd
 
-    from genexplore.world.metrics import pool_calibration
+    from genexplore.uncertainty.scores import pool_calibration
 
     rows: list[dict[str, Any]] = []
     cal_rows: list[dict[str, Any]] = []

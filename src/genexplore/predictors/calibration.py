@@ -15,7 +15,7 @@ scalar ``T`` fitted on held-out data: it changes no decision (``p > 0.5`` iff th
   (bounded, on ``log T``).
 * :func:`unknown_cell_calibration` scores the result where it matters: the full
   ``predict`` pipeline (decoding back to the grid included) with ``LamaConfig.temperature``
-  set, ECE on the unknown cells (:func:`genexplore.world.metrics.calibration`), pooled.
+  set, ECE on the unknown cells (:func:`genexplore.uncertainty.scores.calibration`), pooled.
 
 The fit is done on model pixels because the temperature acts on logits there (decoding
 interpolates probabilities, so it cannot be applied after), and judged on grid cells.
@@ -109,11 +109,11 @@ def with_temperature(predictor: Any, temperature: float) -> Any:
 
 def snapshot_calibrations(predictor: Any, snaps: np.ndarray, truths: np.ndarray, *,
                           observable_only: bool = False, n_bins: int = 10) -> list[dict[str, Any]]:
-    """:func:`genexplore.world.metrics.calibration` of ``predictor.predict`` per snapshot, on its
+    """:func:`genexplore.uncertainty.scores.calibration` of ``predictor.predict`` per snapshot, on its
     unknown cells (with ``observable_only``: its unknown cells a lidar can ever see,
     :func:`genexplore.world.grid.observable_mask`, the cells the mission's accuracy counts)."""
     from genexplore.world.grid import OCCUPIED, UNKNOWN, observable_mask
-    from genexplore.world.metrics import calibration
+    from genexplore.uncertainty.scores import calibration
 
     results = []
     for i in range(0, len(snaps), 16):
@@ -129,7 +129,7 @@ def snapshot_calibrations(predictor: Any, snaps: np.ndarray, truths: np.ndarray,
 def unknown_cell_calibration(predictor: Any, snaps: np.ndarray, truths: np.ndarray,
                              n_bins: int = 10, *, observable_only: bool = False) -> dict[str, Any]:
     """Pooled :func:`snapshot_calibrations`: the ECE and reliability bins over all snapshots."""
-    from genexplore.world.metrics import pool_calibration
+    from genexplore.uncertainty.scores import pool_calibration
 
     return pool_calibration(snapshot_calibrations(predictor, snaps, truths, n_bins=n_bins,
                                                   observable_only=observable_only))
@@ -140,7 +140,7 @@ def bootstrap_ece_difference(before: list[dict[str, Any]], after: list[dict[str,
                              seed: int = 0) -> tuple[float, float]:
     """95 % interval of pooled ECE(after) - ECE(before), resampling ``groups`` (the maps:
     snapshots of one map are not independent) with replacement, paired."""
-    from genexplore.world.metrics import pool_calibration
+    from genexplore.uncertainty.scores import pool_calibration
 
     groups = np.asarray(groups)
     ids = np.unique(groups)
@@ -189,7 +189,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     t = fit_temperature(logits, targets)
     esnaps, etruths = store.read(args.split, eval_rows)
     elog, etgt = snapshot_logits(predictor, esnaps, etruths)
-    from genexplore.world.metrics import pool_calibration
+    from genexplore.uncertainty.scores import pool_calibration
 
     ece = {}
     for cells, observable_only in (("unknown", False), ("unknown_observable", True)):

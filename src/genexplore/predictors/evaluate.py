@@ -21,7 +21,7 @@ the unknown cells (and IoU over all cells); the recall of buildings with no obse
 (found when more than half of their cells are predicted occupied); the completion recall and
 completion ceiling of the partly seen buildings (:mod:`genexplore.world.metrics`); the expected
 calibration error of the predicted occupancy probability on the unknown cells (10 equal-width
-bins, pooled over the snapshots of a level; :func:`genexplore.world.metrics.calibration`: the
+bins, pooled over the snapshots of a level; :func:`genexplore.uncertainty.scores.calibration`: the
 uncertainty signals read the probability, so how far it is from the observed frequency
 matters); and the mean wall
 time of one ``predict`` call per map on this machine, encoding and decoding included, with
@@ -162,12 +162,8 @@ def evaluate(
 
     from genexplore.datagen.dataset import SnapshotStore
     from genexplore.world.grid import OCCUPIED, UNKNOWN
-    from genexplore.world.metrics import (
-        calibration,
-        pool_calibration,
-        pool_prediction_metrics,
-        prediction_metrics,
-    )
+    from genexplore.uncertainty.scores import calibration, pool_calibration
+    from genexplore.world.metrics import pool_prediction_metrics, prediction_metrics
     from genexplore.predictors.data import iter_rows
     from genexplore.predictors.registry import load_predictor
 

@@ -26,15 +26,9 @@ Definitions (``docs/conventions.md``, "Coverage and accuracy"; tested in
   Raw counts are returned beside every ratio so results over many snapshots can be pooled
   (:func:`pool_prediction_metrics`);
   a ratio whose denominator is 0 is NaN.
-* **Uncertainty scores** (:func:`uncertainty_scores`): how well a per-cell signal ranks the
-  cells the prediction gets wrong (AUROC and average precision, scikit-learn's
-  ``roc_auc_score`` / ``average_precision_score``, over the cells of a mask); NaN when the
-  mask holds only wrong or only right cells (a ranking needs both).
-* **Calibration** (:func:`calibration`): the expected calibration error of the predicted
-  occupancy probability over the cells of a mask (equal-width bins on [0, 1];
-  ``ECE = sum_b n_b / N |mean predicted_b - observed frequency_b|``) and the reliability
-  diagram's bins; per-bin sums are kept so results over many maps pool exactly
-  (:func:`pool_calibration`).
+
+How well an uncertainty signal points at the errors, and calibration, are in
+:mod:`genexplore.uncertainty.scores`.
 """
 
 from __future__ import annotations
@@ -54,7 +48,8 @@ def _cells(name: str, cells) -> np.ndarray:
     return _check_cells(arr, name)
 
 
-def _prob(pred_prob, shape: tuple[int, int]) -> np.ndarray:
+def probability_map(pred_prob, shape: tuple[int, int]) -> np.ndarray:
+    """``pred_prob`` as float64 ``[H, W]`` (a ``[K, H, W]`` stack averaged), checked against ``shape`` and [0, 1]."""
     p = np.asarray(pred_prob, dtype=np.float64)
     if p.ndim == 3:
         p = p.mean(axis=0)
@@ -68,11 +63,12 @@ def _prob(pred_prob, shape: tuple[int, int]) -> np.ndarray:
 def predicted_occupied(pred_prob, observed_cells) -> np.ndarray:
     """Boolean occupied map: known cells from the observation, unknown ones from ``pred_prob > 0.5``."""
     obs = _cells("observed_cells", observed_cells)
-    p = _prob(pred_prob, obs.shape)
+    p = probability_map(pred_prob, obs.shape)
     return np.where(obs == UNKNOWN, p > 0.5, obs == OCCUPIED)
 
 
-def _ratio(num: float, den: float) -> float:
+def safe_ratio(num: float, den: float) -> float:
+    """``num / den``, NaN when ``den`` is 0."""
     return float(num) / float(den) if den else float("nan")
 
 
@@ -82,7 +78,7 @@ def accuracy(pred_occupied: np.ndarray, truth_cells, within: np.ndarray | None =
     correct = np.asarray(pred_occupied, dtype=bool) == (truth == OCCUPIED)
     if within is None:
         return float(correct.mean())
-    return _ratio(np.count_nonzero(correct & within), np.count_nonzero(within))
+    return safe_ratio(np.count_nonzero(correct & within), np.count_nonzero(within))
 
 
 def observed_only_accuracy(observed_cells, truth_cells, within: np.ndarray | None = None) -> float:
@@ -94,7 +90,7 @@ def observed_only_accuracy(observed_cells, truth_cells, within: np.ndarray | Non
     if within is None:
         return float(score.mean())
     n = np.count_nonzero(within)
-    return _ratio(score[within].sum(), n)
+    return safe_ratio(score[within].sum(), n)
 
 
 @njit(cache=True)
@@ -187,14 +183,14 @@ def exploration_metrics(observed_cells, truth_cells, observable: np.ndarray, pre
     out = {
         "explored": 1.0 if n[0] == 0 else float(int(n[1]) / int(n[0])),
         "known_all": float(int(n[6]) / (obs.size if all_cells else max(int(n[5]), 1))),
-        "obs_acc_observable": _ratio(score_obs, n[0]),
-        "obs_acc_all": float(score_in / obs.size) if all_cells else _ratio(score_in, n[5]),
+        "obs_acc_observable": safe_ratio(score_obs, n[0]),
+        "obs_acc_all": float(score_in / obs.size) if all_cells else safe_ratio(score_in, n[5]),
         "pred_acc_observable": float("nan"),
         "pred_acc_all": float("nan"),
     }
     if has_prob:
-        out["pred_acc_observable"] = _ratio(n[4], n[0])
-        out["pred_acc_all"] = float(int(n[9]) / obs.size) if all_cells else _ratio(n[9], n[5])
+        out["pred_acc_observable"] = safe_ratio(n[4], n[0])
+        out["pred_acc_all"] = float(int(n[9]) / obs.size) if all_cells else safe_ratio(n[9], n[5])
     return out
 
 
@@ -210,12 +206,12 @@ def _ratios(counts: dict[str, float]) -> dict[str, float]:
     out = {}
     for part in ("unknown", "all"):
         tp, fp, fn, tn = (counts[f"{k}_{part}"] for k in ("tp", "fp", "fn", "tn"))
-        out[f"accuracy_{part}"] = _ratio(tp + tn, tp + fp + fn + tn)
-        out[f"iou_occupied_{part}"] = _ratio(tp, tp + fp + fn)
-        out[f"f1_occupied_{part}"] = _ratio(2 * tp, 2 * tp + fp + fn)
-    out["unseen_building_recall"] = _ratio(counts["n_found"], counts["n_unseen_buildings"])
-    out["completion_recall"] = _ratio(counts["tp_partly_seen"], counts["n_partly_seen_unknown"])
-    out["completion_ceiling"] = _ratio(counts["n_partly_seen_unknown"],
+        out[f"accuracy_{part}"] = safe_ratio(tp + tn, tp + fp + fn + tn)
+        out[f"iou_occupied_{part}"] = safe_ratio(tp, tp + fp + fn)
+        out[f"f1_occupied_{part}"] = safe_ratio(2 * tp, 2 * tp + fp + fn)
+    out["unseen_building_recall"] = safe_ratio(counts["n_found"], counts["n_unseen_buildings"])
+    out["completion_recall"] = safe_ratio(counts["tp_partly_seen"], counts["n_partly_seen_unknown"])
+    out["completion_ceiling"] = safe_ratio(counts["n_partly_seen_unknown"],
                                        counts["tp_unknown"] + counts["fn_unknown"])
     return out
 
@@ -280,95 +276,3 @@ def pool_prediction_metrics(rows: Iterable[dict[str, float]]) -> dict[str, float
         for k in keys:
             total[k] += int(row[k])
     return {**_ratios(total), **total, "n_snapshots": n_rows}
-
-
-def _flat_mask(name: str, values, mask, shape=None) -> tuple[np.ndarray, np.ndarray]:
-    v = np.asarray(values)
-    m = np.asarray(mask)
-    if m.dtype != np.bool_:
-        raise InputError(f"mask must be a boolean array, got dtype {m.dtype}")
-    if v.shape != m.shape:
-        raise InputError(f"{name} shape {v.shape} differs from mask shape {m.shape}")
-    return v[m], m
-
-
-def uncertainty_scores(signal, wrong, mask) -> dict[str, float]:
-    """AUROC and average precision of ``signal`` as a detector of ``wrong`` over ``mask``.
-
-    ``signal``: float ``[H, W]`` (higher = more likely wrong); ``wrong``: bool ``[H, W]`` (e.g.
-    ``(p >= 0.5) != truth_occupied``); ``mask``: bool ``[H, W]``, the cells scored (e.g. the
-    unknown observable cells).  Returns ``auroc``, ``average_precision`` (NaN when the mask
-    holds no wrong or no right cell), ``n`` (cells scored), ``n_wrong`` and ``prevalence``
-    (the AP of a random signal).
-    """
-    from sklearn.metrics import average_precision_score, roc_auc_score
-
-    s, m = _flat_mask("signal", signal, mask)
-    w, _ = _flat_mask("wrong", wrong, mask)
-    if w.dtype != np.bool_:
-        raise InputError(f"wrong must be a boolean array, got dtype {w.dtype}")
-    s = s.astype(np.float64)
-    if not np.isfinite(s).all():
-        raise InputError("signal must be finite on the scored cells")
-    n, n_wrong = int(s.size), int(np.count_nonzero(w))
-    out = {"auroc": float("nan"), "average_precision": float("nan"), "n": n,
-           "n_wrong": n_wrong, "prevalence": _ratio(n_wrong, n)}
-    if 0 < n_wrong < n:
-        out["auroc"] = float(roc_auc_score(w, s))
-        out["average_precision"] = float(average_precision_score(w, s))
-    return out
-
-
-def calibration(prob, truth_occupied, mask, n_bins: int = 10) -> dict[str, object]:
-    """Expected calibration error and reliability-diagram bins of ``prob`` over ``mask``.
-
-    ``prob``: occupancy probability ``[H, W]`` (or ``[K, H, W]``, averaged);
-    ``truth_occupied``: bool ``[H, W]``; ``mask``: bool ``[H, W]`` (e.g. the unknown cells).
-    ``n_bins`` equal-width bins on [0, 1] (the last one closed).  Returns ``ece`` (NaN for an
-    empty mask), ``n``, ``bin_edges`` ``[n_bins + 1]``, per bin ``counts``,
-    ``mean_predicted`` and ``observed_frequency`` (NaN for an empty bin), and the sums
-    ``sum_predicted`` / ``sum_occupied`` that :func:`pool_calibration` adds up.
-    """
-    from genexplore.core.config import check_int
-
-    n_bins = check_int("n_bins", n_bins, 1, 10_000)
-    m = np.asarray(mask)
-    p = _prob(prob, m.shape)
-    pv, _ = _flat_mask("prob", p, m)
-    t, _ = _flat_mask("truth_occupied", truth_occupied, m)
-    if t.dtype != np.bool_:
-        raise InputError(f"truth_occupied must be a boolean array, got dtype {t.dtype}")
-    idx = np.minimum((pv * n_bins).astype(np.int64), n_bins - 1)
-    counts = np.bincount(idx, minlength=n_bins)
-    sums = np.bincount(idx, weights=pv, minlength=n_bins)
-    occ = np.bincount(idx, weights=t.astype(np.float64), minlength=n_bins)
-    return _calibration_from_sums(counts, sums, occ)
-
-
-def _calibration_from_sums(counts, sums, occ) -> dict[str, object]:
-    counts = np.asarray(counts, np.int64)
-    n = int(counts.sum())
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean_pred = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
-        freq = np.where(counts > 0, occ / np.maximum(counts, 1), np.nan)
-    ece = float(np.abs(sums - occ).sum() / n) if n else float("nan")
-    return {
-        "ece": ece, "n": n, "bin_edges": np.linspace(0.0, 1.0, len(counts) + 1),
-        "counts": counts, "mean_predicted": mean_pred, "observed_frequency": freq,
-        "sum_predicted": np.asarray(sums, np.float64), "sum_occupied": np.asarray(occ, np.float64),
-    }
-
-
-def pool_calibration(results: Iterable[dict[str, object]]) -> dict[str, object]:
-    """Pool :func:`calibration` results (one bin layout) by adding their per-bin sums."""
-    results = list(results)
-    if not results:
-        raise InputError("pool_calibration needs at least one calibration result")
-    sizes = {len(r["counts"]) for r in results}
-    if len(sizes) != 1:
-        raise InputError(f"calibration results have different bin counts: {sorted(sizes)}")
-    return _calibration_from_sums(
-        sum(np.asarray(r["counts"]) for r in results),
-        sum(np.asarray(r["sum_predicted"]) for r in results),
-        sum(np.asarray(r["sum_occupied"]) for r in results),
-    )

@@ -185,7 +185,7 @@ def save_gif(frames: Iterable[np.ndarray], path: str | Path, fps: float = 5.0) -
 
 def draw_reliability(ax, calib: dict[str, Any], *, label: str | None = None,
                      title: str | None = None) -> None:
-    """A reliability diagram on ``ax`` from :func:`genexplore.world.metrics.calibration`'s result.
+    """A reliability diagram on ``ax`` from :func:`genexplore.uncertainty.scores.calibration`'s result.
 
     Observed occupied frequency against mean predicted probability per (non-empty) bin, the
     diagonal of perfect calibration, and the ECE in the legend; marker area grows with the
