@@ -66,7 +66,8 @@ def _optimum(pos, tasks, cfg: ACBBAConfig) -> float:
         for k, g in enumerate(groups):
             if (k, g) not in best_path:
                 best_path[(k, g)] = max(
-                    path_score(pos[agents[k]], np.array([xy[j] for j in p]).reshape(-1, 2), [rew[j] for j in p], cfg.discount, travel)
+                    path_score(pos[agents[k]], np.array([xy[j] for j in p]).reshape(-1, 2), [rew[j] for j in p],
+                               cfg.discount, travel)
                     for p in itertools.permutations(g)
                 ) if g else 0.0
             total += best_path[(k, g)]

@@ -145,7 +145,6 @@ def _compare(label: str, variants: dict, call, rounds: int) -> list[dict]:
 
 def run() -> list[dict]:
     import torch
-
     from bench_predictors import _observed_map
 
     torch.set_num_threads(1)

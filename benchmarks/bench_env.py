@@ -83,4 +83,5 @@ def run() -> list[dict]:
 
 if __name__ == "__main__":
     for row in run():
-        print(f"{row['name']}: {row['value']:.4g} {row['unit']}  (target {row.get('target', '-')}; {row.get('note', '')})")
+        print(f"{row['name']}: {row['value']:.4g} {row['unit']}  "
+              f"(target {row.get('target', '-')}; {row.get('note', '')})")

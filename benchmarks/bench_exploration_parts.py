@@ -14,11 +14,11 @@ import time
 
 import numpy as np
 
-from genexplore.uncertainty.signals import EntropyConfig, GenerativeEntropy
-from genexplore.world.grid import FREE, OccupancyGrid
-from genexplore.robot.planner import GridPlanner
 from genexplore.allocation.rewards import make_reward
 from genexplore.allocation.tasks import TaskConfig, TaskPool, frontier_clusters
+from genexplore.robot.planner import GridPlanner
+from genexplore.uncertainty.signals import EntropyConfig, GenerativeEntropy
+from genexplore.world.grid import FREE, OccupancyGrid
 
 RES = 0.5
 
@@ -70,14 +70,18 @@ def run() -> list[dict]:
     prob1 = rng.random((200, 200)).astype(np.float32)
     ent = GenerativeEntropy((200, 200), EntropyConfig())
     ent.update(pred1, observed)
-    rows.append({"name": "entropy update K=1 (binary)", "value": _best_ms(lambda: ent.update(pred1, observed), inner=20),
+    rows.append({"name": "entropy update K=1 (binary)",
+                 "value": _best_ms(lambda: ent.update(pred1, observed), inner=20),
                  "unit": "ms", "target": "<= 1", "target_op": "<=", "target_value": 1.0, "note": "200x200"})
     rows.append({"name": "entropy update K=1 (probabilities)",
-                 "value": _best_ms(lambda: ent.update(prob1, observed), inner=20), "unit": "ms", "target": "<= 1", "target_op": "<=", "target_value": 1.0})
-    rows.append({"name": "entropy update K=8, mean rule", "value": _best_ms(lambda: ent.update(pred8, observed), inner=10),
+                 "value": _best_ms(lambda: ent.update(prob1, observed), inner=20), "unit": "ms", "target": "<= 1",
+                 "target_op": "<=", "target_value": 1.0})
+    rows.append({"name": "entropy update K=8, mean rule",
+                 "value": _best_ms(lambda: ent.update(pred8, observed), inner=10),
                  "unit": "ms"})
     each = GenerativeEntropy((200, 200), EntropyConfig(samples="each"))
-    rows.append({"name": "entropy update K=8, each rule", "value": _best_ms(lambda: each.update(pred8, observed), inner=10),
+    rows.append({"name": "entropy update K=8, each rule",
+                 "value": _best_ms(lambda: each.update(pred8, observed), inner=10),
                  "unit": "ms"})
 
     def update_and_read() -> None:

@@ -12,8 +12,8 @@ import time
 
 import numpy as np
 
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 from genexplore.robot.lidar import Lidar, LidarConfig, count_visible_unknown, scan_kernel
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 
 
 def _town_cells(rng: np.random.Generator) -> np.ndarray:
@@ -72,7 +72,8 @@ def run() -> list[dict]:
     count_visible_unknown(half, rows_f[:2], cols_f[:2], lidar.range_cells, 360)
     per_point_ms = _best_of(lambda: count_visible_unknown(half, rows_f, cols_f, lidar.range_cells, 360)) / xs.size * 1e3
     return [
-        {"name": "scan 360 rays 10 m, 200x200 (Lidar.scan)", "value": per_scan_ms, "unit": "ms/scan", "target": "<= 0.1",
+        {"name": "scan 360 rays 10 m, 200x200 (Lidar.scan)", "value": per_scan_ms, "unit": "ms/scan",
+         "target": "<= 0.1",
          "target_op": "<=", "target_value": 0.1,
          "note": "CPU time, one core, town map, best of 5 x 2000 scans"},
         {"name": "scan kernel only (no Python wrapper)", "value": per_kernel_ms, "unit": "ms/scan"},

@@ -95,9 +95,9 @@ def prepare(setting: str) -> Callable[[float], dict]:
     torch.set_num_threads(1)
     starts_m = None
     if setting == "floor":
-        from genexplore.world.grid import OccupancyGrid
-        from genexplore.predictors.resampled import ResampledPredictor
         from genexplore.mission.trial import choose_starts, scale_to_resolution
+        from genexplore.predictors.resampled import ResampledPredictor
+        from genexplore.world.grid import OccupancyGrid
 
         world = OccupancyGrid(floor_plan(), 0.1, (0.0, 0.0))
         model, label = _default_model()

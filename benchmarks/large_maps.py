@@ -33,8 +33,8 @@ MODES = ("tile", "downscale")
 
 def snapshots(size_m: float, n_towns: int):
     """(town index, truth grid, snapshot cells) for every snapshot of ``n_towns`` towns."""
-    from genexplore.datagen.robots import BounceConfig, run_rollout
     from genexplore.core.errors import InputError
+    from genexplore.datagen.robots import BounceConfig, run_rollout
     from genexplore.world.town import TownConfig, town_from_seed
 
     cfg = TownConfig(size_m=(size_m, size_m))
@@ -52,9 +52,9 @@ def snapshots(size_m: float, n_towns: int):
 def measure(predictor_name: str, sizes_m: list[float], n_towns: int) -> list[dict]:
     import torch
 
-    from genexplore.world.metrics import prediction_metrics
-    from genexplore.predictors.resampled import ResampledPredictor
     from genexplore.predictors import load_predictor
+    from genexplore.predictors.resampled import ResampledPredictor
+    from genexplore.world.metrics import prediction_metrics
 
     torch.set_num_threads(1)
     inner = load_predictor(predictor_name)

@@ -45,10 +45,10 @@ def main(argv: list[str] | None = None) -> dict:
     import torch
 
     from genexplore.datagen.dataset import SnapshotStore
-    from genexplore.world.metrics import prediction_metrics
     from genexplore.predictors import load_predictor
     from genexplore.predictors.data import iter_rows
     from genexplore.predictors.evaluate import select_rows
+    from genexplore.world.metrics import prediction_metrics
 
     torch.set_num_threads(args.threads)
     steps = [int(s) for s in args.steps.split(",")]

@@ -32,10 +32,10 @@ def measure(data: str, reference: str, candidate: str, levels, max_per_level: in
     import torch
 
     from genexplore.datagen.dataset import SnapshotStore
-    from genexplore.world.metrics import prediction_metrics
     from genexplore.predictors import load_predictor
     from genexplore.predictors.data import iter_rows
     from genexplore.predictors.evaluate import select_rows
+    from genexplore.world.metrics import prediction_metrics
 
     torch.set_num_threads(1)
     store = SnapshotStore.open(data)

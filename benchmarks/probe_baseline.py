@@ -182,10 +182,10 @@ def compare(data: str, models: list[str], *, max_per_level: int = 100, n_boot: i
     import torch
 
     from genexplore.datagen.dataset import SnapshotStore
-    from genexplore.world.metrics import prediction_metrics
     from genexplore.predictors.data import iter_rows
     from genexplore.predictors.evaluate import DEFAULT_LEVELS, select_rows
     from genexplore.predictors.registry import load_predictor
+    from genexplore.world.metrics import prediction_metrics
 
     if not models:
         raise ValueError("compare needs at least one model")
@@ -264,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         if args.command == "train":
-            from genexplore.predictors.train import TrainConfig, export_checkpoint, train
+            from genexplore.predictors.train import TrainConfig, train
 
             cfg = TrainConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                               warmup_steps=100, lr_schedule="cosine", bf16=True,

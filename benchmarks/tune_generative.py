@@ -19,8 +19,8 @@ import numpy as np
 
 
 def variants() -> dict:
-    from genexplore.uncertainty.signals import EntropyConfig
     from genexplore.mission import MissionConfig
+    from genexplore.uncertainty.signals import EntropyConfig
 
     base = MissionConfig(predictor="lama")
     covering_1 = dataclasses.replace(base.tasks, min_uncertainty_cells=1)

@@ -88,9 +88,9 @@ def replay(truth: np.ndarray, frames: np.ndarray, predictor, levels=LEVELS):
     """Feed every signal the stream; score them at each level. Rows of dicts, and timings."""
     from scipy.ndimage import distance_transform_edt
 
-    from genexplore.world.grid import OCCUPIED, UNKNOWN, coverage, observable_mask
-    from genexplore.uncertainty.scores import calibration, uncertainty_scores
     from genexplore.predictors.augment import predict_augmented
+    from genexplore.uncertainty.scores import calibration, uncertainty_scores
+    from genexplore.world.grid import OCCUPIED, UNKNOWN, coverage, observable_mask
 
     observable = observable_mask(truth)
     truth_occ = truth == OCCUPIED

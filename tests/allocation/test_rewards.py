@@ -3,7 +3,6 @@ import math
 import numpy as np
 import pytest
 
-from genexplore.world.grid import CellState, OccupancyGrid
 from genexplore.allocation.rewards import (
     REWARDS,
     ConstantReward,
@@ -11,6 +10,7 @@ from genexplore.allocation.rewards import (
     VisibleEntropyReward,
     make_reward,
 )
+from genexplore.world.grid import CellState, OccupancyGrid
 
 RES = 0.5
 
@@ -217,10 +217,10 @@ def test_registered_reward_accepted_by_cli_and_drawn_by_figures(monkeypatch, tmp
 
     import pandas as pd
 
-    from genexplore.experiment import figures as figs
     from genexplore.allocation import rewards
-    from genexplore.world import viz
     from genexplore.cli.experiment_cmd import parse_rewards
+    from genexplore.experiment import figures as figs
+    from genexplore.world import viz
 
     monkeypatch.setattr(rewards, "REWARDS", dict(rewards.REWARDS))
     with pytest.raises(ValueError, match="--rewards"):
@@ -284,5 +284,6 @@ def test_visible_counts_kept_between_calls_equal_a_fresh_count():
     first = weighted(OccupancyGrid(observed, 0.5), ent, tasks)
     observed[:40, :40] = CellState.FREE  # a change near some tasks only
     again = weighted(OccupancyGrid(observed, 0.5), ent, tasks)
-    assert np.array_equal(again, make_reward("generative", fallback_weight=1e-3)(OccupancyGrid(observed, 0.5), ent, tasks))
+    fresh = make_reward("generative", fallback_weight=1e-3)(OccupancyGrid(observed, 0.5), ent, tasks)
+    assert np.array_equal(again, fresh)
     assert not np.array_equal(first, again)

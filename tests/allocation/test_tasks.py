@@ -1,11 +1,8 @@
 import numpy as np
 import pytest
-
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from genexplore.core.errors import InputError
-from genexplore.world.grid import CellState, OccupancyGrid
 from genexplore.allocation.tasks import (
     TASK_PRESETS,
     TaskConfig,
@@ -17,6 +14,8 @@ from genexplore.allocation.tasks import (
     uncertain_unknown_mask,
     uncertainty_clusters,
 )
+from genexplore.core.errors import InputError
+from genexplore.world.grid import CellState, OccupancyGrid
 
 RES = 0.5
 U, F, O = CellState.UNKNOWN, CellState.FREE, CellState.OCCUPIED

@@ -1,12 +1,9 @@
 """``genexplore predictor``: train / evaluate / list end to end, and one-line errors."""
 
-import sys
-from pathlib import Path
 
 import pytest
 
 from genexplore.cli import main
-
 from tests.helpers.predictors import TINY_LAMA, write_tiny_store
 
 

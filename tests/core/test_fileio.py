@@ -3,8 +3,8 @@ import stat
 
 import pytest
 
-from genexplore.core.fileio import atomic_path, atomic_write_text
 from genexplore.core.errors import InputError
+from genexplore.core.fileio import atomic_path, atomic_write_text
 
 
 def test_atomic_write_leaves_nothing_on_error(tmp_path):

@@ -86,7 +86,6 @@ def test_ctrl_c_ends_generate_and_its_workers_at_once(tmp_path):
     generate --workers 2`` and its pool within seconds, with a non-zero exit."""
     import os
     import signal
-
     import time
 
     import psutil

@@ -20,8 +20,8 @@ from genexplore.datagen.generate import (
     rollout_gif,
 )
 from genexplore.datagen.robots import BounceConfig
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, observable_mask
 from genexplore.robot.lidar import LidarConfig
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, observable_mask
 from genexplore.world.town import TownConfig
 
 TINY_TOWN = TownConfig(size_m=(20.0, 20.0), n_buildings=(2, 4), building_width_m=(4.0, 7.0),

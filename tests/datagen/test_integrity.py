@@ -8,7 +8,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +15,8 @@ import pytest
 import zarr
 
 from genexplore.cli import main
+from genexplore.core.errors import DataError
+from genexplore.core.fileio import LockedError, exclusive_lock
 from genexplore.datagen.dataset import (
     DATASET_FORMAT,
     Damage,
@@ -26,9 +27,6 @@ from genexplore.datagen.dataset import (
     StoreWriter,
     lock_file,
 )
-from genexplore.core.errors import DataError
-from genexplore.core.fileio import LockedError, exclusive_lock
-
 from tests.helpers.predictors import write_tiny_store
 
 H, W = 12, 10

@@ -12,8 +12,8 @@ from genexplore.datagen.robots import (
     run_rollout,
     start_cells,
 )
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, coverage, observable_mask
 from genexplore.robot.lidar import Lidar, LidarConfig
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, coverage, observable_mask
 
 RES = 0.5
 SHORT_LIDAR = LidarConfig(range_m=4.0, n_rays=180)
@@ -64,7 +64,8 @@ def test_driving_is_collision_free_over_many_seeds():
     grid = block_map()
     observable = observable_mask(grid)
     for seed in range(20):
-        rollout = run_rollout(grid, (), np.random.default_rng(seed), config=config, lidar=SHORT_LIDAR, observable=observable)
+        rollout = run_rollout(grid, (), np.random.default_rng(seed), config=config, lidar=SHORT_LIDAR,
+                              observable=observable)
         n_robots, n_positions, two = rollout.paths_m.shape
         assert (n_robots, two) == (3, 2) and n_positions <= config.max_steps + 1
         assert n_positions == config.max_steps + 1 or rollout.final_coverage == 1.0

@@ -97,7 +97,6 @@ def test_resume_recomputes_only_missing_trials(tmp_path, finished):
 
 
 def test_half_written_trial_is_not_counted_as_finished(tmp_path):
-    cfg = _config(trials=1, rewards=("constant",))
     (trial_dir(tmp_path, "constant", 0)).mkdir(parents=True)  # a killed save leaves no log.json
     assert not is_finished(tmp_path, "constant", 0)
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
+from genexplore.core.fileio import LockedError, exclusive_lock
 from genexplore.experiment import run as experiment
 from genexplore.experiment.run import ExperimentConfig, run_experiment, trial_dir
-from genexplore.core.fileio import LockedError, exclusive_lock
 from genexplore.mission import MissionConfig
 
 

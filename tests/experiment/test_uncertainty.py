@@ -8,10 +8,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from genexplore.experiment import uncertainty as unc
 from genexplore.core.errors import DataError
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, observable_mask
+from genexplore.experiment import uncertainty as unc
 from genexplore.uncertainty.scores import calibration
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, observable_mask
 
 
 def _truth() -> np.ndarray:

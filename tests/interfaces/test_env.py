@@ -12,8 +12,8 @@ gymnasium = pytest.importorskip("gymnasium")
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 from pettingzoo.test import parallel_api_test, parallel_seed_test  # noqa: E402
 
-from genexplore.interfaces.env import ENV_ID, REWARDS, EnvConfig, ExploreEnv, ExploreParallelEnv, make_config  # noqa: E402
 from genexplore.core.errors import InputError  # noqa: E402
+from genexplore.interfaces.env import ENV_ID, REWARDS, EnvConfig, ExploreEnv, ExploreParallelEnv, make_config  # noqa: E402
 from genexplore.world.grid import FREE, OCCUPIED, OccupancyGrid  # noqa: E402
 from genexplore.world.town import TownConfig  # noqa: E402
 

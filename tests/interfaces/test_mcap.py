@@ -4,7 +4,6 @@ counts match the trial log, and a decoded /map is the log's team map cell for ce
 from __future__ import annotations
 
 import dataclasses
-from collections import Counter
 
 import numpy as np
 import pytest

@@ -11,8 +11,8 @@ import shutil
 import numpy as np
 import pytest
 
-from genexplore.mission import MissionConfig, run_trial
 from genexplore.interfaces.replay import replay_data, write_replay
+from genexplore.mission import MissionConfig, run_trial
 from genexplore.world.town import TownConfig, town_from_seed
 
 TINY = TownConfig(size_m=(30.0, 30.0), n_buildings=(2, 4), building_width_m=(5.0, 8.0),

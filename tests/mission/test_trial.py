@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
-from genexplore.world.grid import FREE, OCCUPIED, OccupancyGrid
 from genexplore.mission import choose_starts, run_trial
+from genexplore.world.grid import FREE, OCCUPIED, OccupancyGrid
 
-from .conftest import Exploding, mission_config as _config
+from .conftest import Exploding
+from .conftest import mission_config as _config
 
 
 # -- bad input ------------------------------------------------------------------------------

@@ -8,8 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from genexplore.uncertainty.signals import EntropyConfig
-from genexplore.world.grid import FREE, OccupancyGrid
+from genexplore.allocation.tasks import TaskConfig
 from genexplore.mission import (
     DEFAULT_SIGNAL,
     SCORED_SIGNALS,
@@ -18,7 +17,8 @@ from genexplore.mission import (
     available_settings,
     run_trial,
 )
-from genexplore.allocation.tasks import TaskConfig
+from genexplore.uncertainty.signals import EntropyConfig
+from genexplore.world.grid import FREE, OccupancyGrid
 
 from .conftest import mission_config as _config
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from genexplore.core.errors import InputError
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.mission import choose_starts, run_trial
 from genexplore.mission.trial import check_starts, simulation_grid
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.world.starts import region_start_cells
 from genexplore.world.town import town_from_seed
 
@@ -78,7 +78,8 @@ def test_unknown_cells_are_outside_the_world():
     cells[5:17, 5] = OCCUPIED
     grid = OccupancyGrid(cells, 0.5, (-10.0, 5.0))
     sim = simulation_grid(grid)
-    assert (sim.cells[cells == UNKNOWN] == OCCUPIED).all() and (sim.cells[cells != UNKNOWN] == cells[cells != UNKNOWN]).all()
+    assert (sim.cells[cells == UNKNOWN] == OCCUPIED).all()
+    assert (sim.cells[cells != UNKNOWN] == cells[cells != UNKNOWN]).all()
     cfg = mission_config(start="region", robot_radius_m=0.25, time_cap_s=10.0)
     log = run_trial(grid, cfg, np.random.default_rng(1))
     assert log.meta["n_outside"] == int((cells == UNKNOWN).sum())
@@ -96,9 +97,9 @@ def test_unknown_cells_are_outside_the_world():
 
 
 def test_all_cells_metrics_count_only_cells_inside_the_world():
-    from genexplore.world.metrics import observed_only_accuracy
     from genexplore.mission import Simulation
     from genexplore.predictors import load_predictor
+    from genexplore.world.metrics import observed_only_accuracy
 
     cells = np.full((20, 30), UNKNOWN, dtype=np.uint8)
     cells[5:15, 5:25] = OCCUPIED
@@ -171,9 +172,9 @@ def test_a_fine_map_explores_like_a_coarse_map_of_the_same_metres():
     """The same floor at 0.1 m and 0.5 m, the same starts in metres: 90 % explored at about
     the same time (measured: 42.5 s at 0.5 m, 52.5 s at 0.1 m, prior predictor, 3 robots)."""
     from genexplore.mission import MissionConfig
-    from genexplore.predictors.resampled import ResampledPredictor
     from genexplore.mission.trial import scale_to_resolution
     from genexplore.predictors import load_predictor
+    from genexplore.predictors.resampled import ResampledPredictor
 
     times = {}
     for res in (0.5, 0.1):

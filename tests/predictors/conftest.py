@@ -8,6 +8,7 @@ import pytest
 
 from tests.helpers.predictors import TINY_FAMILIES, TINY_LAMA, build_tiny_pipeline, write_tiny_store
 
+
 @pytest.fixture(scope="session")
 def tiny_store(tmp_path_factory) -> Path:
     """Path of a tiny store with a ``train`` (6 maps x 2 x 3) and a ``test`` (3 x 2 x 5) split."""
@@ -16,9 +17,9 @@ def tiny_store(tmp_path_factory) -> Path:
 
 @pytest.fixture()
 def tiny_lama():
-    from genexplore.predictors.lama import LamaConfig, LamaPredictor
-
     import torch
+
+    from genexplore.predictors.lama import LamaConfig, LamaPredictor
 
     torch.manual_seed(0)
     return LamaPredictor(LamaConfig(**TINY_LAMA))

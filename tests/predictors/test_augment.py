@@ -4,16 +4,16 @@ import numpy as np
 import pytest
 
 from genexplore.core.errors import InputError
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 from genexplore.predictors.augment import (
     AugmentedPredictor,
     dihedral_inverse,
     predict_augmented,
     predict_augmented_many,
 )
+from genexplore.predictors.base import MapPredictor
 from genexplore.predictors.data import dihedral
 from genexplore.predictors.prior import PriorConfig
-from genexplore.predictors.base import MapPredictor
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 
 
 class RampPredictor(MapPredictor):

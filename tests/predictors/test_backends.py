@@ -8,11 +8,10 @@ import pytest
 import torch
 
 from genexplore.core.errors import InputError
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 from genexplore.predictors import backends
 from genexplore.predictors.lama import LamaConfig, LamaPredictor, inference_network, shift_sum_head
 from genexplore.predictors.ldm import LatentDiffusionConfig, LatentDiffusionPredictor
-
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 from tests.helpers.predictors import TINY_LAMA
 
 #: Largest |p_backend - p_torch| accepted (the shipped models measure 1e-6 to 2e-5).

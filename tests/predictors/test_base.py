@@ -6,12 +6,11 @@ import numpy as np
 import pytest
 
 from genexplore.core.errors import DataError
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.predictors import available_predictors, load_predictor, make_predictor
 from genexplore.predictors.base import MapPredictor
 from genexplore.predictors.lama import LamaPredictor
 from genexplore.predictors.prior import PriorPredictor
-
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from tests.helpers.predictors import TINY_FAMILIES, TINY_LAMA
 
 FAMILIES = ("prior", "lama", "repaint", "ldm", "sd")

@@ -16,7 +16,6 @@ from genexplore.predictors.calibration import (
     with_temperature,
 )
 from genexplore.predictors.lama import LamaConfig
-
 from tests.helpers.predictors import TINY_LAMA
 
 
@@ -42,8 +41,8 @@ def test_fit_recovers_the_temperature_that_made_the_labels():
 
 
 def test_lama_temperature_scales_logits_keeps_decisions_and_round_trips(tiny_lama, tmp_path):
-    from genexplore.world.grid import FREE, UNKNOWN
     from genexplore.predictors.base import MapPredictor
+    from genexplore.world.grid import FREE, UNKNOWN
 
     assert LamaConfig().temperature == 1.0
     with pytest.raises(InputError, match="temperature"):
@@ -96,8 +95,8 @@ def test_logits_calibration_and_main_on_a_tiny_store(tiny_store, tmp_path, capsy
 
 
 def test_bootstrap_of_identical_results_is_zero():
-    from genexplore.uncertainty.scores import calibration
     from genexplore.predictors.calibration import bootstrap_ece_difference
+    from genexplore.uncertainty.scores import calibration
 
     rng = np.random.default_rng(1)
     res = [calibration(rng.random(20), rng.random(20) < 0.5, np.ones(20, bool)) for _ in range(6)]

@@ -12,17 +12,16 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from genexplore.world.grid import FREE, OCCUPIED
 from genexplore.predictors import (
     PredictorCheckError,
     available_predictors,
     check_predictor,
     register_predictor,
+    registry,
 )
-from genexplore.predictors import registry
 from genexplore.predictors.base import MapPredictor
 from genexplore.predictors.prior import PriorConfig
-
+from genexplore.world.grid import FREE, OCCUPIED
 from tests.helpers.predictors import TINY_FAMILIES
 
 

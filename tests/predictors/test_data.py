@@ -5,9 +5,8 @@ import pytest
 import torch
 
 from genexplore.datagen.dataset import SnapshotStore
+from genexplore.predictors.data import BATCH_KEYS, DataConfig, SnapshotBatches, dihedral, large_mask
 from genexplore.predictors.encoding import encode, truth_to_image
-from genexplore.predictors.data import (BATCH_KEYS, DataConfig, SnapshotBatches, dihedral,
-                                        large_mask)
 
 
 def _batches(store, n, **kw):

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from genexplore.predictors.evaluate import evaluate, markdown_tables
-
 from tests.helpers.predictors import TINY_LAMA
 
 
@@ -124,8 +123,8 @@ def test_plugin_name_is_labelled_as_a_name(monkeypatch):
 
 def test_fid_matches_a_hand_computation(tiny_store, tmp_path):
     """FID of the prior's maps = FID of (observation, unknown -> free) against the truths."""
-    from genexplore.predictors import fid
     from genexplore.datagen.dataset import SnapshotStore
+    from genexplore.predictors import fid
     from genexplore.world.grid import FREE, UNKNOWN
 
     res = evaluate(tiny_store, ["prior"], tmp_path / "e", levels=(0.35, 0.8), n_threads=1,

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from genexplore.predictors import fid
 from genexplore.core.errors import InputError
+from genexplore.predictors import fid
 from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 
 

@@ -5,7 +5,6 @@ import pytest
 import torch
 
 from genexplore.predictors.lama import LamaConfig, LamaPredictor, build_network, sobel_gradient_loss
-
 from tests.helpers.predictors import TINY_LAMA
 
 
@@ -29,7 +28,6 @@ def test_network_shapes_and_branches():
     # the global branch really goes through the FFT: a single pixel change far away moves
     # every bottleneck position of the global features
     block = net.blocks[0]
-    xl = torch.zeros(1, net.n_local, 8, 8)
     xg = torch.zeros(1, net.n_global, 8, 8)
     xg2 = xg.clone()
     xg2[0, :, 0, 0] = 5.0

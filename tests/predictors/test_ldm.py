@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.predictors.ldm import LatentDiffusionConfig, LatentDiffusionPredictor
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 TINY = dict(resolution=16, max_scale=2.0, vae_block_out_channels=(8, 16), vae_norm_num_groups=4,
             unet_block_out_channels=(16, 32), unet_norm_num_groups=8, num_inference_steps=2)

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.predictors import load_predictor, make_predictor
 from genexplore.predictors.prior import PriorConfig, PriorPredictor
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 
 def test_unknown_cells_are_free_and_observed_restored():

@@ -61,9 +61,9 @@ def test_config_validation(probe, bad):
 
 
 def test_trains_loads_and_compares(probe, tiny_store, tmp_path):
-    from genexplore.world.grid import FREE, UNKNOWN
     from genexplore.predictors.registry import load_predictor
     from genexplore.predictors.train import TrainConfig, train
+    from genexplore.world.grid import FREE, UNKNOWN
 
     cfg = TrainConfig(steps=3, batch_size=4, checkpoint_every=2, warmup_steps=0, seed=0,
                       threads=1, progress=False, device="cpu")

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.predictors.repaint import RePaintConfig, RePaintPredictor, repaint_keep_mask
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 TINY = dict(resolution=16, max_scale=2.0, block_out_channels=(8, 16), norm_num_groups=4,
             num_inference_steps=4, jump_length=2, jump_n_sample=2)

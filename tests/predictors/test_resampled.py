@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from genexplore.core.errors import InputError
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.predictors.resampled import ResampledPredictor, downsample_cells, tile_starts
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 
 class Recording:

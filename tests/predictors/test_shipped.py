@@ -5,8 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 from genexplore.predictors.registry import DEFAULT_PREDICTOR, load_predictor, shipped_checkpoint
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 
 SHIPPED = ("lama", "ldm", "repaint")
 

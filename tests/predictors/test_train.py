@@ -9,7 +9,6 @@ import torch
 
 from genexplore.predictors.base import MapPredictor
 from genexplore.predictors.train import TrainConfig, train
-
 from tests.helpers.predictors import TINY_LAMA
 
 FAST = dict(batch_size=4, checkpoint_every=2, log_every=1, progress=False, threads=1,

@@ -24,7 +24,6 @@ from genexplore.predictors.train import (
     train,
 )
 from genexplore.predictors.train_state import load_state, save_state
-
 from tests.helpers.predictors import TINY_LAMA
 
 FAST = dict(batch_size=4, checkpoint_every=1, log_every=1, progress=False, threads=1,

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 from genexplore.robot.lidar import Lidar, LidarConfig, count_visible_unknown, visible_mask
+from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 
 RES = 0.5
 

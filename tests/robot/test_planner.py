@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from genexplore.world.grid import CellState, OccupancyGrid
 from genexplore.robot.planner import GridPlanner
+from genexplore.world.grid import CellState, OccupancyGrid
 
 RES = 0.5
 

@@ -203,13 +203,13 @@ def test_config_json_round_trip():
 
 
 # -- the signals registry (issue 12) -------------------------------------------------------
+from genexplore.core.errors import InputError  # noqa: E402
 from genexplore.uncertainty.signals import (  # noqa: E402
     SIGNALS,
     UncertaintySignal,
     available_signals,
     make_signal,
 )
-from genexplore.core.errors import InputError  # noqa: E402
 
 
 def test_registry_lists_every_signal_and_paper_is_the_default():

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from genexplore.core.errors import InputError
-
 from genexplore.world.grid import CellState, OccupancyGrid, observable_mask
 from genexplore.world.metrics import (
     accuracy,

@@ -227,8 +227,8 @@ def test_config_file_town_beyond_the_cell_limit_refused():
     # the path of `dataset generate --config` and of `experiment --size-m`: refused while the
     # config is built, before a store or a grid is allocated
     from genexplore.core.config import from_dict
-    from genexplore.datagen.generate import DatasetConfig
     from genexplore.core.errors import InputError
+    from genexplore.datagen.generate import DatasetConfig
 
     with pytest.raises(InputError, match="2000000 x 2000000 = 4e\\+12 cells is more than the limit"):
         from_dict(DatasetConfig, {"town": {"size_m": [1e6, 1e6]}})

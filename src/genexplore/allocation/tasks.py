@@ -72,7 +72,14 @@ from scipy.spatial import cKDTree
 from genexplore.core.config import check_bool, check_choice, check_instance, check_int, check_number, check_positive
 from genexplore.core.errors import InputError
 from genexplore.world.grid import (
-    FREE, OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells, cell_to_world, dilate_cross, world_to_cell,
+    FREE,
+    OCCUPIED,
+    UNKNOWN,
+    OccupancyGrid,
+    _check_cells,
+    cell_to_world,
+    dilate_cross,
+    world_to_cell,
 )
 
 SAMPLERS = ("halton", "sobol")

@@ -37,8 +37,8 @@ def _load_config_file(path: Path):
     which file asked for it.
     """
     from genexplore.core.config import from_dict
-    from genexplore.datagen.generate import DatasetConfig
     from genexplore.core.fileio import read_json_file
+    from genexplore.datagen.generate import DatasetConfig
     from genexplore.world.mapio import read_yaml_file
 
     path = Path(path)

@@ -17,6 +17,7 @@ import typer
 
 from genexplore.core.errors import InputError
 
+
 def parse_rewards(text: str) -> tuple[str, ...]:
     """``--rewards``: comma-separated reward settings (every reward registered in
     :mod:`genexplore.allocation.rewards`, and ``generative-paper``)."""
@@ -104,7 +105,8 @@ def experiment(
     dt_s: Optional[float] = typer.Option(None, "--dt-s", help="Simulation time step (s)."),
     n_samples: Optional[int] = typer.Option(None, "--n-samples", help="Predicted samples per prediction step."),
     size_m: Optional[float] = typer.Option(None, "--size-m", help="Square town side (m); default 100."),
-    workers: Optional[int] = typer.Option(None, "--workers", help="Parallel processes / Ray tasks (default: CPU count)."),
+    workers: Optional[int] = typer.Option(None, "--workers",
+                                         help="Parallel processes / Ray tasks (default: CPU count)."),
     backend: str = typer.Option("local", "--backend", help="local (processes) or ray."),
     address: Optional[str] = typer.Option(None, "--address", help="Ray cluster address (with --backend ray)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
@@ -117,8 +119,15 @@ def experiment(
     outputs it wrote."""
     import dataclasses
 
-    from genexplore.experiment.run import ExperimentConfig, grid_digest, load_maps, resolve_maps, run_experiment, run_sweep
     from genexplore.core.parallel import check_backend
+    from genexplore.experiment.run import (
+        ExperimentConfig,
+        grid_digest,
+        load_maps,
+        resolve_maps,
+        run_experiment,
+        run_sweep,
+    )
     from genexplore.mission import MissionConfig
     from genexplore.world.town import TownConfig
 
@@ -147,8 +156,8 @@ def experiment(
     overrides = {k: v for k, v in (("speed_mps", speed_mps), ("time_cap_s", time_cap_s), ("dt_s", dt_s),
                                    ("n_samples", n_samples)) if v is not None}
     if entropy is not None:
-        from genexplore.uncertainty.signals import available_signals
         from genexplore.core.config import check_choice
+        from genexplore.uncertainty.signals import available_signals
 
         check_choice("--entropy", entropy, available_signals())
         overrides["entropy"] = dataclasses.replace(MissionConfig().entropy, signal=entropy)

@@ -11,7 +11,7 @@ so a floor plan walled all round works.  Every option is checked before anything
 from __future__ import annotations
 
 from pathlib import Path
-from typing import List, Optional
+from typing import Optional
 
 import typer
 
@@ -54,9 +54,9 @@ def explore(
                                   help="Predictor name (prior, lama, repaint, ldm, sd, default) or checkpoint folder."),
     robots: Optional[int] = typer.Option(None, "--robots",
                                          help=f"Team size, 1-{MAX_ROBOTS} (default: the number of --start, else 3)."),
-    start: Optional[List[str]] = typer.Option(None, "--start",
-                                              help="A robot's start X,Y in metres in the map frame; repeat it "
-                                                   "once per robot (default: random cells of the largest free region)."),
+    start: Optional[list[str]] = typer.Option(None, "--start",
+                                              help="A robot's start X,Y in metres in the map frame; repeat it once "
+                                                   "per robot (default: random cells of the largest free region)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the starts, the tasks, the network and the predictor."),
     speed_mps: Optional[float] = typer.Option(None, "--speed-mps", help="Robot speed (default: MissionConfig's)."),
     robot_radius_m: Optional[float] = typer.Option(None, "--robot-radius-m",
@@ -76,13 +76,13 @@ def explore(
     import numpy as np
 
     from genexplore.core.config import check_choice, check_int
-    from genexplore.world.grid import UNKNOWN
-    from genexplore.world.mapio import load_map
     from genexplore.mission import MissionConfig, apply_setting, available_settings, run_trial
     from genexplore.mission.trial import check_predictor_name, check_starts, choose_starts, scale_to_resolution
 
     # -- every option is checked here, before any work or any file --------------------------
     from genexplore.predictors.resampled import LARGE_MODES
+    from genexplore.world.grid import UNKNOWN
+    from genexplore.world.mapio import load_map
 
     check_choice("--reward", reward, available_settings())
     check_choice("--large-maps", large_maps, LARGE_MODES)
@@ -125,8 +125,8 @@ def explore(
                f"({w:g} m x {h:g} m, origin {ox:g}, {oy:g})")
     if n_outside:
         typer.echo(f"{n_outside} cells unknown in the map are outside the world: not traversable, not counted")
-    from genexplore.predictors.resampled import TRAINING_RESOLUTION_M, ResampledPredictor
     from genexplore.predictors import load_predictor
+    from genexplore.predictors.resampled import TRAINING_RESOLUTION_M, ResampledPredictor
 
     model = ResampledPredictor(load_predictor(predictor), res, large=large_maps)
     if not model.passthrough(grid.shape):

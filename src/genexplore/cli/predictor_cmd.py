@@ -151,7 +151,11 @@ def export_cmd(
 def list_cmd() -> None:
     """The predictor families, and which have a shipped checkpoint."""
     from genexplore.predictors.registry import (
-        DEFAULT_PREDICTOR, available_predictors, predictor_class, shipped_checkpoint)
+        DEFAULT_PREDICTOR,
+        available_predictors,
+        predictor_class,
+        shipped_checkpoint,
+    )
 
     for name in available_predictors():  # installed plug-ins included
         if name == "default":

@@ -1,7 +1,8 @@
 """Typed dataclass configs: validation helpers and JSON round trips.
 
 Every config in genexplore is a frozen dataclass that validates itself in ``__post_init__``
-and raises :class:`~genexplore.core.errors.InputError` (a ``ValueError``) naming the field, the bad value and what is allowed.  The resolved
+and raises :class:`~genexplore.core.errors.InputError` (a ``ValueError``) naming the field, the bad
+value and what is allowed.  The resolved
 config is saved as JSON beside every result with :func:`save_config`.
 """
 

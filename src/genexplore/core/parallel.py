@@ -214,7 +214,8 @@ def _stop_workers(pool: Any) -> None:
     """End the pool's workers now, without waiting for the jobs they are running.
 
     On Ctrl-C, a job's error or a consumer that stops early, the executor's own shutdown
-    waits for every job in flight, which can be a whole trial per worker.  The callers write every result as it arrives and redo unfinished jobs on resume, so
+    waits for every job in flight, which can be a whole trial per worker.  The callers write every
+    result as it arrives and redo unfinished jobs on resume, so
     nothing is lost by ending the jobs in flight.  ``_processes`` is the executor's only handle
     on its workers (private, but present in every CPython since 3.2)."""
     processes = list((getattr(pool, "_processes", None) or {}).values())

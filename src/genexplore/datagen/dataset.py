@@ -49,7 +49,8 @@ chunked by :data:`SMALL_CHUNK_MAPS` maps.  Zarr's local store writes each file t
 name and renames it into place, so a file is always either its old or its new version.  The
 single writer stores a map's truth, labels, snapshots, coverage, time, validity and checksums
 and only then sets ``done`` (the small rows of up to :data:`FLUSH_MAPS` maps are buffered and
-written together, ``done`` last, when the writer is opened with ``flush_maps``); a run killed at any moment leaves some maps without ``done``,
+written together, ``done`` last, when the writer is opened with ``flush_maps``); a run killed at
+any moment leaves some maps without ``done``,
 and a restart rewrites exactly those (generation is deterministic, so rewriting is
 idempotent).  The store skeleton itself is created in a temporary directory
 (``.<name>.creating-*``) and renamed into place, so a half-created store never exists.

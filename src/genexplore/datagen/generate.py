@@ -35,12 +35,12 @@ from typing import Any, Callable
 import numpy as np
 
 from genexplore.core.config import check_instance, check_int, check_number, check_positive, to_dict
+from genexplore.core.errors import InputError
+from genexplore.core.parallel import check_backend, run_jobs
 from genexplore.datagen.dataset import FLUSH_MAPS, MapBlock, SplitLayout, StoreWriter
 from genexplore.datagen.robots import BounceConfig, map_field, run_rollout, start_cells
-from genexplore.core.errors import InputError
-from genexplore.world.grid import observable_mask
 from genexplore.robot.lidar import LidarConfig
-from genexplore.core.parallel import check_backend, run_jobs
+from genexplore.world.grid import observable_mask
 from genexplore.world.town import TOWN_VERSION, TownConfig, generate_town
 
 TRAIN_LEVELS: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)

@@ -53,8 +53,6 @@ from numba import njit
 
 from genexplore.core.config import check_bool, check_int, check_number, check_positive, check_range
 from genexplore.core.errors import InputError
-from genexplore.world.grid import OCCUPIED, OccupancyGrid, dilate_cross, observable_mask
-from genexplore.world.starts import clearance_cells, edge_start_cells, obstacle_distance
 from genexplore.robot.lidar import (
     LidarConfig,
     inverse_directions,
@@ -62,6 +60,8 @@ from genexplore.robot.lidar import (
     scan_kernel,
     scan_pending_kernel,
 )
+from genexplore.world.grid import OCCUPIED, OccupancyGrid, dilate_cross, observable_mask
+from genexplore.world.starts import clearance_cells, edge_start_cells, obstacle_distance
 
 TRAIN_LEVELS: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 TEST_LEVELS: tuple[float, ...] = (0.2, 0.35, 0.5, 0.65, 0.8)

@@ -244,7 +244,8 @@ def paired_markdown(rows: list[dict]) -> list[str]:
     if not rows:
         return lines + ["Only one reward has trials: nothing to pair."]
     lines += [
-        "| a | b | quantity | threshold | n | censored a / b | median a | median b | median a - b | 95 % CI | Wilcoxon p | median a / b |",
+        "| a | b | quantity | threshold | n | censored a / b | median a | median b | median a - b | 95 % CI "
+        "| Wilcoxon p | median a / b |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in rows:

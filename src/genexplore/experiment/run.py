@@ -48,8 +48,8 @@ import numpy as np
 from genexplore.core.config import check_choice, check_int, check_positive, from_dict, to_dict
 from genexplore.core.errors import InputError
 from genexplore.core.fileio import atomic_write_text, exclusive_lock
-from genexplore.mission import MissionConfig, TrialLog, available_settings, run_trial
 from genexplore.core.parallel import check_backend, run_jobs
+from genexplore.mission import MissionConfig, TrialLog, available_settings, run_trial
 from genexplore.world.town import TownConfig
 
 EXPERIMENT_FORMAT = "genexplore-experiment-v1"
@@ -247,8 +247,8 @@ def check_maps(config: ExperimentConfig, grids: list[Any] | None = None) -> None
 
 def _run_map_trial(config: ExperimentConfig, reward: str, trial: int, rng: np.random.Generator,
                    predictor: Any) -> TrialLog:
-    from genexplore.world.mapio import load_map
     from genexplore.predictors.resampled import ResampledPredictor
+    from genexplore.world.mapio import load_map
 
     path = config.maps[trial]
     grid = load_map(path)

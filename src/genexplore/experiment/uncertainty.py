@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -96,8 +96,8 @@ def score_trial(log: Any, *, setting: str = "", trial: int = 0) -> list[dict[str
     """One row per snapshot level and signal (the driver first, then every ``signal/<name>``):
     AUROC, AP, scored and wrong cells, their share (the AP of a random signal) and the ECE of
     the prediction on the level's cells (the same for every signal of a level)."""
-    from genexplore.world.grid import observable_mask
     from genexplore.uncertainty.scores import calibration, uncertainty_scores
+    from genexplore.world.grid import observable_mask
 
     rows: list[dict[str, Any]] = []
     observable = observable_mask(np.asarray(log.truth))
@@ -132,8 +132,8 @@ def score_trial(log: Any, *, setting: str = "", trial: int = 0) -> list[dict[str
 def calibrate_trial(log: Any) -> dict[str, dict[str, Any]]:
     """Per snapshot level, :func:`genexplore.uncertainty.scores.calibration` of the prediction on the
     unknown observable cells (with the per-bin sums that pool over trials)."""
-    from genexplore.world.grid import observable_mask
     from genexplore.uncertainty.scores import calibration
+    from genexplore.world.grid import observable_mask
 
     observable = observable_mask(np.asarray(log.truth))
     out = {}

@@ -86,8 +86,8 @@ import numpy as np
 
 from genexplore.core.config import check_bool, check_choice, check_instance, check_int
 from genexplore.core.errors import InputError
-from genexplore.world.grid import UNKNOWN, OccupancyGrid
 from genexplore.mission.config import MissionConfig
+from genexplore.world.grid import UNKNOWN, OccupancyGrid
 from genexplore.world.town import TownConfig
 
 try:  # the env extra: pip install genexplore[env]
@@ -95,7 +95,8 @@ try:  # the env extra: pip install genexplore[env]
     from gymnasium import spaces
     from pettingzoo import ParallelEnv
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
-    raise ImportError("genexplore.interfaces.env needs gymnasium and pettingzoo: pip install 'genexplore[env]'") from exc
+    raise ImportError("genexplore.interfaces.env needs gymnasium and pettingzoo: "
+                      "pip install 'genexplore[env]'") from exc
 
 ENV_ID = "genexplore/Explore-v0"
 REWARDS = ("new_cells", "accuracy_gain", "entropy_reduction")
@@ -236,8 +237,8 @@ class ExploreParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self._predictor = predictor
         if self.config.predict and predictor is None:
-            from genexplore.predictors import load_predictor
             from genexplore.mission.trial import check_predictor_name
+            from genexplore.predictors import load_predictor
 
             check_predictor_name(mission.predictor)
             self._predictor = load_predictor(mission.predictor)
@@ -404,10 +405,10 @@ class _EnvState:
 
     def __init__(self, world: Any, config: EnvConfig, predictor: Any, starts_m: np.ndarray,
                  rng_pred: np.random.Generator, town_meta: dict | None):
-        from genexplore.uncertainty.signals import make_signal
-        from genexplore.robot.lidar import Lidar
         from genexplore.mission.loop import Robot, _TeamMap
+        from genexplore.robot.lidar import Lidar
         from genexplore.robot.planner import GridPlanner
+        from genexplore.uncertainty.signals import make_signal
 
         m = config.mission
         self.cfg, self.m = config, m

@@ -242,8 +242,8 @@ def export_mcap(log_or_dir, out: str | Path) -> Path:
     """Write the trial log (a :class:`~genexplore.mission.TrialLog` or its folder) as a ROS 2
     MCAP recording at ``out`` (written atomically); returns ``out``."""
     try:
-        from mcap.writer import Writer
         from mcap.well_known import MessageEncoding, SchemaEncoding
+        from mcap.writer import Writer
         from mcap_ros2._dynamic import serialize_dynamic
     except ImportError:  # pragma: no cover - depends on the installed extras
         raise InputError("MCAP export needs the 'ros' extra: pip install 'genexplore[ros]' "

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from genexplore.allocation.acbba import ACBBAConfig, NetworkConfig
+from genexplore.allocation.tasks import TaskConfig
 from genexplore.core.config import (
     check_bool,
     check_choice,
@@ -26,10 +27,9 @@ from genexplore.core.config import (
     from_dict,
     to_dict,
 )
-from genexplore.uncertainty.signals import EntropyConfig
 from genexplore.core.errors import InputError
 from genexplore.robot.lidar import LidarConfig
-from genexplore.allocation.tasks import TaskConfig
+from genexplore.uncertainty.signals import EntropyConfig
 
 START_MODES = ("together", "scattered", "region")
 TRAVEL_MODES = ("geodesic", "straight")

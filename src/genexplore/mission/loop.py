@@ -16,12 +16,12 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from genexplore.uncertainty.signals import make_signal
-from genexplore.world.grid import OCCUPIED, UNKNOWN, OccupancyGrid, observable_mask
-from genexplore.robot.lidar import Lidar
 from genexplore.mission.config import MissionConfig
 from genexplore.mission.log import TrialLog, TrialRecorder
+from genexplore.robot.lidar import Lidar
 from genexplore.robot.planner import polyline_hits, segment_hits, stamp_offsets
+from genexplore.uncertainty.signals import make_signal
+from genexplore.world.grid import OCCUPIED, UNKNOWN, OccupancyGrid, observable_mask
 
 TIMED_PARTS = ("predict", "entropy", "tasks", "reward", "allocate", "motion", "scan", "metrics", "scoring")
 
@@ -116,9 +116,9 @@ class Simulation:
     def __init__(self, truth: OccupancyGrid, config: MissionConfig, predictor: Any, starts_m: np.ndarray,
                  town_meta: dict | None, streams: list[np.random.Generator]):
         from genexplore.allocation.acbba import Team
-        from genexplore.robot.planner import GridPlanner
         from genexplore.allocation.rewards import make_reward
         from genexplore.allocation.tasks import TaskPool
+        from genexplore.robot.planner import GridPlanner
 
         self.cfg = config
         self.predictor = predictor

@@ -13,10 +13,10 @@ import numpy as np
 
 from genexplore.core.config import check_instance
 from genexplore.core.errors import InputError
-from genexplore.world.grid import OccupancyGrid
 from genexplore.mission.config import MissionConfig
 from genexplore.mission.log import TrialLog
 from genexplore.mission.loop import Simulation
+from genexplore.world.grid import OccupancyGrid
 
 
 def simulation_grid(truth: OccupancyGrid) -> OccupancyGrid:

@@ -14,6 +14,7 @@ Plug-in families (an installed package's ``genexplore.predictors`` entry point, 
 :func:`register_predictor`) can check themselves with :func:`check_predictor`.
 """
 
+from genexplore.predictors.checker import PredictorCheckError, check_predictor
 from genexplore.predictors.registry import (
     DEFAULT_PREDICTOR,
     available_predictors,
@@ -22,7 +23,6 @@ from genexplore.predictors.registry import (
     register_predictor,
     shipped_checkpoint,
 )
-from genexplore.predictors.checker import PredictorCheckError, check_predictor
 
 __all__ = [
     "DEFAULT_PREDICTOR",

@@ -24,9 +24,9 @@ import numpy as np
 
 from genexplore.core.config import check_int
 from genexplore.core.errors import InputError
-from genexplore.world.grid import OccupancyGrid
 from genexplore.predictors.base import _as_cells
 from genexplore.predictors.data import dihedral
+from genexplore.world.grid import OccupancyGrid
 
 #: The number of symmetries of the square.
 N_TRANSFORMS = 8

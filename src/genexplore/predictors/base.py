@@ -25,8 +25,8 @@ import numpy as np
 
 from genexplore.core.config import check_int
 from genexplore.core.errors import DataError, InputError
-from genexplore.world.grid import OccupancyGrid, _check_cells
 from genexplore.predictors.registry import CHECKPOINT_FORMAT, CONFIG_NAME, checkpoint_class
+from genexplore.world.grid import OccupancyGrid, _check_cells
 
 __all__ = ["MapPredictor", "CHECKPOINT_FORMAT", "CONFIG_NAME", "WEIGHTS_NAME", "check_generator",
            "check_finite_weights"]

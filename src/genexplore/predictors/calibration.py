@@ -112,8 +112,8 @@ def snapshot_calibrations(predictor: Any, snaps: np.ndarray, truths: np.ndarray,
     """:func:`genexplore.uncertainty.scores.calibration` of ``predictor.predict`` per snapshot, on its
     unknown cells (with ``observable_only``: its unknown cells a lidar can ever see,
     :func:`genexplore.world.grid.observable_mask`, the cells the mission's accuracy counts)."""
-    from genexplore.world.grid import OCCUPIED, UNKNOWN, observable_mask
     from genexplore.uncertainty.scores import calibration
+    from genexplore.world.grid import OCCUPIED, UNKNOWN, observable_mask
 
     results = []
     for i in range(0, len(snaps), 16):

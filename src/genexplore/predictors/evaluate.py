@@ -161,11 +161,11 @@ def evaluate(
     from tqdm.auto import tqdm
 
     from genexplore.datagen.dataset import SnapshotStore
-    from genexplore.world.grid import OCCUPIED, UNKNOWN
-    from genexplore.uncertainty.scores import calibration, pool_calibration
-    from genexplore.world.metrics import pool_prediction_metrics, prediction_metrics
     from genexplore.predictors.data import iter_rows
     from genexplore.predictors.registry import load_predictor
+    from genexplore.uncertainty.scores import calibration, pool_calibration
+    from genexplore.world.grid import OCCUPIED, UNKNOWN
+    from genexplore.world.metrics import pool_prediction_metrics, prediction_metrics
 
     if not models:
         raise InputError("evaluate needs at least one model")

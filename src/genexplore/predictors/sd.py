@@ -45,8 +45,8 @@ from genexplore.core.config import (
     check_range,
 )
 from genexplore.core.errors import DataError, InputError
-from genexplore.predictors.data import DataConfig
 from genexplore.predictors.common import check_resolution
+from genexplore.predictors.data import DataConfig
 from genexplore.predictors.torch_base import TorchPredictor, torch_generator
 
 PROMPT = "an occupancy grid"
@@ -251,8 +251,8 @@ def finetune(
     from tqdm.auto import tqdm
 
     from genexplore.core.config import to_dict
-    from genexplore.datagen.dataset import SnapshotStore
     from genexplore.core.fileio import atomic_write_text, read_json_file
+    from genexplore.datagen.dataset import SnapshotStore
     from genexplore.predictors.data import SnapshotBatches
 
     config = config or SDFinetuneConfig()

@@ -179,7 +179,8 @@ class TorchPredictor(MapPredictor):
         so in-place weight updates reach it.  It is kept per ``key`` and per input shape
         without the batch dimension (the first call traces, about a second for ``lama``;
         the recorded graph takes any batch size, which the same tests check for a batch other
-        than the traced one) and dropped by :meth:`reset_backend`.  Eager mode is used instead when :attr:`trace_inference` is
+        than the traced one) and dropped by :meth:`reset_backend`.  Eager mode is used instead when
+        :attr:`trace_inference` is
         off, on a non-CPU device, or while ``module`` is in training mode."""
         import warnings
 

@@ -35,9 +35,9 @@ import contextlib
 import csv
 import json
 import math
-import re
 import os
 import platform
+import re
 import sys
 import time
 from dataclasses import dataclass, field

@@ -5,7 +5,8 @@ Rules (tested in ``tests/test_planner.py``):
 * **What blocks.**  Known occupied cells, grown by the robot radius, block; unknown cells are
   treated as free (optimistic planning: the mission re-plans when a newly seen obstacle cuts a
   path: the mission tests each remaining path against the footprints of the obstacles seen
-  since the last check with :func:`polyline_hits`, the one segment-against-grid test).  A cell is blocked when the distance between
+  since the last check with :func:`polyline_hits`, the one segment-against-grid test).  A cell is
+  blocked when the distance between
   its centre and the centre of the nearest occupied cell is below
   ``robot_radius_m + resolution_m / 2`` (the robot, standing on a cell centre, overlaps the
   occupied cell's square).  Occupied cells are always grown by at least their 8 neighbours:

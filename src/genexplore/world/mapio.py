@@ -43,13 +43,10 @@ from __future__ import annotations
 import functools
 import io
 import json
-import os
-import stat
 import warnings
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO, Iterator
+from typing import Any, BinaryIO
 
 import numpy as np
 

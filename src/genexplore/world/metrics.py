@@ -40,7 +40,7 @@ from numba import njit
 from scipy import ndimage
 
 from genexplore.core.errors import InputError
-from genexplore.world.grid import OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells, coverage
+from genexplore.world.grid import OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells
 
 
 def _cells(name: str, cells) -> np.ndarray:

@@ -12,7 +12,6 @@ from genexplore.allocation.acbba import (
     straight_line_travel,
 )
 from genexplore.allocation.acbba.agent import NONE
-
 from tests.helpers.acbba import brute_force_optimum, check_allocation, make_team, property_team, random_instance
 
 
@@ -67,7 +66,8 @@ def test_withdrawn_bid_never_comes_back_from_a_stale_relay():
 def _agent(bundle_size=3):
     cfg = ACBBAConfig(bundle_size=bundle_size, discount=0.9)
     agent = Agent(0, (0.0, 0.0), cfg, straight_line_travel(1.0))
-    agent.add_tasks([Task(10, 1.0, 0.0, 1.0), Task(11, 2.0, 0.0, 1.0), Task(12, 3.0, 0.0, 1.0), Task(13, 0.0, 5.0, 0.2)])
+    agent.add_tasks([Task(10, 1.0, 0.0, 1.0), Task(11, 2.0, 0.0, 1.0), Task(12, 3.0, 0.0, 1.0),
+                     Task(13, 0.0, 5.0, 0.2)])
     return agent
 
 

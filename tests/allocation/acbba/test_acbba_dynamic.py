@@ -1,9 +1,7 @@
 import numpy as np
-
-from genexplore.allocation.acbba import ACBBAConfig, NetworkConfig, Task, Team
-
 import pytest
 
+from genexplore.allocation.acbba import ACBBAConfig, NetworkConfig, Task, Team
 from tests.helpers.acbba import check_agreement, check_allocation, make_team, property_team
 
 
@@ -74,7 +72,8 @@ def test_pluggable_travel_time_is_used_and_cached():
         calls.append(agent_id)
         return np.abs(dst - src).sum(axis=1) / 2.0
 
-    team = Team({0: (0.0, 0.0), 1: (10.0, 0.0)}, ACBBAConfig(), NetworkConfig(), np.random.default_rng(0), travel_time=manhattan)
+    team = Team({0: (0.0, 0.0), 1: (10.0, 0.0)}, ACBBAConfig(), NetworkConfig(), np.random.default_rng(0),
+                travel_time=manhattan)
     team.set_tasks([Task(j, float(j), 3.0, 1.0) for j in range(8)])
     alloc = team.run()
     assert alloc.converged and set(calls) == {0, 1}

@@ -17,7 +17,8 @@ def test_topologies_and_range():
     assert adj.neighbours(3, ids, _pos(4)) == [0] and adj.neighbours(1, ids, _pos(4)) == []
     ranged = Network(NetworkConfig(range_m=15.0), np.random.default_rng(0))
     assert ranged.neighbours(1, ids, _pos(4)) == [0, 2]
-    assert ranged.components(ids, {0: np.zeros(2), 1: np.ones(2), 2: np.full(2, 99.0), 3: np.full(2, 98.0)}) == [[0, 1], [2, 3]]
+    far = {0: np.zeros(2), 1: np.ones(2), 2: np.full(2, 99.0), 3: np.full(2, 98.0)}
+    assert ranged.components(ids, far) == [[0, 1], [2, 3]]
 
 
 def test_loss_and_latency_draws():

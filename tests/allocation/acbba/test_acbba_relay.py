@@ -6,8 +6,16 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from genexplore.allocation.acbba import ACBBAConfig, Agent, Message, Network, NetworkConfig, Task, Team, straight_line_travel
-
+from genexplore.allocation.acbba import (
+    ACBBAConfig,
+    Agent,
+    Message,
+    Network,
+    NetworkConfig,
+    Task,
+    Team,
+    straight_line_travel,
+)
 from tests.helpers.acbba import check_allocation, make_team
 
 LINE = {0: (0.0, 0.0), 1: (10.0, 0.0), 2: (20.0, 0.0)}  # ends 20 m apart, each 10 m from the middle

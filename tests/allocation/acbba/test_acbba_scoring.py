@@ -1,8 +1,14 @@
 import numpy as np
 import pytest
 
-from genexplore.allocation.acbba import ACBBAConfig, Task, TravelCache, insertion_gains, path_score, straight_line_travel
-
+from genexplore.allocation.acbba import (
+    ACBBAConfig,
+    Task,
+    TravelCache,
+    insertion_gains,
+    path_score,
+    straight_line_travel,
+)
 from tests.helpers.acbba import euclid
 
 

@@ -47,7 +47,8 @@ registers it rewrote, with their values then (the ACBBA papers' "send the change
 per time step" rather than one message per change; on the all-to-all network this cut 30
 agents x 50 tasks from 164 k message copies to 3 k, with the same allocation).  The network
 relays a broadcast through teammates to every agent joined to the sender by a chain of links
-(latency per hop), so an agent never needs to forward what it heard.  Messages carry ``(task, bid, bidder, bidder's stamp)`` entries.
+(latency per hop), so an agent never needs to forward what it heard.  Messages carry
+``(task, bid, bidder, bidder's stamp)`` entries.
 
 Why not the published ACBBA decision table: its cells let a receiver re-stamp information that
 is not its own ("update time & rebroadcast", and taking a rival's bid stamped now when outbid).

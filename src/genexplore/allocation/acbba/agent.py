@@ -113,7 +113,7 @@ class Agent:
 
     def _derive(self, cols: list[int] | np.ndarray) -> None:
         """Winner, winning bid and its stamp of tasks ``cols`` recomputed from their registers
-        (nobody bidding: winner ``NONE``, bid 0; agents out of reach bid nothing).""" 
+        (nobody bidding: winner ``NONE``, bid 0; agents out of reach bid nothing)."""
         cols = np.asarray(cols, dtype=np.intp)
         if cols.size == 0:
             return

@@ -6,7 +6,8 @@ communication range; a broadcast is relayed hop by hop through teammates, so it 
 agent joined to the sender by a chain of links (its connected group, :meth:`Network.reach`),
 after ``latency_s`` per hop plus one uniform draw in ``[0, latency_jitter_s)`` (so copies
 overtake each other when the jitter exceeds the gap between sends).  Each copy is dropped
-independently with ``loss_prob`` (end to end).  Every draw comes from the ``numpy.random.Generator`` passed in, in event order,
+independently with ``loss_prob`` (end to end).  Every draw comes from the
+``numpy.random.Generator`` passed in, in event order,
 so one seed gives one message trace.
 """
 
