@@ -68,7 +68,7 @@ def test_generate_then_info(tmp_path, config_file, capsys):
     rc = main(["dataset", "generate", "--config", str(config_file), "--out", str(out),
                "--train-maps", "2", "--test-rollouts", "2", "--seed", "5", "--no-progress"])
     err = capsys.readouterr().err
-    assert rc == 2 and "different config (differs in config.seed)" in err
+    assert rc == 2 and "different config (config.seed: stored" in err
     assert len(err.strip().splitlines()) == 1
 
 

@@ -122,9 +122,9 @@ def test_reopen_accepts_same_config_and_refuses_another(store):
         assert writer.done("train").tolist() == [True, False, True, True]
     other = json.loads(json.dumps(ATTRS))
     other["config"]["seed"] = 4
-    with pytest.raises(ValueError, match=r"different config \(differs in config.seed\)"):
+    with pytest.raises(ValueError, match=r"different config \(config.seed: stored"):
         StoreWriter.open_or_create(store, [_layout()], other)
-    with pytest.raises(ValueError, match="different town_version"):
+    with pytest.raises(ValueError, match=r"different config \(town_version: stored .town-test., asked .town-v9.\)"):
         StoreWriter.open_or_create(store, [_layout()], {**ATTRS, "town_version": "town-v9"})
 
 

@@ -167,7 +167,7 @@ def test_workers_do_not_change_the_data(tmp_path):
 def test_rerun_with_another_config_is_refused(tmp_path):
     out = tmp_path / "ds.zarr"
     generate_dataset(tiny_config(n_train=1, n_test=1), out, workers=1, progress=False)
-    with pytest.raises(ValueError, match=r"different config \(differs in config.seed\)"):
+    with pytest.raises(ValueError, match=r"different config \(config.seed: stored"):
         generate_dataset(tiny_config(seed=2, n_train=1, n_test=1), out, workers=1,
                          progress=False)
     with pytest.raises(ValueError, match="n_maps"):

@@ -164,3 +164,55 @@ def save_config(path: str | Path, config: Any, **extra: Any) -> Path:
     """Write the resolved config (plus ``extra`` keys) as JSON, atomically."""
     payload = {"config": to_dict(config), **extra}
     return atomic_write_text(path, json.dumps(payload, indent=2, sort_keys=True) + "\n")
+
+
+_MISSING = object()
+
+
+class Difference(typing.NamedTuple):
+    """One place where a stored config and the one asked for differ: a dotted ``path``
+    (``config.seed``, ``splits[1].n_maps``; ``""`` for the whole value) and both values
+    (:data:`MISSING` stands for a key that one side lacks)."""
+
+    path: str
+    stored: Any
+    wanted: Any
+
+    def __str__(self) -> str:
+        def show(v: Any) -> str:
+            return "(missing)" if v is _MISSING else repr(v)
+
+        return f"{self.path or '<root>'}: stored {show(self.stored)}, asked {show(self.wanted)}"
+
+
+MISSING = _MISSING
+
+
+def config_differences(stored: Any, wanted: Any, prefix: str = "") -> list[Difference]:
+    """Every place where two JSON-like values (dicts, lists, scalars) differ, by path.
+
+    Dicts are compared key by key (sorted), lists of equal length item by item; anything else
+    is one :class:`Difference` when unequal.  The one comparison behind every "resume refused"
+    message (:func:`resume_refused`)."""
+    if isinstance(stored, dict) and isinstance(wanted, dict):
+        out: list[Difference] = []
+        for key in sorted(set(stored) | set(wanted), key=str):
+            path = f"{prefix}.{key}" if prefix else str(key)
+            out += config_differences(stored.get(key, _MISSING), wanted.get(key, _MISSING), path)
+        return out
+    if isinstance(stored, list) and isinstance(wanted, list) and len(stored) == len(wanted):
+        out = []
+        for i, (a, b) in enumerate(zip(stored, wanted)):
+            out += config_differences(a, b, f"{prefix}[{i}]")
+        return out
+    if stored is _MISSING or wanted is _MISSING or stored != wanted:
+        return [Difference(prefix, stored, wanted)]
+    return []
+
+
+def resume_refused(what: str, diffs: typing.Sequence[Difference], advice: str, *, limit: int = 4) -> str:
+    """The one line that refuses to resume ``what`` (a folder or file, named) because it was
+    made with a different config: the first ``limit`` differences, then ``advice``."""
+    shown = "; ".join(str(d) for d in diffs[:limit]) or "its format differs"
+    more = f"; and {len(diffs) - limit} more" if len(diffs) > limit else ""
+    return f"cannot resume {what}: it was made with a different config ({shown}{more}); {advice}"

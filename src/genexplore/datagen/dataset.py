@@ -78,7 +78,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from genexplore.core.config import check_int
+from genexplore.core.config import check_int, config_differences, resume_refused
 from genexplore.core.errors import DataError, InputError
 from genexplore.core.fileio import exclusive_lock
 
@@ -309,25 +309,6 @@ def _jsonable(value: Any) -> Any:
     return json.loads(json.dumps(value))
 
 
-def _differences(stored: Any, wanted: Any, prefix: str = "") -> list[str]:
-    """Dotted paths where two JSON-like values differ (for a readable refusal message)."""
-    if isinstance(stored, dict) and isinstance(wanted, dict):
-        out: list[str] = []
-        for key in sorted(set(stored) | set(wanted)):
-            path = f"{prefix}.{key}" if prefix else str(key)
-            if key not in stored or key not in wanted:
-                out.append(path)
-            else:
-                out.extend(_differences(stored[key], wanted[key], path))
-        return out
-    if isinstance(stored, list) and isinstance(wanted, list) and len(stored) == len(wanted):
-        out = []
-        for i, (a, b) in enumerate(zip(stored, wanted)):
-            out.extend(_differences(a, b, f"{prefix}[{i}]"))
-        return out
-    return [] if stored == wanted else [prefix or "<root>"]
-
-
 def lock_file(path: str | Path) -> Path:
     """The lock file of the store at ``path``: ``.<name>.lock`` beside it (it exists before
     the store does, so it also guards the store's creation)."""
@@ -417,15 +398,12 @@ class StoreWriter:
             shutil.rmtree(stale, ignore_errors=True)
         if path.exists():
             reader = SnapshotStore.open(path)  # validates the format
-            for key in ("town_version", "config"):
-                diff = _differences(reader.attrs.get(key), attrs.get(key))
-                if diff:
-                    where = ", ".join(f"{key}.{d}" if key == "config" else d for d in diff[:6])
-                    raise InputError(
-                        f"dataset store {path} was made with a different {key} "
-                        f"(differs in {where}); rerun with the same options to resume, or "
-                        "choose another --out"
-                    )
+            diff = config_differences({k: reader.attrs.get(k) for k in ("town_version", "config")},
+                                      {k: attrs.get(k) for k in ("town_version", "config")})
+            if diff:
+                raise InputError(resume_refused(
+                    f"dataset store {path}", diff,
+                    "rerun with the same options to resume, or write to another store"))
             _remove_partial_files(path)
             damage = reader.verify(progress=progress)
             writer = cls(path, zarr.open_group(str(path), mode="r+"))

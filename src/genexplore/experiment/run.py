@@ -45,7 +45,15 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.core.config import check_choice, check_int, check_positive, from_dict, to_dict
+from genexplore.core.config import (
+    check_choice,
+    check_int,
+    check_positive,
+    config_differences,
+    from_dict,
+    resume_refused,
+    to_dict,
+)
 from genexplore.core.errors import InputError
 from genexplore.core.fileio import atomic_write_text, exclusive_lock
 from genexplore.core.parallel import check_backend, run_jobs
@@ -320,26 +328,13 @@ def _check_or_write_config(out: Path, config: ExperimentConfig) -> None:
 
         stored = read_json_file(path, "experiment config (remove it or use another --out)")
         if stored != wanted:
-            diffs = _differences(stored.get("config", {}) if isinstance(stored, dict) else {}, wanted["config"])
-            raise InputError(
-                f"{out} holds an experiment with a different config ({'; '.join(diffs[:4]) or 'format differs'}); "
-                f"use another --out or the same options"
-            )
+            diffs = config_differences(stored.get("config", {}) if isinstance(stored, dict) else {}, wanted["config"])
+            raise InputError(resume_refused(f"the experiment in {out}", diffs,
+                                            "use another output folder or the same options"))
         return
     if (out / "trials").exists():
         raise InputError(f"{out} has trials but no experiment.json; use another --out")
     atomic_write_text(path, json.dumps(wanted, indent=2, sort_keys=True) + "\n")
-
-
-def _differences(stored: Any, wanted: Any, prefix: str = "") -> list[str]:
-    if isinstance(stored, dict) and isinstance(wanted, dict):
-        out: list[str] = []
-        for key in sorted(set(stored) | set(wanted)):
-            out += _differences(stored.get(key), wanted.get(key), f"{prefix}{key}.")
-        return out
-    if stored != wanted:
-        return [f"{prefix.rstrip('.')}: stored {stored!r}, asked {wanted!r}"]
-    return []
 
 
 def run_experiment(
@@ -504,9 +499,9 @@ def run_sweep(config: ExperimentConfig, robots: Any, out: str | Path, **kwargs: 
 
             stored = read_json_file(path, "sweep config (remove it or use another --out)")
             if stored != wanted:
-                diffs = _differences(stored if isinstance(stored, dict) else {}, wanted)
-                raise InputError(f"{out} holds a sweep with a different config "
-                                 f"({'; '.join(diffs[:4]) or 'format differs'}); use another --out or the same options")
+                diffs = config_differences(stored if isinstance(stored, dict) else {}, wanted)
+                raise InputError(resume_refused(f"the team-size sweep in {out}", diffs,
+                                                "use another output folder or the same options"))
         elif any(p.name != ".lock" for p in out.iterdir()):
             raise InputError(f"{out} is not empty and holds no sweep.json; use another --out")
         else:

@@ -53,7 +53,9 @@ from genexplore.core.config import (
     check_int,
     check_number,
     check_positive,
+    config_differences,
     from_dict,
+    resume_refused,
     to_dict,
 )
 from genexplore.core.errors import DataError, InputError
@@ -221,11 +223,6 @@ class _Ema:
                     self.state[k].mul_(self.decay).add_(v.detach(), alpha=1.0 - self.decay)
                 else:
                     self.state[k].copy_(v)
-
-
-def _config_diff(stored: dict, wanted: dict) -> list[str]:
-    keys = sorted(set(stored) | set(wanted))
-    return [k for k in keys if stored.get(k) != wanted.get(k)]
 
 
 def _log_step(row: list[str], width: int) -> float | None:
@@ -408,23 +405,23 @@ class _Run:
             )
         stored_train = dict(meta["train_config"])
         wanted_train = to_dict(config)
-        diff = [k for k in _config_diff(stored_train, wanted_train) if k not in RESUMABLE_CHANGES]
+        diff = [d for d in config_differences(stored_train, wanted_train)
+                if d.path.split(".")[0] not in RESUMABLE_CHANGES]
         if diff:
-            raise InputError(
-                f"cannot resume {ckpt_path}: training option(s) {', '.join(diff)} differ from the "
-                "checkpoint's; use the same options (only steps, checkpoint_every, log_every, "
-                "threads, device may change) or choose another --out"
-            )
+            raise InputError(resume_refused(
+                f"training checkpoint {ckpt_path}", diff,
+                "use the same training options (only steps, checkpoint_every, log_every, threads and "
+                "device may change) or another output folder"))
         # the checkpoint's config through the config class, so a field added to the class
         # since (at its default) does not block the resume
         stored_model = to_dict(_model_config(model_name, meta["model_config"])[1])
         if self.model_config is not None:
             wanted_model = to_dict(_model_config(model_name, self.model_config)[1])
             if wanted_model != stored_model:
-                raise InputError(
-                    f"cannot resume {ckpt_path}: the model config differs from the checkpoint's "
-                    f"(fields {', '.join(_config_diff(stored_model, wanted_model))})"
-                )
+                raise InputError(resume_refused(
+                    f"training checkpoint {ckpt_path}", config_differences(stored_model, wanted_model),
+                    "the model config differs from the checkpoint's: use the same model options or "
+                    "another output folder"))
         self.model_config = meta["model_config"]
         return tensors, meta
 
