@@ -5,6 +5,7 @@ import pytest
 
 from genexplore.cli import main
 from tests.helpers.predictors import TINY_LAMA, write_tiny_store
+from tests.helpers.registries import scratch_registry
 
 
 @pytest.fixture(scope="module")
@@ -78,8 +79,7 @@ def test_list_shows_installed_plugins(monkeypatch, capsys):
 
     from genexplore.predictors import registry
 
-    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
-    monkeypatch.setattr(registry, "_entry_points_loaded", False)
+    scratch_registry(monkeypatch, registry.PREDICTORS, reread_entry_points=True)
     ep = importlib.metadata.EntryPoint("myprior", "genexplore.predictors.prior:PriorPredictor",
                                        registry.ENTRY_POINT_GROUP)
     monkeypatch.setattr(importlib.metadata, "entry_points",

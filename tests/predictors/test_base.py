@@ -12,6 +12,7 @@ from genexplore.predictors.lama import LamaPredictor
 from genexplore.predictors.prior import PriorPredictor
 from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from tests.helpers.predictors import TINY_FAMILIES, TINY_LAMA
+from tests.helpers.registries import scratch_registry
 
 FAMILIES = ("prior", "lama", "repaint", "ldm", "sd")
 
@@ -107,8 +108,7 @@ def test_installed_plugins_load_through_entry_points(monkeypatch, tmp_path):
 
     from genexplore.predictors import registry
 
-    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
-    monkeypatch.setattr(registry, "_entry_points_loaded", False)
+    scratch_registry(monkeypatch, registry.PREDICTORS, reread_entry_points=True)
     eps = [importlib.metadata.EntryPoint("myprior", "genexplore.predictors.prior:PriorPredictor",
                                          registry.ENTRY_POINT_GROUP),
            importlib.metadata.EntryPoint("lama", "genexplore.predictors.prior:PriorPredictor",
@@ -123,6 +123,43 @@ def test_installed_plugins_load_through_entry_points(monkeypatch, tmp_path):
     assert isinstance(load_predictor("myprior"), PriorPredictor)  # found on first use
     assert "myprior" in available_predictors() and seen == [registry.ENTRY_POINT_GROUP]
     assert registry.predictor_class("lama").__name__ == "LamaPredictor"  # built-ins win
+
+
+class _HalfPrior(PriorPredictor):
+    """A plug-in family: unknown cells are half occupied (importable, for the lazy target)."""
+
+    name = "halfprior"
+
+    def _inpaint(self, images, masks, n_samples, generator):
+        return np.full((len(images), n_samples, *images.shape[1:]), 0.5, np.float32)
+
+
+def test_register_predictor_refuses_a_taken_name_and_a_plugin_loads_by_name(monkeypatch, tmp_path):
+    from genexplore.core.errors import InputError
+    from genexplore.predictors import check_predictor, register_predictor, registry
+
+    scratch_registry(monkeypatch, registry.PREDICTORS)
+    with pytest.raises(InputError, match="predictor 'prior' is already registered; pass replace=True"):
+        register_predictor("prior", f"{__name__}:_HalfPrior")
+    with pytest.raises(InputError, match="'default' is the alias"):
+        register_predictor("default", f"{__name__}:_HalfPrior")
+    with pytest.raises(InputError, match="'module:Class' or a class"):
+        register_predictor("halfprior", 3)
+    assert type(load_predictor("prior")) is PriorPredictor
+    register_predictor("halfprior", f"{__name__}:_HalfPrior")
+    register_predictor("halfprior", f"{__name__}:_HalfPrior")  # the same target again is a no-op
+    assert "halfprior" in available_predictors()
+    p = load_predictor("halfprior")
+    assert type(p) is _HalfPrior and type(make_predictor("halfprior")) is _HalfPrior
+    cells = np.full((6, 6), UNKNOWN, np.uint8)
+    cells[0, 0] = OCCUPIED
+    out = p.predict(cells)
+    assert out[0, 0, 0] == 1.0 and out[0, 3, 3] == 0.5
+    check_predictor("halfprior")  # the conformance check's round trip goes through the registry
+    p.save_pretrained(tmp_path / "ckpt")
+    assert type(load_predictor(tmp_path / "ckpt")) is _HalfPrior
+    register_predictor("prior", _HalfPrior, replace=True)  # a class itself, replacing a built-in
+    assert registry.predictor_class("prior") is _HalfPrior and type(load_predictor("prior")) is _HalfPrior
 
 
 def test_round_trip_identical_outputs(tmp_path, predictor):

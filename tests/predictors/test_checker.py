@@ -23,6 +23,7 @@ from genexplore.predictors.base import MapPredictor
 from genexplore.predictors.prior import PriorConfig
 from genexplore.world.grid import FREE, OCCUPIED
 from tests.helpers.predictors import TINY_FAMILIES
+from tests.helpers.registries import scratch_registry
 
 
 @pytest.mark.parametrize("name", sorted(set(available_predictors()) - {"default"}))
@@ -85,8 +86,8 @@ class IgnoresLimit(_Toy):
 
 
 @pytest.fixture()
-def scratch_registry(monkeypatch):
-    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
+def scratch_predictors(monkeypatch):
+    scratch_registry(monkeypatch, registry.PREDICTORS)
 
 
 @pytest.mark.parametrize("cls, match", [
@@ -95,20 +96,28 @@ def scratch_registry(monkeypatch):
     (ForgetsObserved, "observed cells are not restored"),
     (IgnoresLimit, "was accepted"),
 ])
-def test_broken_plugins_are_caught(scratch_registry, cls, match):
+def test_broken_plugins_are_caught(scratch_predictors, cls, match):
     register_predictor(cls.name, f"{__name__}:{cls.__name__}")
     with pytest.raises(PredictorCheckError, match=match):
         check_predictor(cls(ToyConfig()))
 
 
-def test_an_unregistered_plugin_is_told_to_register(scratch_registry):
+def test_an_unregistered_plugin_is_told_to_register(scratch_predictors):
     with pytest.raises(PredictorCheckError, match="register"):
         check_predictor(_Toy(ToyConfig()))
     register_predictor(_Toy.name, f"{__name__}:_Toy")
     check_predictor(_Toy(ToyConfig()))
 
 
-def test_stochastic_family_with_identical_samples_warns(scratch_registry):
+def test_a_family_reusing_a_taken_name_is_told_so(scratch_predictors):
+    class Impostor(_Toy):
+        name = "prior"
+
+    with pytest.raises(PredictorCheckError, match="'prior' is registered to .*PriorPredictor"):
+        check_predictor(Impostor(ToyConfig()))
+
+
+def test_stochastic_family_with_identical_samples_warns(scratch_predictors):
     class Same(_Toy):
         stochastic = True
 

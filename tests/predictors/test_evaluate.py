@@ -7,6 +7,7 @@ import pytest
 
 from genexplore.predictors.evaluate import evaluate, markdown_tables
 from tests.helpers.predictors import TINY_LAMA
+from tests.helpers.registries import scratch_registry
 
 
 def block_means(x):
@@ -109,8 +110,7 @@ def test_plugin_name_is_labelled_as_a_name(monkeypatch):
     from genexplore.predictors.evaluate import _label
 
     prior = make_predictor("prior")  # built first: building loads the entry points
-    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
-    monkeypatch.setattr(registry, "_entry_points_loaded", False)
+    scratch_registry(monkeypatch, registry.PREDICTORS, reread_entry_points=True)
     ep = importlib.metadata.EntryPoint("myprior", "genexplore.predictors.prior:PriorPredictor",
                                        registry.ENTRY_POINT_GROUP)
     monkeypatch.setattr(importlib.metadata, "entry_points",

@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.helpers.registries import scratch_registry
+
 torch = pytest.importorskip("torch")
 
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "probe_baseline.py"
@@ -18,13 +20,15 @@ SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "probe_baseline.py
 def probe():
     from genexplore.predictors import registry
 
+    patch = pytest.MonkeyPatch()
+    scratch_registry(patch, registry.PREDICTORS)  # the plug-in registers itself on import
     spec = importlib.util.spec_from_file_location("probe_baseline", SCRIPT)
     module = importlib.util.module_from_spec(spec)
     sys.modules["probe_baseline"] = module
     spec.loader.exec_module(module)
     yield module
     sys.modules.pop("probe_baseline", None)
-    registry._REGISTRY.pop(module.NAME, None)  # leave the registry as the other tests expect
+    patch.undo()  # leave the registry as the other tests expect
 
 
 def tiny_config(probe):

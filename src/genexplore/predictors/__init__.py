@@ -11,12 +11,15 @@ alias for the shipped checkpoint with the best quality for its speed.  Torch and
 are imported only when a learned predictor is built.
 
 Plug-in families (an installed package's ``genexplore.predictors`` entry point, or
-:func:`register_predictor`) can check themselves with :func:`check_predictor`.
+:func:`register_predictor`, which refuses a taken name unless ``replace=True``) can check
+themselves with :func:`check_predictor`.  The names live in :data:`PREDICTORS`, a
+:class:`~genexplore.core.registry.Registry` like those of the rewards and the signals.
 """
 
 from genexplore.predictors.checker import PredictorCheckError, check_predictor
 from genexplore.predictors.registry import (
     DEFAULT_PREDICTOR,
+    PREDICTORS,
     available_predictors,
     load_predictor,
     make_predictor,
@@ -26,6 +29,7 @@ from genexplore.predictors.registry import (
 
 __all__ = [
     "DEFAULT_PREDICTOR",
+    "PREDICTORS",
     "PredictorCheckError",
     "check_predictor",
     "available_predictors",

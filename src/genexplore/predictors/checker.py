@@ -68,7 +68,8 @@ def check_predictor(
 
     ``shape``: the observed map's shape (default: a non-square map a little smaller than the
     model input); ``n_samples``: samples per call; ``round_trip``: also save and reload it
-    (through the registry, so the family must be registered under its ``name``).  Returns the
+    (through the registry, so the family must be registered under its ``name``, and that name
+    must not belong to another class).  Returns the
     predictor checked; raises :class:`PredictorCheckError` on the first broken rule.
     """
     from genexplore.predictors.base import MapPredictor
@@ -163,6 +164,14 @@ def check_predictor(
 
     # -- checkpoints ------------------------------------------------------------------------
     if round_trip:
+        from genexplore.predictors.registry import is_predictor_name, predictor_class
+
+        if cls.name != "default" and is_predictor_name(cls.name):
+            owner = predictor_class(cls.name)
+            _require(owner is cls,
+                     f"{where}: the name {cls.name!r} is registered to {owner.__module__}."
+                     f"{owner.__qualname__}, so its checkpoints would load as that; give the family "
+                     "a name of its own (register_predictor refuses a taken name unless replace=True)")
         with tempfile.TemporaryDirectory(prefix="check-predictor-") as tmp:
             folder = predictor.save_pretrained(Path(tmp) / "ckpt")
             try:

@@ -1,6 +1,19 @@
 """Predictor registry: names to classes (imported lazily), to shipped checkpoints, and the one
 place that decides which class a checkpoint folder holds (:func:`checkpoint_class`).
 
+The names live in :data:`PREDICTORS`, a :class:`~genexplore.core.registry.Registry` like those of
+the rewards and the uncertainty signals: built-in families are lazy ``"module:Class"`` targets,
+:func:`register_predictor` adds one for this process and refuses a taken name unless
+``replace=True`` (two plug-ins cannot shadow each other, nor a plug-in a built-in family, by
+accident), and installed packages add families through the entry-point group
+:data:`ENTRY_POINT_GROUP` (built-in names win).  ``default`` is not a registered name but an
+alias of :data:`DEFAULT_PREDICTOR`, so it cannot be registered.
+
+:func:`predictor_class` imports a family's module itself rather than through
+``Registry.get``: a module that cannot be imported (a family needing an optional extra) raises
+``ImportError``, which ``genexplore predictor list`` shows as "unavailable", while an unknown
+name raises :class:`~genexplore.core.errors.InputError`.
+
 This module imports no predictor module at import time, :mod:`genexplore.predictors.base`
 included: ``base`` imports it (``MapPredictor.from_pretrained`` on the base class asks it which
 family a folder holds), and :func:`load_predictor` reaches ``from_pretrained`` through the class
@@ -14,19 +27,28 @@ from pathlib import Path
 from typing import Any
 
 from genexplore.core.errors import DataError, InputError
+from genexplore.core.registry import Registry
 
 #: ``config.json``'s ``"format"`` of a predictor checkpoint folder, and the file's name.
 CHECKPOINT_FORMAT = "genexplore-predictor-v1"
 CONFIG_NAME = "config.json"
 
-# name -> "module:Class"; classes are imported only when asked for.
-_REGISTRY: dict[str, str] = {
-    "prior": "genexplore.predictors.prior:PriorPredictor",
-    "lama": "genexplore.predictors.lama:LamaPredictor",
-    "repaint": "genexplore.predictors.repaint:RePaintPredictor",
-    "ldm": "genexplore.predictors.ldm:LatentDiffusionPredictor",
-    "sd": "genexplore.predictors.sd:StableDiffusionPredictor",
-}
+#: Installed packages add predictor families under this entry-point group, e.g. in their
+#: pyproject.toml: ``[project.entry-points."genexplore.predictors"] mine = "pkg.mod:MyPredictor"``.
+#: They are looked up the first time a name is not built in, so the CLI can load them too.
+ENTRY_POINT_GROUP = "genexplore.predictors"
+
+#: Predictor family name -> class (``"module:Class"`` targets, imported only when asked for).
+PREDICTORS: Registry[type] = Registry("predictor", entry_point_group=ENTRY_POINT_GROUP)
+for _name, _target in (
+    ("prior", "genexplore.predictors.prior:PriorPredictor"),
+    ("lama", "genexplore.predictors.lama:LamaPredictor"),
+    ("repaint", "genexplore.predictors.repaint:RePaintPredictor"),
+    ("ldm", "genexplore.predictors.ldm:LatentDiffusionPredictor"),
+    ("sd", "genexplore.predictors.sd:StableDiffusionPredictor"),
+):
+    PREDICTORS.register(_name, _target)
+del _name, _target
 
 #: The predictor that ``"default"`` resolves to (see the model cards in checkpoints/).
 DEFAULT_PREDICTOR = "lama"
@@ -34,43 +56,34 @@ DEFAULT_PREDICTOR = "lama"
 _CHECKPOINT_ROOT = Path(__file__).resolve().parent.parent / "checkpoints"
 
 
-#: Installed packages add predictor families under this entry-point group, e.g. in their
-#: pyproject.toml: ``[project.entry-points."genexplore.predictors"] mine = "pkg.mod:MyPredictor"``.
-#: They are looked up the first time a name is not built in, so the CLI can load them too.
-ENTRY_POINT_GROUP = "genexplore.predictors"
-_entry_points_loaded = False
+def register_predictor(name: str, target: str | type, *, replace: bool = False) -> None:
+    """Register a predictor family under ``name`` for this process.
 
-
-def register_predictor(name: str, target: str) -> None:
-    """Register ``"module:Class"`` under ``name`` (for plug-ins in this process)."""
-    if ":" not in target:
-        raise InputError(f"predictor target must be 'module:Class', got {target!r}")
-    _REGISTRY[name] = target
-
-
-def _load_entry_points() -> None:
-    """Add the installed plug-ins of :data:`ENTRY_POINT_GROUP` (built-in names win)."""
-    global _entry_points_loaded
-    if _entry_points_loaded:
-        return
-    _entry_points_loaded = True
-    from importlib.metadata import entry_points
-
-    for ep in entry_points(group=ENTRY_POINT_GROUP):
-        if ":" in ep.value:
-            _REGISTRY.setdefault(ep.name, ep.value)
+    ``target`` is ``"module:Class"`` (imported the first time it is asked for) or the class
+    itself; its class attribute ``name`` should be ``name`` so that its checkpoint folders load
+    back.  A name that is taken (a built-in family, an installed plug-in, an earlier
+    registration of another target) is refused unless ``replace=True``; registering the same
+    target again is a no-op.  ``default`` is the alias of :data:`DEFAULT_PREDICTOR` and cannot
+    be registered.
+    """
+    if name == "default":
+        raise InputError(f"'default' is the alias of the {DEFAULT_PREDICTOR!r} predictor; "
+                         "register the family under another name")
+    if not isinstance(target, (str, type)):
+        raise InputError(f"predictor target must be 'module:Class' or a class, got {type(target).__name__}")
+    PREDICTORS.register(name, target, replace=replace)
 
 
 def available_predictors() -> list[str]:
-    _load_entry_points()
-    return sorted(_REGISTRY) + ["default"]
+    """The registered family names (installed plug-ins included), sorted, then ``default``."""
+    return sorted(PREDICTORS.names()) + ["default"]
 
 
 def _resolve_name(name: str) -> str:
+    """The family ``name`` stands for (``default`` resolved), or one :class:`InputError` line."""
     if name == "default":
         return DEFAULT_PREDICTOR
-    _load_entry_points()  # once per process; a no-op after that
-    if name not in _REGISTRY:
+    if not isinstance(name, str) or name not in PREDICTORS:  # reads the entry points once
         raise InputError(
             f"unknown predictor {name!r}; allowed: {', '.join(available_predictors())}"
         )
@@ -78,9 +91,12 @@ def _resolve_name(name: str) -> str:
 
 
 def predictor_class(name: str):
-    """The class registered under ``name`` (imports its module)."""
+    """The class registered under ``name`` (imports its module; ``ImportError`` if it cannot)."""
     resolved = _resolve_name(name)
-    module, _, attr = _REGISTRY[resolved].partition(":")
+    target = PREDICTORS.target(resolved)
+    if not isinstance(target, str):
+        return target
+    module, _, attr = target.partition(":")
     cls = getattr(importlib.import_module(module), attr, None)
     if cls is None:
         raise ImportError(f"predictor {resolved!r}: module {module} has no {attr!r}")
@@ -95,10 +111,7 @@ def shipped_checkpoint(name: str) -> Path | None:
 
 def is_predictor_name(text: Any) -> bool:
     """True when ``text`` names a registered family (installed plug-ins included) or ``default``."""
-    if not isinstance(text, str):
-        return False
-    _load_entry_points()
-    return text in _REGISTRY or text == "default"
+    return isinstance(text, str) and (text == "default" or text in PREDICTORS)
 
 
 def read_checkpoint_config(folder: str | Path) -> dict[str, Any]:
