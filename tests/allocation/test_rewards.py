@@ -11,6 +11,7 @@ from genexplore.allocation.rewards import (
     make_reward,
 )
 from genexplore.world.grid import CellState, OccupancyGrid
+from tests.helpers.registries import scratch_registry
 
 RES = 0.5
 
@@ -175,7 +176,7 @@ def test_fallback_off_by_default_and_validated():
 def test_register_reward_and_options(monkeypatch):
     from genexplore.allocation import rewards
 
-    monkeypatch.setattr(rewards, "REWARDS", dict(rewards.REWARDS))
+    scratch_registry(monkeypatch, rewards.REWARDS)
 
     class Half:
         needs_entropy = False
@@ -212,6 +213,51 @@ def test_register_reward_and_options(monkeypatch):
     assert make_reward("anything", offer={"a": 1}, b=2) == {"a": 1, "b": 2}
 
 
+class _Doubled(ConstantReward):
+    """A plug-in reward: every task is worth 2 (importable, for the lazy target below)."""
+
+    def __call__(self, observed, entropy, task_positions_m):
+        return 2.0 * super().__call__(observed, entropy, task_positions_m)
+
+
+def test_a_taken_reward_name_is_refused_unless_replaced_and_a_plugin_runs_a_mission(monkeypatch):
+    from genexplore.allocation import rewards
+    from genexplore.mission import MissionConfig, apply_setting
+
+    scratch_registry(monkeypatch, rewards.REWARDS)
+    with pytest.raises(ValueError, match="reward 'constant' is already registered; pass replace=True"):
+        rewards.register_reward("constant", _Doubled)
+    assert isinstance(make_reward("constant"), ConstantReward) and not isinstance(make_reward("constant"), _Doubled)
+    rewards.register_reward("constant", _Doubled, replace=True)
+    assert isinstance(make_reward("constant"), _Doubled)
+    assert rewards.available_rewards() == ("constant", "visible", "generative")  # replaced in place
+    # a new name, as a lazy "module:attr" target, works through the mission config and a setting
+    rewards.register_reward("doubled", f"{__name__}:_Doubled")
+    assert MissionConfig(reward="doubled").reward == "doubled"
+    assert apply_setting(MissionConfig(), "doubled").reward == "doubled"
+    grid = _grid(np.zeros((4, 4), np.uint8))
+    assert make_reward("doubled")(grid, None, [[0.5, 0.5], [1.0, 1.0]]).tolist() == [2.0, 2.0]
+    with pytest.raises(ValueError, match="unknown reward 'zz'; allowed: constant, visible, generative, doubled"):
+        MissionConfig(reward="zz")
+
+
+def test_installed_reward_plugins_come_through_the_entry_point_group(monkeypatch):
+    import importlib.metadata
+
+    from genexplore.allocation import rewards
+    from genexplore.mission import MissionConfig
+
+    scratch_registry(monkeypatch, rewards.REWARDS, reread_entry_points=True)
+    eps = [importlib.metadata.EntryPoint("doubled", f"{__name__}:_Doubled", rewards.ENTRY_POINT_GROUP),
+           importlib.metadata.EntryPoint("visible", f"{__name__}:_Doubled", rewards.ENTRY_POINT_GROUP)]
+    monkeypatch.setattr(importlib.metadata, "entry_points",
+                        lambda *, group: [ep for ep in eps if ep.group == group])
+    assert rewards.available_rewards() == ("constant", "visible", "generative", "doubled")
+    assert MissionConfig(reward="doubled").reward == "doubled"
+    assert isinstance(make_reward("doubled"), _Doubled)
+    assert isinstance(make_reward("visible"), VisibleEntropyReward)  # built-in names win
+
+
 def test_registered_reward_accepted_by_cli_and_drawn_by_figures(monkeypatch, tmp_path):
     import types
 
@@ -222,7 +268,7 @@ def test_registered_reward_accepted_by_cli_and_drawn_by_figures(monkeypatch, tmp
     from genexplore.experiment import figures as figs
     from genexplore.world import viz
 
-    monkeypatch.setattr(rewards, "REWARDS", dict(rewards.REWARDS))
+    scratch_registry(monkeypatch, rewards.REWARDS)
     with pytest.raises(ValueError, match="--rewards"):
         parse_rewards("visible,tworeward")
     rewards.register_reward("tworeward", ConstantReward)

@@ -7,7 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from genexplore.mission import SERIES_COLUMNS, TrialLog, available_rewards, choose_starts, run_trial
+from genexplore.allocation.rewards import available_rewards
+from genexplore.mission import SERIES_COLUMNS, TrialLog, choose_starts, run_trial
 from genexplore.world.grid import FREE, OccupancyGrid
 
 from .conftest import mission_config as _config

@@ -33,10 +33,15 @@ moves a reward by at most ``w`` and only orders tasks whose signals differ by le
 and changes no decision.  ``w = 0`` (the default) computes no visibility and gives exactly the
 paper's reward.
 
-**Registry.**  :data:`REWARDS` maps each reward name to its factory (a callable taking the
-reward's options as keywords, here the dataclasses themselves); it is the one list of names
-that the mission config, the CLI and the figures accept.  :func:`register_reward` adds one,
-:func:`available_rewards` lists them, :func:`make_reward` builds one by name.
+**Registry.**  :data:`REWARDS` (a :class:`~genexplore.core.registry.Registry`, as for the
+predictors and the uncertainty signals) maps each reward name to its factory (a callable taking
+the reward's options as keywords, here the dataclasses themselves); it is the one list of names
+that the mission config, the CLI and the figures accept.  :func:`register_reward` adds one and
+refuses a taken name unless ``replace=True``; installed packages add rewards through the
+entry-point group :data:`ENTRY_POINT_GROUP` (built-in names win).  :func:`available_rewards`
+lists them, :func:`make_reward` builds one by name.  A reward name must survive ``--rewards
+a,b`` and stand as a folder name in an experiment's output, so :func:`register_reward` accepts
+only letters, digits and ``_ . + -``.
 """
 
 from __future__ import annotations
@@ -52,6 +57,7 @@ import numpy as np
 
 from genexplore.core.config import check_instance, check_int, check_number, check_positive
 from genexplore.core.errors import InputError
+from genexplore.core.registry import Registry
 from genexplore.world.grid import OccupancyGrid
 
 
@@ -237,46 +243,52 @@ class GenerativeEntropyReward:
         return reward
 
 
+#: Installed packages add rewards under this entry-point group, e.g. in their pyproject.toml:
+#: ``[project.entry-points."genexplore.rewards"] mine = "pkg.mod:MyReward"``.
+ENTRY_POINT_GROUP = "genexplore.rewards"
+
 #: Reward name -> factory (called with the reward's options as keywords).  The one list of
 #: reward names: extend it with :func:`register_reward`, never by editing copies elsewhere.
-REWARDS: dict[str, Callable[..., Any]] = {
-    cls.name: cls for cls in (ConstantReward, VisibleEntropyReward, GenerativeEntropyReward)
-}
+REWARDS: Registry[Callable[..., Any]] = Registry("reward", entry_point_group=ENTRY_POINT_GROUP)
+for _cls in (ConstantReward, VisibleEntropyReward, GenerativeEntropyReward):
+    REWARDS.register(_cls.name, _cls)
+del _cls
 
 # a name must survive "--rewards a,b" and stand as a folder name in the experiment's output
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
 
 
 def available_rewards() -> tuple[str, ...]:
-    """The registered reward names, in registration order."""
-    return tuple(REWARDS)
+    """The registered reward names, in registration order (installed plug-ins last)."""
+    return REWARDS.names()
 
 
-def register_reward(name: str, factory: Callable[..., Any], *, replace: bool = False) -> None:
+def register_reward(name: str, factory: Callable[..., Any] | str, *, replace: bool = False) -> None:
     """Register ``factory`` under ``name`` so :func:`make_reward`, the mission, the CLI and the
     figures accept it.
 
     ``factory(**options)`` returns the reward: a callable
     ``reward(observed, entropy, task_positions_m) -> [N] float64`` (non-negative, ideally in
-    ``[0, 1]``) with a ``needs_entropy`` attribute.  Re-registering a name needs
-    ``replace=True``, so two plug-ins cannot silently take one name.
+    ``[0, 1]``) with a ``needs_entropy`` attribute; ``factory`` may also be a lazy
+    ``"module:attr"`` target.  A taken name (a built-in reward, or an earlier registration of
+    another factory) is refused unless ``replace=True``, so two plug-ins cannot silently take
+    one name; registering the same factory again is a no-op.
     """
     if not isinstance(name, str) or not _NAME.fullmatch(name):
         raise InputError(
             f"reward name must be letters, digits and _ . + - (starting with a letter or digit), got {name!r}"
         )
-    if not callable(factory):
+    if not callable(factory) and not isinstance(factory, str):
         raise InputError(f"reward factory for {name!r} must be callable, got {type(factory).__name__}")
-    if name in REWARDS and REWARDS[name] is not factory and not replace:
-        raise InputError(f"reward {name!r} is already registered; pass replace=True to replace it")
-    REWARDS[name] = factory
+    REWARDS.register(name, factory, replace=replace)
 
 
 def reward_options(name: str) -> tuple[str, ...] | None:
     """The option names the reward ``name`` takes; ``None`` when it takes any (``**kwargs``)."""
-    if name not in REWARDS:
-        raise InputError(f"unknown reward {name!r}; allowed: {', '.join(REWARDS)}")
-    params = inspect.signature(REWARDS[name]).parameters.values()
+    factory = REWARDS.get(name)
+    if not callable(factory):  # a lazy target or an entry point naming something else
+        raise InputError(f"reward {name!r} is registered as {factory!r}, which is not callable")
+    params = inspect.signature(factory).parameters.values()
     if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
         return None
     return tuple(p.name for p in params if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD,
@@ -298,4 +310,4 @@ def make_reward(name: str, *, offer: dict[str, Any] | None = None, **kw):
             f"allowed: {', '.join(allowed) if allowed else 'none'}"
         )
     offered = {k: v for k, v in (offer or {}).items() if allowed is None or k in allowed}
-    return REWARDS[name](**{**offered, **kw})
+    return REWARDS.get(name)(**{**offered, **kw})

@@ -61,7 +61,6 @@ from genexplore.mission.config import (
     TRAVEL_MODES,
     MissionConfig,
     apply_setting,
-    available_rewards,
     available_settings,
 )
 from genexplore.mission.log import LOG_FORMAT, METRIC_COLUMNS, SERIES_COLUMNS, TrialLog, TrialRecorder
@@ -75,7 +74,6 @@ __all__ = [
     "SCORED_SIGNALS",
     "SETTINGS",
     "apply_setting",
-    "available_rewards",
     "available_settings",
     "LOG_FORMAT",
     "MAX_SPEED_MPS",

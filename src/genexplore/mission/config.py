@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from genexplore.allocation.acbba import ACBBAConfig, NetworkConfig
+from genexplore.allocation.rewards import available_rewards
 from genexplore.allocation.tasks import TaskConfig
 from genexplore.core.config import (
     check_bool,
@@ -63,16 +64,10 @@ SETTINGS: dict[str, dict[str, Any]] = {
 }
 
 
-def available_rewards() -> tuple[str, ...]:
-    """The reward functions of :mod:`genexplore.allocation.rewards`' registry (read now, so rewards
-    registered later count)."""
-    from genexplore.allocation.rewards import available_rewards as registered
-
-    return registered()
-
-
 def available_settings() -> tuple[str, ...]:
-    """The experiment's reward settings: :data:`SETTINGS`, then every other registered reward."""
+    """The experiment's reward settings: :data:`SETTINGS`, then every other registered reward
+    (:func:`genexplore.allocation.rewards.available_rewards`, read now, so rewards registered
+    later count)."""
     return tuple(SETTINGS) + tuple(r for r in available_rewards() if r not in SETTINGS)
 
 
