@@ -205,17 +205,71 @@ def test_config_json_round_trip():
 # -- the signals registry (issue 12) -------------------------------------------------------
 from genexplore.core.errors import InputError  # noqa: E402
 from genexplore.uncertainty.signals import (  # noqa: E402
+    SIGNAL_NAMES,
     SIGNALS,
+    PredictiveEntropy,
     UncertaintySignal,
     available_signals,
     make_signal,
+    register_signal,
 )
+from tests.helpers.registries import scratch_registry  # noqa: E402
+
+
+class _Halved(PredictiveEntropy):
+    """A plug-in signal: half the predictive entropy (importable, for the lazy target below)."""
+
+    name = "halved"
+
+    def _raw(self):
+        return 0.5 * super()._raw()
+
+
+def test_register_signal_refuses_a_taken_name_and_make_signal_builds_a_plugin(monkeypatch):
+    from genexplore.mission import MissionConfig
+
+    scratch_registry(monkeypatch, SIGNALS)
+    with pytest.raises(InputError, match="signal 'predictive' is already registered; pass replace=True"):
+        register_signal("predictive", _Halved)
+    assert type(make_signal("predictive", (2, 2))) is PredictiveEntropy
+    with pytest.raises(InputError, match="unknown signal 'halved'"):
+        EntropyConfig(signal="halved")
+    register_signal("halved", f"{__name__}:_Halved")  # a lazy target
+    assert available_signals() == (*SIGNAL_NAMES, "halved")
+    s = make_signal("halved", (1, 2))
+    assert type(s) is _Halved and s.config.signal == "halved"
+    s.update(np.array([[[0.5, 0.1]]]), _unknown((1, 2)))
+    assert np.allclose(s.entropy, [[0.5, 0.5 * binary_entropy_bits(np.array(0.1))]])
+    cfg = MissionConfig(entropy=EntropyConfig(signal="halved"))  # the mission takes it too
+    assert type(make_signal(None, (2, 2), cfg.entropy)) is _Halved
+    register_signal("predictive", _Halved, replace=True)
+    assert type(make_signal("predictive", (2, 2))) is _Halved
+    with pytest.raises(InputError, match="callable"):
+        register_signal("bad", 3)
+    with pytest.raises(InputError, match="non-empty string"):
+        register_signal("", _Halved)
+
+
+def test_installed_signal_plugins_come_through_the_entry_point_group(monkeypatch):
+    import importlib.metadata
+
+    from genexplore.uncertainty import signals
+
+    scratch_registry(monkeypatch, SIGNALS, reread_entry_points=True)
+    eps = [importlib.metadata.EntryPoint("halved", f"{__name__}:_Halved", signals.ENTRY_POINT_GROUP),
+           importlib.metadata.EntryPoint("paper", f"{__name__}:_Halved", signals.ENTRY_POINT_GROUP)]
+    monkeypatch.setattr(importlib.metadata, "entry_points",
+                        lambda *, group: [ep for ep in eps if ep.group == group])
+    assert EntropyConfig(signal="halved").signal == "halved"  # found on first use
+    assert available_signals() == (*SIGNAL_NAMES, "halved")
+    assert type(make_signal("halved", (2, 2))) is _Halved
+    assert type(make_signal("paper", (2, 2))) is GenerativeEntropy  # built-in names win
 
 
 def test_registry_lists_every_signal_and_paper_is_the_default():
     assert available_signals() == ("paper", "predictive", "stream", "samples", "oracle")
     assert EntropyConfig().signal == "paper"
-    assert SIGNALS["paper"] is GenerativeEntropy
+    assert SIGNALS.get("paper") is GenerativeEntropy and SIGNALS.names() == SIGNAL_NAMES
     for name in available_signals():
         s = make_signal(name, (3, 4))
         assert isinstance(s, UncertaintySignal)

@@ -46,7 +46,11 @@ to the nearest observed cell, while the predictor's own per-step entropy is far 
 the belief is one of several **signals** with one interface (:class:`UncertaintySignal`:
 ``update(predictions, observed_cells, *, truth_cells=None)``, ``entropy`` in bits, 0 on
 observed cells, ``reset()``), chosen by name (``EntropyConfig.signal``,
-:func:`make_signal`, :func:`available_signals`):
+:func:`make_signal`, :func:`available_signals`) from :data:`SIGNALS`, a
+:class:`~genexplore.core.registry.Registry` like those of the predictors and the rewards:
+:func:`register_signal` adds one for this process (a taken name is refused unless
+``replace=True``) and installed packages add signals through the entry-point group
+:data:`ENTRY_POINT_GROUP` (built-in names win).  The built-in signals are:
 
 * ``paper``: :class:`GenerativeEntropy`, the belief above, unchanged (the default, so the
   literal reproduction stays as it was).
@@ -69,17 +73,26 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 
 from genexplore.core.config import check_choice, check_instance, check_positive
 from genexplore.core.errors import InputError
+from genexplore.core.registry import Registry
 from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells
 
 SAMPLE_RULES = ("mean", "each")
-#: The signal names, in the order the registry lists them (``paper`` is the default).
+#: The built-in signal names, in the order the registry lists them (``paper`` is the default);
+#: :func:`available_signals` adds the registered plug-ins.
 SIGNAL_NAMES = ("paper", "predictive", "stream", "samples", "oracle")
+#: Installed packages add signals under this entry-point group, e.g. in their pyproject.toml:
+#: ``[project.entry-points."genexplore.signals"] mine = "pkg.mod:MySignal"``.
+ENTRY_POINT_GROUP = "genexplore.signals"
+#: Signal name -> factory ``(shape, config) -> signal`` (a class; :func:`make_signal` builds
+#: one).  The built-in classes are registered below their definitions, in :data:`SIGNAL_NAMES`'
+#: order.
+SIGNALS: Registry[Any] = Registry("signal", entry_point_group=ENTRY_POINT_GROUP)
 #: Which part of the ``samples`` decomposition drives the signal.
 SAMPLES_PARTS = ("total", "epistemic", "aleatoric")
 #: How the ``oracle`` scores the latest prediction against the truth.
@@ -94,7 +107,8 @@ def _logit(p: float) -> float:
 class EntropyConfig:
     """Which uncertainty signal, and its parameters (see the module docstring).
 
-    ``signal``: one of :data:`SIGNAL_NAMES` (default ``"paper"``, today's belief).
+    ``signal``: a registered signal name (:func:`available_signals`; default ``"paper"``,
+    today's belief).
     ``p_hit``, ``p_miss``, ``prior``, ``saturation_logodds``, ``samples``: the ``paper``
     belief.  ``stream_tau_steps``: time constant of the ``stream`` mean in prediction steps
     (the weight of a prediction decays by ``e`` every ``stream_tau_steps`` steps).
@@ -132,7 +146,7 @@ class EntropyConfig:
                 f"(|logit(prior)| must be < saturation_logodds={self.saturation_logodds!r})"
             )
         check_choice("samples", self.samples, SAMPLE_RULES)
-        check_choice("signal", self.signal, SIGNAL_NAMES)
+        _check_signal_name(self.signal)
         check_positive("stream_tau_steps", self.stream_tau_steps)
         check_choice("samples_part", self.samples_part, SAMPLES_PARTS)
         check_choice("oracle_error", self.oracle_error, ORACLE_ERRORS)
@@ -499,20 +513,39 @@ class OracleError(UncertaintySignal):
         return self._error
 
 
-#: name -> signal class (:func:`make_signal` builds one).
-SIGNALS: dict[str, type] = {
-    "paper": GenerativeEntropy,
-    "predictive": PredictiveEntropy,
-    "stream": StreamEntropy,
-    "samples": SampleEntropy,
-    "oracle": OracleError,
-}
-assert tuple(SIGNALS) == SIGNAL_NAMES
+for _cls in (GenerativeEntropy, PredictiveEntropy, StreamEntropy, SampleEntropy, OracleError):
+    SIGNALS.register(_cls.name, _cls)
+del _cls
+
+
+def _check_signal_name(name: Any) -> None:
+    """One :class:`InputError` line naming the field ``signal`` unless ``name`` is registered
+    (the installed plug-ins are read only when ``name`` is not a registered one)."""
+    if not (isinstance(name, str) and name in SIGNALS):
+        check_choice("signal", name, SIGNALS.names())
 
 
 def available_signals() -> tuple[str, ...]:
-    """The signal names :func:`make_signal` accepts."""
-    return SIGNAL_NAMES
+    """The signal names :func:`make_signal` accepts: the built-in ones (:data:`SIGNAL_NAMES`),
+    then the registered plug-ins."""
+    return SIGNALS.names()
+
+
+def register_signal(name: str, factory: Callable[..., Any] | str, *, replace: bool = False) -> None:
+    """Register ``factory`` under ``name`` so :func:`make_signal`, ``EntropyConfig.signal``, the
+    mission and the CLI accept it.
+
+    ``factory(shape, config)`` returns the signal (usually a subclass of
+    :class:`UncertaintySignal` with ``name`` set to ``name``): an object with
+    ``update(predictions, observed_cells, *, truth_cells=None)``, ``reset()`` and ``entropy``
+    (float64 ``[H, W]``, 0 on observed cells); ``config`` is the :class:`EntropyConfig` with
+    ``signal == name``.  ``factory`` may also be a lazy ``"module:attr"`` target.  A taken name
+    (a built-in signal, or an earlier registration of another factory) is refused unless
+    ``replace=True``; registering the same factory again is a no-op.
+    """
+    if not callable(factory) and not isinstance(factory, str):
+        raise InputError(f"signal factory for {name!r} must be callable, got {type(factory).__name__}")
+    SIGNALS.register(name, factory, replace=replace)
 
 
 def make_signal(name: str | None, shape: tuple[int, int], config: EntropyConfig | None = None):
@@ -526,10 +559,10 @@ def make_signal(name: str | None, shape: tuple[int, int], config: EntropyConfig 
     config = config if config is not None else EntropyConfig()
     check_instance("config", config, EntropyConfig)
     name = config.signal if name is None else name
-    check_choice("signal", name, SIGNAL_NAMES)
+    _check_signal_name(name)
     if config.signal != name:
         config = dataclasses.replace(config, signal=name)
-    return SIGNALS[name](shape, config)
+    return SIGNALS.get(name)(shape, config)
 
 
 UncertaintySignal.register(GenerativeEntropy)
