@@ -45,7 +45,8 @@ def variants() -> dict:
 
 
 def main() -> None:
-    from genexplore.experiment.run import ExperimentConfig, load_logs, run_experiment
+    from genexplore.experiment.config import ExperimentConfig
+    from genexplore.experiment.run import load_logs, run_experiment
 
     table = variants()
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

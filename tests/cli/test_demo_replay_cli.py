@@ -8,7 +8,7 @@ import pytest
 @pytest.mark.slow
 def test_demo_experiment_writes_replay_page(tmp_path, capsys):
     from genexplore.cli.demo_cmd import _experiment
-    from genexplore.experiment.run import ExperimentConfig
+    from genexplore.experiment.config import ExperimentConfig
     from genexplore.mission import MissionConfig
     from genexplore.world.town import TownConfig
 

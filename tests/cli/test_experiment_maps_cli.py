@@ -102,7 +102,7 @@ def test_bad_maps_are_one_line_and_nothing_is_written(tmp_path, capsys, spec, me
 
 
 def test_glob_selects_maps_and_trials_must_match(tmp_path, capsys, maps_dir):
-    from genexplore.experiment.run import resolve_maps
+    from genexplore.experiment.maps import resolve_maps
 
     assert [p.name for p in resolve_maps(str(maps_dir / "*.npz"))] == ["b_far.npz"]
     assert [p.name for p in resolve_maps(maps_dir)] == ["a_floor.yaml", "b_far.npz"]  # not the PGM
@@ -120,6 +120,7 @@ def test_glob_selects_maps_and_trials_must_match(tmp_path, capsys, maps_dir):
 def _config_written(monkeypatch, capsys, tmp_path, *argv) -> dict:
     """The experiment config the CLI builds for ``argv``, captured where it would start work."""
     import genexplore.experiment.run as experiment
+    import genexplore.experiment.sweep as sweep
 
     seen = {}
 
@@ -133,7 +134,7 @@ def _config_written(monkeypatch, capsys, tmp_path, *argv) -> dict:
 
     with monkeypatch.context() as m:
         m.setattr(experiment, "run_experiment", capture)
-        m.setattr(experiment, "run_sweep", capture)
+        m.setattr(sweep, "run_sweep", capture)
         with pytest.raises(_Stop):
             main(["experiment", "--out", str(tmp_path / "o"), *map(str, argv)])
     capsys.readouterr()

@@ -12,7 +12,7 @@ from genexplore.core.errors import InputError
 
 
 def test_experiment_config_with_a_list_predictor_refused():
-    from genexplore.experiment.run import ExperimentConfig
+    from genexplore.experiment.config import ExperimentConfig
 
     with pytest.raises(InputError, match=r"predictor must be a name or a checkpoint folder, "
                                          r"got \['lama'\]"):

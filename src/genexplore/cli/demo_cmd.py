@@ -61,7 +61,7 @@ def _check_options(out: Path, seed: int, trials: int, time_cap_s: float, predict
 
     from genexplore.core.config import check_int, check_positive
     from genexplore.core.errors import InputError
-    from genexplore.experiment.run import ExperimentConfig
+    from genexplore.experiment.config import ExperimentConfig
     from genexplore.mission import MissionConfig, check_predictor_name
 
     if out.exists() and not out.is_dir():

@@ -40,7 +40,7 @@ MAX_COMM_RANGE_M = 10_000.0
 
 def parse_robots(text: str) -> tuple[int, ...]:
     """``--robots``: one team size, or a comma-separated list of them (a sweep), each 1-30."""
-    from genexplore.experiment.run import MAX_ROBOTS, check_team_sizes
+    from genexplore.experiment.sweep import MAX_ROBOTS, check_team_sizes
 
     parts = [p.strip() for p in str(text).split(",")]
     try:
@@ -120,14 +120,10 @@ def experiment(
     import dataclasses
 
     from genexplore.core.parallel import check_backend
-    from genexplore.experiment.run import (
-        ExperimentConfig,
-        grid_digest,
-        load_maps,
-        resolve_maps,
-        run_experiment,
-        run_sweep,
-    )
+    from genexplore.experiment.config import ExperimentConfig
+    from genexplore.experiment.maps import grid_digest, load_maps, resolve_maps
+    from genexplore.experiment.run import run_experiment
+    from genexplore.experiment.sweep import run_sweep
     from genexplore.mission import MissionConfig
     from genexplore.world.town import TownConfig
 

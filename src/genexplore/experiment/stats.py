@@ -1,7 +1,8 @@
-"""Statistics of the experiment: bootstrap intervals and how trials pair across settings.
+"""Statistics of the experiment: bootstrap intervals, how trials pair across settings, the
+paired comparison of two settings' times and quantiles of times some trials never reached.
 
-Shared by the threshold tables (:mod:`genexplore.experiment.figures`) and the uncertainty
-tables (:mod:`genexplore.experiment.uncertainty`), so neither imports the other.
+Shared by the threshold and team-size tables (:mod:`genexplore.experiment.tables`) and the
+uncertainty tables (:mod:`genexplore.experiment.uncertainty`), so neither imports the other.
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ import math
 from typing import Any, Callable
 
 import numpy as np
+
+from genexplore.core.errors import InputError
 
 #: Seed of the bootstrap generator (fixed: a rebuild of the tables gives the same intervals).
 BOOTSTRAP_SEED = 0
@@ -44,3 +47,63 @@ def bootstrap_interval(values, statistic: Callable[[np.ndarray], float] = np.mea
                     confidence_level=confidence, method="percentile", vectorized=True,
                     rng=np.random.default_rng(seed))
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+#: Fewest paired towns for a Wilcoxon p-value: with 5 the exact two-sided test cannot go
+#: below 0.0625 whatever the data, so a p-value would only look like evidence.
+MIN_PAIRED = 6
+
+
+def paired_statistics(times_a, times_b) -> dict[str, float | int | str]:
+    """Paired comparison of two rewards' times to reach one threshold, town by town.
+
+    ``times_a[i]`` and ``times_b[i]`` are the times of the same town (NaN: never reached, i.e.
+    censored at the trial's end).  A town censored in either reward is left out of the
+    comparison and counted (``censored_a`` / ``censored_b``; a town censored in both counts in
+    both).  Over the ``n`` towns both reached: the median of the differences ``a - b`` (> 0:
+    ``b`` was sooner) with a 95 % percentile-bootstrap interval of that median
+    (:func:`bootstrap_interval`, fixed seed), their mean, the two-sided
+    Wilcoxon signed-rank p-value (``scipy.stats.wilcoxon``, zero differences dropped as in its
+    default ``zero_method="wilcox"``; NaN with ``wilcoxon_note`` when ``n <`` :data:`MIN_PAIRED`
+    or every difference is 0) and the ratio of the medians ``median(a) / median(b)`` over the
+    same towns (> 1: ``b`` was sooner; NaN when ``median(b)`` is 0).
+    """
+    from scipy.stats import wilcoxon
+
+    a = np.asarray(times_a, dtype=np.float64)
+    b = np.asarray(times_b, dtype=np.float64)
+    if a.shape != b.shape or a.ndim != 1:
+        raise InputError(f"paired times must be two 1-D arrays of one length, got {a.shape} and {b.shape}")
+    both = np.isfinite(a) & np.isfinite(b)
+    d = a[both] - b[both]
+    n = int(both.sum())
+    out: dict[str, float | int | str] = {
+        "towns": int(a.size), "n": n,
+        "censored_a": int(np.count_nonzero(~np.isfinite(a))),
+        "censored_b": int(np.count_nonzero(~np.isfinite(b))),
+        "median_a_s": float(np.median(a[both])) if n else math.nan,
+        "median_b_s": float(np.median(b[both])) if n else math.nan,
+        "median_diff_s": float(np.median(d)) if n else math.nan,
+        "median_diff_lo_s": math.nan, "median_diff_hi_s": math.nan,
+        "mean_diff_s": float(d.mean()) if n else math.nan,
+        "wilcoxon_p": math.nan, "wilcoxon_note": "", "ratio_of_medians": math.nan,
+    }
+    out["median_diff_lo_s"], out["median_diff_hi_s"] = bootstrap_interval(d, np.median)
+    if n and out["median_b_s"] > 0:
+        out["ratio_of_medians"] = float(out["median_a_s"] / out["median_b_s"])
+    if n < MIN_PAIRED:
+        out["wilcoxon_note"] = f"n < {MIN_PAIRED}"
+    elif not np.any(d):
+        out["wilcoxon_note"] = "all differences 0"
+    else:
+        out["wilcoxon_p"] = float(wilcoxon(d, alternative="two-sided").pvalue)
+    return out
+
+
+def censored_quantile(times: np.ndarray, q: float) -> float:
+    """The ``q`` quantile of times where NaN (never reached) counts as later than any time:
+    an actual sample (``inverted_cdf``), +inf when it falls among the trials that never
+    reached; so a median is 'not reached' rather than the median of the lucky trials."""
+    t = np.where(np.isfinite(times), times, np.inf)
+    return float(np.quantile(t, q, method="inverted_cdf"))
+

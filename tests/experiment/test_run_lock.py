@@ -6,7 +6,8 @@ import pytest
 
 from genexplore.core.fileio import LockedError, exclusive_lock
 from genexplore.experiment import run as experiment
-from genexplore.experiment.run import ExperimentConfig, run_experiment, trial_dir
+from genexplore.experiment.config import ExperimentConfig
+from genexplore.experiment.run import run_experiment, trial_dir
 from genexplore.mission import MissionConfig
 
 

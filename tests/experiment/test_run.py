@@ -3,21 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 
 import numpy as np
 import pytest
 
 from genexplore.experiment import figures as figs
-from genexplore.experiment.run import (
-    ExperimentConfig,
-    is_finished,
-    load_logs,
-    run_experiment,
-    run_one_trial,
-    trial_dir,
-)
+from genexplore.experiment.config import ExperimentConfig
+from genexplore.experiment.run import is_finished, load_logs, run_experiment, run_one_trial, trial_dir
+from genexplore.experiment.tables import threshold_rows
 from genexplore.mission import MissionConfig, TrialLog
 from genexplore.world.town import TownConfig
 
@@ -111,22 +105,13 @@ def test_different_config_into_same_folder_is_refused(finished):
 def test_bad_options_refused_before_work(tmp_path):
     with pytest.raises(ValueError, match="backend"):
         run_experiment(_config(), tmp_path / "x", backend="slurm")
-    with pytest.raises(ValueError, match="reward"):
-        _config(rewards=("visible", "random"))
-    with pytest.raises(ValueError, match="trials"):
-        _config(trials=0)
     assert not (tmp_path / "x").exists()
-
-
-def test_config_round_trip():
-    cfg = _config()
-    assert ExperimentConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
 
 
 def test_threshold_rows_report_times_and_paper(finished):
     out, _ = finished
     logs = load_logs(out, _config())
-    rows = figs.threshold_rows(logs)
+    rows = threshold_rows(logs)
     assert len(rows) == 2 * 9  # 2 rewards x (predicted observable, predicted all, observed) x 3
     for row in rows:
         assert 0 <= row["reached"] <= row["trials"] == 2
