@@ -14,8 +14,9 @@ import time
 
 import numpy as np
 
+from genexplore.allocation.clusters import frontier_clusters
 from genexplore.allocation.rewards import make_reward
-from genexplore.allocation.tasks import TaskConfig, TaskPool, frontier_clusters
+from genexplore.allocation.tasks import TaskConfig, TaskPool
 from genexplore.robot.planner import GridPlanner
 from genexplore.uncertainty.signals import EntropyConfig, GenerativeEntropy
 from genexplore.world.grid import FREE, OccupancyGrid
