@@ -86,3 +86,70 @@ def test_parse_rewards():
     assert parse_rewards("visible, generative") == ("visible", "generative")
     with pytest.raises(ValueError, match="constant, visible, generative"):
         parse_rewards("")
+
+
+def _option_help(command: str) -> dict[str, str]:
+    """Each option's help text of ``genexplore COMMAND``, as ``--help`` prints it (unwrapped)."""
+    import typer
+
+    from genexplore.cli import app
+
+    cmd = typer.main.get_command(app).commands[command]
+    return {opt: p.help for p in cmd.params for opt in p.opts if opt.startswith("--")}
+
+
+def test_help_states_the_true_defaults():
+    import dataclasses
+
+    from genexplore.cli.experiment_cmd import mission_default, source_defaults
+    from genexplore.experiment.config import ExperimentConfig
+    from genexplore.mission import MissionConfig, apply_setting
+
+    base = MissionConfig()
+    signal = apply_setting(base, "generative").entropy.signal
+    assert mission_default("signal") == signal == base.entropy.signal
+    for name in ("speed_mps", "time_cap_s", "dt_s", "n_samples", "n_robots", "robot_radius_m"):
+        assert mission_default(name) == getattr(base, name), name
+    trials = {f.name: f.default for f in dataclasses.fields(ExperimentConfig)}["trials"]
+    assert source_defaults("experiment.config", "ExperimentConfig")["trials"] == trials
+
+    experiment, explore = _option_help("experiment"), _option_help("explore")
+    for helps in (experiment, explore):
+        assert helps["--entropy"].endswith(f"default {signal}.") and "stream (default)" not in helps["--entropy"]
+        assert f"default {base.speed_mps:g}" in helps["--speed-mps"]
+        assert f"default {base.time_cap_s:g}" in helps["--time-cap-s"]
+        assert f"default {base.dt_s:g}" in helps["--dt-s"]
+        assert f"default {base.n_samples}" in helps["--n-samples"]
+    assert f"default {trials})" in experiment["--trials"]
+    assert f"(default {base.n_robots})" in experiment["--robots"]
+    assert f"else {base.n_robots})" in explore["--robots"]
+    assert f"default {base.robot_radius_m:g}" in explore["--robot-radius-m"]
+    assert not any("MissionConfig's" in text for text in (*experiment.values(), *explore.values()) if text)
+
+
+def test_defaults_are_read_from_literals_and_named_constants(tmp_path, monkeypatch):
+    import genexplore
+    from genexplore.cli import experiment_cmd
+
+    folder = tmp_path / "genexplore" / "fake"
+    folder.mkdir(parents=True)
+    (folder / "conf.py").write_text(
+        "from dataclasses import dataclass, field\n"
+        "LIMIT = 7.5\n"
+        "@dataclass\n"
+        "class Conf:\n"
+        "    a: float = 2.0\n"
+        "    b: float = LIMIT\n"
+        "    c: tuple = ('x', 'y')\n"
+        "    d: list = field(default_factory=list)\n"
+        "    e: int = 3 * 4\n")
+    monkeypatch.setattr(genexplore, "__file__", str(tmp_path / "genexplore" / "__init__.py"))
+    experiment_cmd.source_defaults.cache_clear()
+    try:
+        got = experiment_cmd.source_defaults("fake.conf", "Conf")
+        assert got == {"LIMIT": 7.5, "a": 2.0, "b": 7.5, "c": ("x", "y")}  # no default_factory, no arithmetic
+        assert experiment_cmd.source_defaults("fake.missing", "Conf") == {}
+    finally:
+        experiment_cmd.source_defaults.cache_clear()
+    assert experiment_cmd.default_text(None) == "default: MissionConfig's"
+    assert experiment_cmd.default_text(400.0) == "default 400" and experiment_cmd.default_text(0.5) == "default 0.5"

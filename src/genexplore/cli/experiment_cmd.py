@@ -6,16 +6,85 @@ results figure, the threshold table, the entropy figure and an animation into ``
 ``--maps`` runs it on the user's map files instead of towns (one trial per map),
 ``--robots 1,3,5,10`` sweeps the team size (one sub-experiment per size, paired trials) and
 ``--comm-range-m`` limits who hears whom.
+
+The defaults the help texts state (the uncertainty signal, speed, time cap, time step, samples,
+team size, trials) are read from the config classes' source (:func:`source_defaults`), not
+written here a second time: importing :mod:`genexplore.mission.config` loads numba and scipy
+(the lidar, the task kernels), which ``genexplore --help`` must not.
 """
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 import typer
 
 from genexplore.core.errors import InputError
+
+
+@functools.lru_cache(maxsize=None)
+def source_defaults(module: str, class_name: str) -> dict[str, Any]:
+    """The defaults of the dataclass ``class_name`` of ``genexplore.<module>`` that its source
+    gives as literals, or as the name of a module-level literal constant (then under the
+    field's name as well as the constant's), read with :mod:`ast` without importing the module.
+    A field whose default is computed (``field(default_factory=...)``) is left out; ``{}`` when
+    the source cannot be read (an installation without ``.py`` files)."""
+    import ast
+
+    import genexplore
+
+    path = Path(genexplore.__file__).parent.joinpath(*module.split(".")).with_suffix(".py")
+    try:
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+    except (OSError, SyntaxError, UnicodeDecodeError):
+        return {}
+
+    def literal(node: ast.expr, known: dict[str, Any]) -> Any:
+        if isinstance(node, ast.Name):
+            return known.get(node.id, ValueError)
+        try:
+            return ast.literal_eval(node)
+        except (ValueError, TypeError, SyntaxError, MemoryError, RecursionError):
+            return ValueError
+
+    out: dict[str, Any] = {}
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name):
+            value = literal(node.value, out)
+            if value is not ValueError:
+                out[node.targets[0].id] = value
+        elif isinstance(node, ast.ClassDef) and node.name == class_name:
+            for item in node.body:
+                if isinstance(item, ast.AnnAssign) and isinstance(item.target, ast.Name) and item.value is not None:
+                    value = literal(item.value, out)
+                    if value is not ValueError:
+                        out[item.target.id] = value
+    return out
+
+
+def mission_default(name: str) -> Any:
+    """:class:`genexplore.mission.MissionConfig`'s default of the field ``name``, or for
+    ``"signal"`` the default uncertainty signal (``DEFAULT_SIGNAL``, the signal of
+    ``MissionConfig().entropy``, which the ``generative`` setting keeps); ``None`` when unknown."""
+    defaults = source_defaults("mission.config", "MissionConfig")
+    return defaults.get("DEFAULT_SIGNAL" if name == "signal" else name)
+
+
+def default_text(value: Any) -> str:
+    """``"default VALUE"`` for a help text (``"default: MissionConfig's"`` for ``None``)."""
+    if value is None:
+        return "default: MissionConfig's"
+    return f"default {value:g}" if isinstance(value, float) else f"default {value}"
+
+
+SPEED_HELP = f"Robot speed in m/s ({default_text(mission_default('speed_mps'))})."
+TIME_CAP_HELP = f"Simulated seconds per trial ({default_text(mission_default('time_cap_s'))})."
+DT_HELP = f"Simulation time step in s ({default_text(mission_default('dt_s'))})."
+N_SAMPLES_HELP = f"Predicted samples per prediction step ({default_text(mission_default('n_samples'))})."
+SIGNALS_HELP = ("Uncertainty signal of the generative setting: paper, predictive, stream, samples, oracle "
+                f"(a ground-truth upper bound); {default_text(mission_default('signal'))}.")
 
 
 def parse_rewards(text: str) -> tuple[str, ...]:
@@ -82,17 +151,18 @@ def experiment(
                                 help="Comma-separated reward settings: constant, visible, generative "
                                      "(this project's method), generative-paper (the paper's literal "
                                      "belief and task set), or any registered reward."),
-    entropy: Optional[str] = typer.Option(None, "--entropy",
-                                          help="Uncertainty signal of the generative setting: paper, predictive, "
-                                               "stream (default), samples, oracle (a ground-truth upper bound)."),
-    trials: Optional[int] = typer.Option(None, "--trials",
-                                         help="Trials per reward (the same towns for every reward; default 10). "
-                                              "With --maps: one trial per map."),
+    entropy: Optional[str] = typer.Option(None, "--entropy", help=SIGNALS_HELP),
+    trials: Optional[int] = typer.Option(
+        None, "--trials",
+        help=f"Trials per reward (the same towns for every reward; "
+             f"{default_text(source_defaults('experiment.config', 'ExperimentConfig').get('trials'))}). "
+             "With --maps: one trial per map."),
     maps: Optional[str] = typer.Option(None, "--maps",
                                        help="Run on these map files instead of towns: a folder (its .yaml, .yml, "
                                             ".npy, .npz files), one map file or a glob; each map is one trial."),
     robots: Optional[str] = typer.Option(None, "--robots",
-                                         help="Team size 1-30 (default 3), or a comma-separated sweep such as "
+                                         help=f"Team size 1-30 ({default_text(mission_default('n_robots'))}), "
+                                              "or a comma-separated sweep such as "
                                               "1,3,5,10: one sub-experiment per size in OUT/robots-N on the same "
                                               "towns and seeds, and team_size.png/.csv/.md."),
     comm_range_m: Optional[float] = typer.Option(None, "--comm-range-m", help=COMM_RANGE_HELP),
@@ -100,10 +170,10 @@ def experiment(
     predictor: str = typer.Option("default", "--predictor",
                                   help="Predictor name (prior, lama, repaint, ldm, sd, default) or checkpoint folder."),
     seed: int = typer.Option(0, "--seed", help="Base seed: trial i uses town seed (seed, i)."),
-    speed_mps: Optional[float] = typer.Option(None, "--speed-mps", help="Robot speed (default: MissionConfig's)."),
-    time_cap_s: Optional[float] = typer.Option(None, "--time-cap-s", help="Simulated seconds per trial."),
-    dt_s: Optional[float] = typer.Option(None, "--dt-s", help="Simulation time step (s)."),
-    n_samples: Optional[int] = typer.Option(None, "--n-samples", help="Predicted samples per prediction step."),
+    speed_mps: Optional[float] = typer.Option(None, "--speed-mps", help=SPEED_HELP),
+    time_cap_s: Optional[float] = typer.Option(None, "--time-cap-s", help=TIME_CAP_HELP),
+    dt_s: Optional[float] = typer.Option(None, "--dt-s", help=DT_HELP),
+    n_samples: Optional[int] = typer.Option(None, "--n-samples", help=N_SAMPLES_HELP),
     size_m: Optional[float] = typer.Option(None, "--size-m", help="Square town side (m); default 100."),
     workers: Optional[int] = typer.Option(None, "--workers",
                                          help="Parallel processes / Ray tasks (default: CPU count)."),
@@ -148,7 +218,7 @@ def experiment(
         digests = tuple(grid_digest(g) for g in load_maps(map_paths))
         trials = len(map_paths)
     elif trials is None:
-        trials = 10
+        trials = next(f.default for f in dataclasses.fields(ExperimentConfig) if f.name == "trials")
     overrides = {k: v for k, v in (("speed_mps", speed_mps), ("time_cap_s", time_cap_s), ("dt_s", dt_s),
                                    ("n_samples", n_samples)) if v is not None}
     if entropy is not None:

@@ -15,7 +15,16 @@ from typing import Optional
 
 import typer
 
-from genexplore.cli.experiment_cmd import COMM_RANGE_HELP, LARGE_MAPS_HELP
+from genexplore.cli.experiment_cmd import (
+    COMM_RANGE_HELP,
+    DT_HELP,
+    LARGE_MAPS_HELP,
+    N_SAMPLES_HELP,
+    SIGNALS_HELP,
+    SPEED_HELP,
+    default_text,
+    mission_default,
+)
 from genexplore.core.errors import InputError
 
 #: The team sizes ``--robots`` accepts (the issue's range; ACBBA is benchmarked up to 30).
@@ -47,23 +56,24 @@ def explore(
     reward: str = typer.Option("generative", "--reward",
                                help="Reward setting: constant, visible, generative (this project's method), "
                                     "generative-paper, or any registered reward."),
-    entropy: Optional[str] = typer.Option(None, "--entropy",
-                                          help="Uncertainty signal of the generative setting: paper, predictive, "
-                                               "stream, samples, oracle."),
+    entropy: Optional[str] = typer.Option(None, "--entropy", help=SIGNALS_HELP),
     predictor: str = typer.Option("default", "--predictor",
                                   help="Predictor name (prior, lama, repaint, ldm, sd, default) or checkpoint folder."),
     robots: Optional[int] = typer.Option(None, "--robots",
-                                         help=f"Team size, 1-{MAX_ROBOTS} (default: the number of --start, else 3)."),
+                                         help=f"Team size, 1-{MAX_ROBOTS} (default: the number of --start, "
+                                              f"else {mission_default('n_robots')})."),
     start: Optional[list[str]] = typer.Option(None, "--start",
                                               help="A robot's start X,Y in metres in the map frame; repeat it once "
                                                    "per robot (default: random cells of the largest free region)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the starts, the tasks, the network and the predictor."),
-    speed_mps: Optional[float] = typer.Option(None, "--speed-mps", help="Robot speed (default: MissionConfig's)."),
-    robot_radius_m: Optional[float] = typer.Option(None, "--robot-radius-m",
-                                                   help="Robot radius (m) the planner keeps from walls (default 0.5)."),
-    time_cap_s: Optional[float] = typer.Option(None, "--time-cap-s", help="Simulated seconds (default 400)."),
-    dt_s: Optional[float] = typer.Option(None, "--dt-s", help="Simulation time step (s)."),
-    n_samples: Optional[int] = typer.Option(None, "--n-samples", help="Predicted samples per prediction step."),
+    speed_mps: Optional[float] = typer.Option(None, "--speed-mps", help=SPEED_HELP),
+    robot_radius_m: Optional[float] = typer.Option(
+        None, "--robot-radius-m",
+        help=f"Robot radius (m) the planner keeps from walls ({default_text(mission_default('robot_radius_m'))})."),
+    time_cap_s: Optional[float] = typer.Option(
+        None, "--time-cap-s", help=f"Simulated seconds ({default_text(mission_default('time_cap_s'))})."),
+    dt_s: Optional[float] = typer.Option(None, "--dt-s", help=DT_HELP),
+    n_samples: Optional[int] = typer.Option(None, "--n-samples", help=N_SAMPLES_HELP),
     comm_range_m: Optional[float] = typer.Option(None, "--comm-range-m", help=COMM_RANGE_HELP),
     large_maps: str = typer.Option("tile", "--large-maps", help=LARGE_MAPS_HELP),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
@@ -92,7 +102,7 @@ def explore(
         check_choice("--entropy", entropy, available_signals())
     starts = [parse_start(s) for s in (start or [])]
     if robots is None:
-        robots = len(starts) or 3
+        robots = len(starts) or MissionConfig().n_robots
     check_int("--robots", robots, 1, MAX_ROBOTS)
     if starts and len(starts) != robots:
         raise InputError(f"--robots {robots} but {len(starts)} --start given; give one --start per robot")
