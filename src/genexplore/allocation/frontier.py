@@ -52,7 +52,7 @@ def frontier_tasks(cells: np.ndarray, tasks_rc: np.ndarray, radius_cells: float)
     frontier cell of ``cells`` within ``radius_cells``."""
     from scipy.spatial import cKDTree
 
-    from genexplore.allocation.tasks import frontier_mask
+    from genexplore.allocation.clusters import frontier_mask
 
     tasks_rc = np.asarray(tasks_rc, dtype=np.float64).reshape(-1, 2)
     front = np.argwhere(frontier_mask(np.asarray(cells)))
