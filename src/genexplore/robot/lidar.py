@@ -495,3 +495,93 @@ def visible_mask(cells: np.ndarray, row_f: float, col_f: float, range_cells: flo
     check_positive("range_cells", range_cells)
     cos_a, sin_a = ray_directions(LidarConfig(n_rays=n_rays).n_rays)
     return _visible_mask(cells, float(row_f), float(col_f), float(range_cells), cos_a, sin_a)
+
+
+@njit(cache=True)
+def _missed_unknown(cells, rows_f, cols_f, range_cells, off_r, off_c, out):  # fmt: skip
+    """Mark in ``out`` the unknown cells on a clear line from a point: the straight walk from
+    the point to the cell's centre passes only through free cells and cells already marked, and
+    enters the cell within ``range_cells``.  ``off_r``/``off_c``: cell offsets sorted by
+    distance, so every cell a walk crosses was decided before the walk's target."""
+    n_rows, n_cols = cells.shape
+    n_marked = 0
+    for i in range(rows_f.shape[0]):
+        row_f = rows_f[i]
+        col_f = cols_f[i]
+        r0 = int(math.floor(row_f))
+        c0 = int(math.floor(col_f))
+        if r0 < 0 or r0 >= n_rows or c0 < 0 or c0 >= n_cols or cells[r0, c0] != _FREE:
+            continue
+        for k in range(off_r.shape[0]):
+            r = r0 + off_r[k]
+            c = c0 + off_c[k]
+            if r < 0 or r >= n_rows or c < 0 or c >= n_cols or cells[r, c] != _UNKNOWN or out[r, c]:
+                continue
+            dr = r + 0.5 - row_f
+            dc = c + 0.5 - col_f
+            dist = math.sqrt(dr * dr + dc * dc)
+            step_c, t_max_c, t_delta_c = _axis_setup(col_f, dc / dist)
+            step_r, t_max_r, t_delta_r = _axis_setup(row_f, dr / dist)
+            rr = r0
+            cc = c0
+            while True:
+                ok, rr, cc, t_max_r, t_max_c = _advance(rr, cc, step_r, step_c, t_max_r, t_max_c,
+                                                        t_delta_r, t_delta_c, range_cells)
+                if not ok or rr < 0 or rr >= n_rows or cc < 0 or cc >= n_cols:
+                    break
+                if rr == r and cc == c:
+                    out[r, c] = True
+                    n_marked += 1
+                    break
+                if cells[rr, cc] != _FREE and not out[rr, cc]:
+                    break
+    return n_marked
+
+
+_DISC_OFFSETS: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _disc_offsets(range_cells: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cell offsets within ``range_cells + 1`` of a cell, nearest first (cached per range)."""
+    if range_cells not in _DISC_OFFSETS:
+        reach = int(math.ceil(range_cells)) + 1
+        dr, dc = np.mgrid[-reach:reach + 1, -reach:reach + 1]
+        d = np.hypot(dr, dc).ravel()
+        keep = (d > 0) & (d <= range_cells + 1.0)
+        order = np.argsort(d[keep], kind="stable")
+        _DISC_OFFSETS[range_cells] = (dr.ravel()[keep][order].astype(np.int64),
+                                      dc.ravel()[keep][order].astype(np.int64))
+    return _DISC_OFFSETS[range_cells]
+
+
+def missed_unknown(observed_cells: np.ndarray, rows_f: np.ndarray, cols_f: np.ndarray, range_cells: float,
+                   out: np.ndarray | None = None) -> np.ndarray:
+    """Unknown cells that a scan from one of the points should have seen but did not.
+
+    A scan casts a finite number of rays, so beyond ``resolution / (2 pi / n_rays)`` from the
+    sensor (5.7 m for 0.1 m cells and 360 rays) thin slivers between neighbouring rays stay
+    unknown although nothing hides them.  A cell is *missed* from a point when it is unknown,
+    lies within ``range_cells`` and the straight walk from the point to its centre crosses only
+    free cells and missed ones (on ``observed_cells``, the team map: every free cell on it is
+    truly free and every missed one lies in the open between rays, so a ray in exactly that
+    direction would have reached the cell).  Scanning again from the same place cannot resolve
+    it.  The mission uses this to stop counting the uncertainty of such cells
+    (``MissionConfig.resolvable_only``).
+
+    ``rows_f``/``cols_f``: fractional cell coordinates of the scan points (see
+    :func:`count_visible_unknown`).  ``out`` (bool, the map's shape) is updated in place and
+    returned, so marks accumulate over a trial; points not on a free cell are skipped.
+    """
+    _check_map("observed_cells", observed_cells)
+    rows = np.ascontiguousarray(rows_f, dtype=np.float64).ravel()
+    cols = np.ascontiguousarray(cols_f, dtype=np.float64).ravel()
+    if rows.shape != cols.shape:
+        raise InputError(f"rows_f and cols_f must have the same size, got {rows.size} and {cols.size}")
+    range_cells = check_positive("range_cells", range_cells)
+    if out is None:
+        out = np.zeros(observed_cells.shape, dtype=np.bool_)
+    elif out.shape != observed_cells.shape or out.dtype != np.bool_:
+        raise InputError(f"out must be a boolean array of shape {observed_cells.shape}")
+    off_r, off_c = _disc_offsets(range_cells)
+    _missed_unknown(observed_cells, rows, cols, range_cells, off_r, off_c, out)
+    return out
