@@ -43,8 +43,8 @@ def _generate(n_maps: int, root: Path) -> dict:
     import psutil
 
     from genexplore.core.config import save_config
-    from genexplore.datagen.dataset import SnapshotStore
     from genexplore.datagen.generate import TRAIN_LEVELS, DatasetConfig, SplitConfig
+    from genexplore.datagen.store import SnapshotStore
 
     cfg = DatasetConfig(seed=0, splits=(SplitConfig("train", n_maps, 10, TRAIN_LEVELS),))
     cfg_file = save_config(root / f"cfg{n_maps}.json", cfg)
@@ -129,9 +129,10 @@ def stage_profile(n_maps: int = PROFILE_MAPS) -> list[dict]:
 
     import numpy as np
 
-    from genexplore.datagen import dataset as ds
     from genexplore.datagen import generate as gen
+    from genexplore.datagen import store as ds
     from genexplore.datagen.robots import run_rollout
+    from genexplore.datagen.store.writer import _ShardEncoder
     from genexplore.world.grid import observable_mask
     from genexplore.world.town import generate_town
 
@@ -188,7 +189,7 @@ def stage_profile(n_maps: int = PROFILE_MAPS) -> list[dict]:
                                            gen.store_attrs(cfg),
                                            flush_maps=ds.FLUSH_MAPS) as writer:
             arrays = writer._split("train")
-            encoder = ds._ShardEncoder.for_array(arrays["snapshots"])
+            encoder = _ShardEncoder.for_array(arrays["snapshots"])
             for b in blocks:
                 t0 = time.process_time()
                 sums = [[ds.checksum(x) for x in row] for row in b.snapshots]

@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     import torch
 
-    from genexplore.datagen.dataset import SnapshotStore
+    from genexplore.datagen.store import SnapshotStore
     from genexplore.predictors import load_predictor
     from genexplore.predictors.data import iter_rows
     from genexplore.predictors.evaluate import select_rows

@@ -31,7 +31,7 @@ def measure(data: str, reference: str, candidate: str, levels, max_per_level: in
             seed: int) -> dict:
     import torch
 
-    from genexplore.datagen.dataset import SnapshotStore
+    from genexplore.datagen.store import SnapshotStore
     from genexplore.predictors import load_predictor
     from genexplore.predictors.data import iter_rows
     from genexplore.predictors.evaluate import select_rows

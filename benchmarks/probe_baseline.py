@@ -181,7 +181,7 @@ def compare(data: str, models: list[str], *, max_per_level: int = 100, n_boot: i
     paired, so the interval of the difference to the first model is that of the difference."""
     import torch
 
-    from genexplore.datagen.dataset import SnapshotStore
+    from genexplore.datagen.store import SnapshotStore
     from genexplore.predictors.data import iter_rows
     from genexplore.predictors.evaluate import DEFAULT_LEVELS, select_rows
     from genexplore.predictors.registry import load_predictor

@@ -16,8 +16,8 @@ import zarr
 from genexplore.cli import main
 from genexplore.cli.dataset_cmd import resolve_config
 from genexplore.core.config import save_config
-from genexplore.datagen.dataset import SnapshotStore
 from genexplore.datagen.generate import DatasetConfig, SplitConfig, generate_dataset
+from genexplore.datagen.store import SnapshotStore
 from genexplore.robot.lidar import LidarConfig
 from genexplore.world.town import TownConfig
 

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from genexplore.core.config import from_dict, to_dict
-from genexplore.datagen.dataset import SnapshotStore
 from genexplore.datagen.generate import (
     TEST_LEVELS,
     TRAIN_LEVELS,
@@ -20,6 +19,7 @@ from genexplore.datagen.generate import (
     rollout_gif,
 )
 from genexplore.datagen.robots import BounceConfig
+from genexplore.datagen.store import SnapshotStore
 from genexplore.robot.lidar import LidarConfig
 from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, observable_mask
 from genexplore.world.town import TownConfig

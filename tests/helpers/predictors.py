@@ -44,7 +44,7 @@ def synthetic_snapshot(truth: np.ndarray, level: float, rng: np.random.Generator
 
 def write_tiny_store(path: Path, *, seed: int = 0, splits=None) -> Path:
     """A store with ``splits`` = ``{name: (n_maps, n_rollouts, levels)}`` of 40 x 40 maps."""
-    from genexplore.datagen.dataset import MapBlock, SplitLayout, StoreWriter
+    from genexplore.datagen.store import MapBlock, SplitLayout, StoreWriter
 
     splits = splits or {"train": (6, 2, (0.2, 0.5, 0.8)),
                         "test": (3, 2, (0.2, 0.35, 0.5, 0.65, 0.8))}

@@ -71,7 +71,7 @@ def test_lama_temperature_scales_logits_keeps_decisions_and_round_trips(tiny_lam
 
 
 def test_logits_calibration_and_main_on_a_tiny_store(tiny_store, tmp_path, capsys):
-    from genexplore.datagen.dataset import SnapshotStore
+    from genexplore.datagen.store import SnapshotStore
     from genexplore.predictors import make_predictor
 
     store = SnapshotStore.open(tiny_store)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from genexplore.datagen.dataset import SnapshotStore
+from genexplore.datagen.store import SnapshotStore
 from genexplore.predictors.data import BATCH_KEYS, DataConfig, SnapshotBatches, dihedral, large_mask
 from genexplore.predictors.encoding import encode, truth_to_image
 
@@ -124,3 +124,13 @@ def test_dihedral_group():
     outs = {dihedral(a, k).tobytes() + bytes(dihedral(a, k).shape) for k in range(8)}
     assert len(outs) == 8
     np.testing.assert_array_equal(dihedral(a, 0), a)
+
+
+def test_the_reader_configs_use_the_shared_validators(tiny_store):
+    assert DataConfig(maps_per_chunk=np.int64(2)).maps_per_chunk == 2  # numpy ints pass
+    with pytest.raises(ValueError, match=r"maps_per_chunk must be an integer in \[1, inf\]"):
+        DataConfig(maps_per_chunk=True)  # bools do not
+    with pytest.raises(ValueError, match="level must be a number"):
+        DataConfig(levels=("a",))
+    with pytest.raises(ValueError, match=r"batch_size must be an integer in \[1, inf\]"):
+        SnapshotBatches(tiny_store, resolution=16, batch_size=0, seed=0)

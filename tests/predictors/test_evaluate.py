@@ -60,7 +60,7 @@ def test_tables_csv_and_figure(tiny_store, lama_ckpt, tmp_path):
 
 def test_prior_accuracy_matches_free_fraction(tiny_store, tmp_path):
     """Prior accuracy on unknown cells = the free fraction of the unknown cells (by hand)."""
-    from genexplore.datagen.dataset import SnapshotStore
+    from genexplore.datagen.store import SnapshotStore
     from genexplore.world.grid import FREE, UNKNOWN
 
     res = evaluate(tiny_store, ["prior"], tmp_path / "e", levels=(0.5,), n_threads=1,
@@ -123,7 +123,7 @@ def test_plugin_name_is_labelled_as_a_name(monkeypatch):
 
 def test_fid_matches_a_hand_computation(tiny_store, tmp_path):
     """FID of the prior's maps = FID of (observation, unknown -> free) against the truths."""
-    from genexplore.datagen.dataset import SnapshotStore
+    from genexplore.datagen.store import SnapshotStore
     from genexplore.predictors import fid
     from genexplore.world.grid import FREE, UNKNOWN
 

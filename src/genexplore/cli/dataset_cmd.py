@@ -1,7 +1,7 @@
 """``genexplore dataset``: generate, inspect and animate the snapshot data set.
 
 * ``generate`` writes (or resumes) a Zarr store of maps and exploration snapshots
-  (:mod:`genexplore.datagen.generate`, schema in :mod:`genexplore.datagen.dataset`);
+  (:mod:`genexplore.datagen.generate`, schema in :mod:`genexplore.datagen.store.schema`);
 * ``info`` summarises a store;
 * ``verify`` checks every finished map of a store against its checksums: one line per damaged
   map (or chunk of the small per-map arrays) on stdout, then, like every damaged file, one
@@ -151,7 +151,7 @@ def info(
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """Summarise a data set store: versions, done maps, snapshots per split and level, size."""
-    from genexplore.datagen.dataset import SnapshotStore
+    from genexplore.datagen.store import SnapshotStore
 
     s = SnapshotStore.open(path).summary()
     if as_json:
@@ -176,7 +176,7 @@ def verify(
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
     """Check every finished map against its checksums; exit 2 if any is damaged."""
-    from genexplore.datagen.dataset import SnapshotStore
+    from genexplore.datagen.store import SnapshotStore
 
     store = SnapshotStore.open(path)
     damage = store.verify(progress=progress)

@@ -5,7 +5,7 @@ every 10 % of coverage (180,000 snapshots); its test set is 2000 other maps with
 snapshotted at 20/35/50/65/80 % (30,000).  :meth:`DatasetConfig.paper_scale` is that preset.
 
 Work unit and determinism.  One task is one map of one split: draw the town, run its
-rollouts, return a :class:`~genexplore.datagen.dataset.MapBlock`.  A map's seed is
+rollouts, return a :class:`~genexplore.datagen.store.MapBlock`.  A map's seed is
 ``SeedSequence([seed, split_key, map_index])`` (``split_key`` is the CRC-32 of the split's
 name, so a split's maps do not depend on which other splits are generated, and train and test
 maps differ); the map's own ``SeedSequence(map_seed)`` spawns one child for the town and one
@@ -14,12 +14,12 @@ number of workers or the order in which maps finish.
 
 Writing and resume.  Workers only compute; the parent is the single writer.  It keeps a small
 window of maps in flight (so memory stays flat however large the data set), writes each block
-as it arrives and only then marks the map done (:class:`~genexplore.datagen.dataset.StoreWriter`).
+as it arrives and only then marks the map done (:class:`~genexplore.datagen.store.StoreWriter`).
 Started again with the same config, it skips done maps and recomputes the rest; started with
 a different config or seed on an existing store, it refuses.  The parent holds the store's
 lock for the whole run, so a second ``generate`` on the same ``--out`` is refused at once
 instead of racing it; on a resume it first verifies every done map against its checksums and
-generates the damaged ones again (:mod:`genexplore.datagen.dataset`, "Checksums").
+generates the damaged ones again (:mod:`genexplore.datagen.store.reader`).
 """
 
 from __future__ import annotations
@@ -37,8 +37,8 @@ import numpy as np
 from genexplore.core.config import check_instance, check_int, check_number, check_positive, to_dict
 from genexplore.core.errors import InputError
 from genexplore.core.parallel import check_backend, run_jobs
-from genexplore.datagen.dataset import FLUSH_MAPS, MapBlock, SplitLayout, StoreWriter
 from genexplore.datagen.robots import BounceConfig, map_field, run_rollout, start_cells
+from genexplore.datagen.store import FLUSH_MAPS, MapBlock, SplitLayout, StoreWriter
 from genexplore.robot.lidar import LidarConfig
 from genexplore.world.grid import observable_mask
 from genexplore.world.town import TOWN_VERSION, TownConfig, generate_town
@@ -288,7 +288,7 @@ def generate_dataset(
     ``backend="ray"``, Ray tasks in flight (default: the cluster's CPUs).  ``ray_address`` is
     passed to ``ray.init(address=...)`` (``None`` starts a new local Ray).  ``on_map_done`` is
     called after each map is stored (its ``done`` flag follows with the next flush of
-    :data:`~genexplore.datagen.dataset.FLUSH_MAPS` maps, at the latest when the run ends).
+    :data:`~genexplore.datagen.store.FLUSH_MAPS` maps, at the latest when the run ends).
     """
     check_backend(backend, workers, ray_address)
     out = Path(out)

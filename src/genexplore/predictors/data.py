@@ -1,7 +1,7 @@
 """Training batches from a snapshot store, read in chunks so memory stays small.
 
 :class:`SnapshotBatches` walks the snapshots of one split of a
-:class:`~genexplore.datagen.dataset.SnapshotStore` (paper-scale stores do not fit in memory)
+:class:`~genexplore.datagen.store.SnapshotStore` (paper-scale stores do not fit in memory)
 and yields training batches forever, epoch after epoch.
 
 Order and memory.  Each epoch permutes the maps, cuts the permutation into *chunks* of
@@ -188,7 +188,7 @@ class SnapshotBatches:
         seed: int,
         config: DataConfig | None = None,
     ) -> None:
-        from genexplore.datagen.dataset import SnapshotStore
+        from genexplore.datagen.store import SnapshotStore
 
         if isinstance(store, (str, Path)):
             store = SnapshotStore.open(store)
@@ -302,7 +302,7 @@ def read_by_map(store: Any, split: str, rows: np.ndarray) -> tuple[np.ndarray, n
     """Like :meth:`SnapshotStore.read` (same result), but one read per *map*.
 
     The store keeps each map's snapshots in one shard (schema in
-    :mod:`genexplore.datagen.dataset`), so reading ``snapshots[map]`` whole and picking rows
+    :mod:`genexplore.datagen.store.schema`), so reading ``snapshots[map]`` whole and picking rows
     from it is far faster than one read per snapshot when a chunk holds many of a map's
     snapshots, as training chunks do.  ``rows`` must be sorted by map.  Every map read is
     checked against its checksums (:meth:`SnapshotStore.map_snapshots`), so a damaged map

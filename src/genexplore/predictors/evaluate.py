@@ -160,7 +160,7 @@ def evaluate(
     """
     from tqdm.auto import tqdm
 
-    from genexplore.datagen.dataset import SnapshotStore
+    from genexplore.datagen.store import SnapshotStore
     from genexplore.predictors.data import iter_rows
     from genexplore.predictors.registry import load_predictor
     from genexplore.uncertainty.scores import calibration, pool_calibration

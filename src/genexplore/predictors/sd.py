@@ -252,7 +252,7 @@ def finetune(
 
     from genexplore.core.config import to_dict
     from genexplore.core.fileio import atomic_write_text, read_json_file
-    from genexplore.datagen.dataset import SnapshotStore
+    from genexplore.datagen.store import SnapshotStore
     from genexplore.predictors.data import SnapshotBatches
 
     config = config or SDFinetuneConfig()

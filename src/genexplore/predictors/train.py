@@ -335,7 +335,7 @@ def train(
     dropped, and a run that never reached its first checkpoint leaves no ``train_config.json``
     or ``log.csv`` (and no folder, when it created the folder).
     """
-    from genexplore.datagen.dataset import SnapshotStore
+    from genexplore.datagen.store import SnapshotStore
     from genexplore.predictors.registry import _resolve_name
 
     config = config or TrainConfig()
@@ -645,7 +645,7 @@ def export_checkpoint(run_dir: str | Path, dest: str | Path) -> Path:
     For a run that is still training (or was stopped): the weights at its last checkpoint,
     the EMA weights when the run keeps them, with a model card saying how far it got.
     """
-    from genexplore.datagen.dataset import SnapshotStore
+    from genexplore.datagen.store import SnapshotStore
     from genexplore.predictors.data import dataset_summary
 
     run_dir = Path(run_dir)
