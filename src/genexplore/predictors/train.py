@@ -11,8 +11,9 @@ one :class:`~genexplore.predictors.torch_base.TorchPredictor` on batches from
   Tensors and JSON only (:mod:`genexplore.predictors.train_state`), so reading it cannot run
   code; the pickle ``checkpoint.pt`` of earlier versions is refused, never loaded.
 * ``log.csv``: ``step, loss, lr, elapsed_s, samples_per_s`` and whatever extra scalars the
-  family's ``training_loss`` returns, averaged over each ``log_every`` steps.  On resume rows
-  after the checkpoint's step are dropped (they are recomputed identically).
+  family's ``training_loss`` returns, averaged over each ``log_every`` steps
+  (:mod:`genexplore.predictors.train_log`).  On resume rows after the checkpoint's step are
+  dropped (they are recomputed identically).
 * ``final/``: ``save_pretrained`` of the trained predictor (the EMA weights when
   ``ema_decay > 0``) with a model card (data, steps, wall time, hardware) in ``config.json``
   and ``MODEL_CARD.md``.
@@ -24,6 +25,11 @@ files a killed run left.  While it trains, the folder is locked (``.train.lock``
 ``train`` on it is refused.  Determinism: with the same seed, data
 and thread count, training 4 steps straight and 2 + resume + 2 give the same weights.
 
+One run (``_Run``) reads and checks the checkpoint, then sets up (builds the predictor, the
+optimizer, the data and the RNGs, and restores them from the checkpoint), then loops over the
+steps, each one optimizer step followed, when due, by a log row and a checkpoint, and finally
+saves the predictor.
+
 Stages: a family that trains in stages (see ``TorchPredictor.training_stages``) is trained
 one stage per run, ``TrainConfig(stage="autoencoder")`` and then
 ``TrainConfig(stage="diffusion")`` with ``init_from=<first run>/final``.
@@ -32,7 +38,6 @@ one stage per run, ``TrainConfig(stage="autoencoder")`` and then
 from __future__ import annotations
 
 import contextlib
-import csv
 import json
 import math
 import os
@@ -59,7 +64,8 @@ from genexplore.core.config import (
     to_dict,
 )
 from genexplore.core.errors import DataError, InputError
-from genexplore.core.fileio import atomic_path, atomic_write_text, exclusive_lock
+from genexplore.core.fileio import atomic_write_text, exclusive_lock
+from genexplore.predictors import train_log
 from genexplore.predictors.data import DataConfig
 
 CHECKPOINT_NAME = "checkpoint.safetensors"
@@ -225,32 +231,6 @@ class _Ema:
                     self.state[k].copy_(v)
 
 
-def _log_step(row: list[str], width: int) -> float | None:
-    """The step of a ``log.csv`` row, or None for a row cut short by a kill."""
-    if len(row) != width:
-        return None
-    try:
-        return float(row[0])
-    except ValueError:
-        return None
-
-
-def _truncate_log(path: Path, step: int) -> None:
-    """Keep the header and the rows up to ``step`` (rows past the checkpoint are recomputed
-    on resume; a row a kill cut short is dropped)."""
-    if not path.is_file():
-        return
-    with path.open(newline="") as fh:
-        rows = list(csv.reader(fh))
-    if not rows:
-        return
-    width = len(rows[0])
-    kept = [rows[0]] + [r for r in rows[1:]
-                        if (s := _log_step(r, width)) is not None and s <= step]
-    with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
-        csv.writer(fh).writerows(kept)
-
-
 def _remove_stale_temporaries(out_dir: Path) -> list[Path]:
     """Delete the temporary files a killed run left (``atomic_path`` names them
     ``.<name>.<random><suffix>`` beside their target; a ``kill -9`` between writing one and
@@ -370,8 +350,26 @@ def train(
         raise
 
 
+@dataclass
+class _Parts:
+    """What :meth:`_Run._setup` builds: the model and everything that moves it."""
+
+    device: str
+    predictor: Any  # a TorchPredictor
+    params: list
+    optimizer: Any  # torch.optim.AdamW
+    data: Any  # SnapshotBatches
+    loss_gen: Any  # torch.Generator of the loss's randomness
+    ema: _Ema | None
+    autocast: Any  # torch.autocast (bfloat16 when ``bf16``, else disabled)
+    #: what the run records in its checkpoints and ``train_config.json``
+    run_info: dict[str, Any]
+
+
 class _Run:
-    """One call of :func:`train`: reads the checkpoint, builds everything, runs the loop."""
+    """One call of :func:`train`: reads the checkpoint, builds everything, runs the loop
+    (setup, then per step: the step, a log row and a checkpoint when due; then the final
+    save)."""
 
     def __init__(self, model_name, store, out_dir, config, model_config, init_from, resume):
         self.model_name, self.store, self.out_dir = model_name, store, out_dir
@@ -382,6 +380,12 @@ class _Run:
         #: the step of the newest checkpoint on disk (None: none); set once training started
         self.saved_step: int | None = None
         self.started = False
+        #: optimizer steps done, the runs before a resume included
+        self.step = 0
+        #: wall time of the runs before this one (from the checkpoint), and when this one's
+        #: first step began (:func:`time.perf_counter`)
+        self.elapsed_before = 0.0
+        self.t_start = 0.0
 
     # -- reading and checking the checkpoint ---------------------------------------------------
     def _resume_state(self):
@@ -458,18 +462,17 @@ class _Run:
             ema.state = {k: v.to(device) for k, v in tensors["ema"].items()}
         return int(meta["step"]), float(meta["elapsed_s"])
 
-    # -- the run -------------------------------------------------------------------------------
-    def run(self) -> TrainResult:
+    # -- setup ---------------------------------------------------------------------------------
+    def _setup(self) -> _Parts:
+        """Build the predictor, optimizer, data and RNGs (in that order: each draws on the
+        seed), restore them and the step from the checkpoint, and prepare ``log.csv``."""
         import torch
-        from tqdm.auto import tqdm
 
         from genexplore.predictors.base import MapPredictor
         from genexplore.predictors.data import SnapshotBatches, dataset_summary
-        from genexplore.predictors.train_state import save_state, split_optimizer_state
 
-        config, out_dir, model_name = self.config, self.out_dir, self.model_name
-        init_from = self.init_from
-        _remove_stale_temporaries(out_dir)
+        config, model_name, init_from = self.config, self.model_name, self.init_from
+        _remove_stale_temporaries(self.out_dir)
         tensors, meta = self._resume_state()
 
         if config.threads is not None:
@@ -490,138 +493,145 @@ class _Run:
         loss_gen = torch.Generator(device=device)
         loss_gen.manual_seed(int(np.random.SeedSequence([config.seed, 7]).generate_state(1)[0]))
         ema = _Ema(predictor.model, config.ema_decay) if config.ema_decay > 0 else None
-        step, elapsed_before = 0, 0.0
         if meta is not None:
-            step, elapsed_before = self._restore(tensors, meta, predictor, optimizer, data,
-                                                 loss_gen, ema, device)
-            _truncate_log(self.log_path, step)
-            self.saved_step = step
+            self.step, self.elapsed_before = self._restore(tensors, meta, predictor, optimizer,
+                                                           data, loss_gen, ema, device)
+            train_log.truncate(self.log_path, self.step)
+            self.saved_step = self.step
         else:
             # rows of an earlier attempt that never reached a checkpoint describe nothing kept
             self.log_path.unlink(missing_ok=True)
         del tensors
-        data_info = dataset_summary(self.store, config.data.split, config.data.levels)
         run_info = {"model_name": model_name, "model_config": to_dict(predictor.config),
-                    "train_config": to_dict(config), "data": data_info,
+                    "train_config": to_dict(config),
+                    "data": dataset_summary(self.store, config.data.split, config.data.levels),
                     "init_from": str(init_from) if init_from else (meta or {}).get("init_from"),
                     "hardware": hardware_summary(device)}
         self.started = True
-
-        def save_checkpoint() -> None:
-            for group, state in (("model", predictor.model.state_dict()),
-                                 ("EMA", ema.state if ema is not None else {})):
-                bad = _first_non_finite(state)
-                if bad is not None:
-                    raise TrainingDivergedError(
-                        f"training diverged: {group} weight {bad!r} became NaN or infinite by "
-                        f"step {step} (learning rate {config.lr_at(step - 1):g}); lower --lr "
-                        f"(peak {config.lr:g}) or check the data; {self._kept()}"
-                    )
-            opt_tensors, opt_part = split_optimizer_state(optimizer.state_dict())
-            rng = {"torch": torch.get_rng_state(), "loss": loss_gen.get_state()}
-            if device.startswith("cuda"):
-                rng["cuda"] = torch.cuda.get_rng_state(torch.device(device))
-            state_meta = {
-                **run_info,
-                "optimizer": opt_part,
-                "data_position": data.state_dict(),
-                "step": step,
-                "elapsed_s": elapsed_before + (time.perf_counter() - t_start),
-            }
-            # train_config.json first: a checkpoint never exists without it
-            atomic_write_text(out_dir / TRAIN_CONFIG_NAME, json.dumps(
-                {k: run_info[k] for k in ("model_name", "model_config", "train_config", "data",
-                                          "init_from")}, indent=2) + "\n")
-            save_state(self.ckpt_path, {
-                "model": predictor.model.state_dict(), "optimizer": opt_tensors,
-                "ema": ema.state if ema is not None else {}, "rng": rng}, state_meta)
-            (out_dir / LEGACY_CHECKPOINT_NAME).unlink(missing_ok=True)
-            self.saved_step = step
-
-        log_path = self.log_path
-        log_fields: list[str] | None = None
-        if log_path.is_file() and log_path.stat().st_size:
-            with log_path.open(newline="") as fh:
-                log_fields = next(csv.reader(fh), None)
-        window: list[dict[str, float]] = []
-        recent: list[float] = []
-        t_start = time.perf_counter()
-        t_window = t_start
-        predictor.model.train()
         autocast = torch.autocast(device_type=device.split(":")[0], dtype=torch.bfloat16,
                                   enabled=config.bf16)
-        with tqdm(total=config.steps, initial=step, unit="step", desc=f"train {model_name}",
-                  disable=not config.progress, dynamic_ncols=True) as bar:
-            while step < config.steps:
-                batch = _to_device(data.next_batch(), device)
-                lr = config.lr_at(step)
-                for group in optimizer.param_groups:
-                    group["lr"] = lr
-                with autocast:
-                    out = predictor.training_loss(batch, generator=loss_gen)
-                loss, logs = out if isinstance(out, tuple) else (out, {})
-                loss = loss.float()
-                if not torch.isfinite(loss):
-                    raise TrainingDivergedError(
-                        f"training diverged: the loss became {float(loss.detach())} at step {step + 1} "
-                        f"(learning rate {lr:g}); lower --lr (peak {config.lr:g}) or check the "
-                        f"data; {self._kept()}"
-                    )
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                if config.grad_clip > 0:
-                    torch.nn.utils.clip_grad_norm_(params, config.grad_clip)
-                optimizer.step()
-                if ema is not None:
-                    ema.update(predictor.model)
-                step += 1
-                value = float(loss.detach())
-                recent = (recent + [value])[-100:]
-                window.append({"loss": value, **{k: float(v) for k, v in logs.items()}})
-                bar.update(1)
-                if step % config.log_every == 0 or step == config.steps:
-                    now = time.perf_counter()
-                    row = {"step": step, "lr": lr,
-                           "elapsed_s": round(elapsed_before + now - t_start, 3),
-                           "samples_per_s": round(len(window) * config.batch_size
-                                                  / max(now - t_window, 1e-9), 3)}
-                    for key in window[0]:
-                        row[key] = float(np.mean([w.get(key, np.nan) for w in window]))
-                    if log_fields is None:
-                        log_fields = ["step", "loss", "lr", "elapsed_s", "samples_per_s"] + [
-                            k for k in window[0] if k != "loss"]
-                        with log_path.open("w", newline="") as fh:
-                            csv.writer(fh).writerow(log_fields)
-                    with log_path.open("a", newline="") as fh:
-                        csv.writer(fh).writerow([row.get(k, "") for k in log_fields])
-                    bar.set_postfix(loss=f"{row['loss']:.4f}")
-                    window, t_window = [], now
-                if step % config.checkpoint_every == 0 or step == config.steps:
-                    save_checkpoint()
+        return _Parts(device, predictor, params, optimizer, data, loss_gen, ema, autocast,
+                      run_info)
 
-        elapsed = elapsed_before + (time.perf_counter() - t_start)
+    # -- the run -------------------------------------------------------------------------------
+    def run(self) -> TrainResult:
+        from tqdm.auto import tqdm
+
+        parts = self._setup()
+        config = self.config
+        self.t_start = time.perf_counter()
+        log = train_log.TrainLog(self.log_path, config.batch_size, self.t_start)
+        parts.predictor.model.train()
+        with tqdm(total=config.steps, initial=self.step, unit="step",
+                  desc=f"train {self.model_name}", disable=not config.progress,
+                  dynamic_ncols=True) as bar:
+            while self.step < config.steps:
+                lr = self._step(parts, log)
+                bar.update(1)
+                last = self.step == config.steps
+                if self.step % config.log_every == 0 or last:
+                    now = time.perf_counter()
+                    row = log.write(self.step, lr, self.elapsed_before + now - self.t_start, now)
+                    bar.set_postfix(loss=f"{row['loss']:.4f}")
+                if self.step % config.checkpoint_every == 0 or last:
+                    self._save_checkpoint(parts)
+        return self._finish(parts, log.final_loss)
+
+    def _step(self, parts: _Parts, log: train_log.TrainLog) -> float:
+        """One optimizer step on the next batch (its loss and scalars go to ``log``); returns
+        the step's learning rate."""
+        import torch
+
+        config = self.config
+        batch = _to_device(parts.data.next_batch(), parts.device)
+        lr = config.lr_at(self.step)
+        for group in parts.optimizer.param_groups:
+            group["lr"] = lr
+        with parts.autocast:
+            out = parts.predictor.training_loss(batch, generator=parts.loss_gen)
+        loss, logs = out if isinstance(out, tuple) else (out, {})
+        loss = loss.float()
+        if not torch.isfinite(loss):
+            raise TrainingDivergedError(
+                f"training diverged: the loss became {float(loss.detach())} at step {self.step + 1} "
+                f"(learning rate {lr:g}); lower --lr (peak {config.lr:g}) or check the "
+                f"data; {self._kept()}"
+            )
+        parts.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if config.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(parts.params, config.grad_clip)
+        parts.optimizer.step()
+        if parts.ema is not None:
+            parts.ema.update(parts.predictor.model)
+        self.step += 1
+        log.add(float(loss.detach()), logs)
+        return lr
+
+    def _save_checkpoint(self, parts: _Parts) -> None:
+        """Write ``train_config.json``, then the checkpoint of this step (refused when a weight
+        is not finite: a diverged run keeps its last good checkpoint)."""
+        import torch
+
+        from genexplore.predictors.train_state import save_state, split_optimizer_state
+
+        config, step, ema, device = self.config, self.step, parts.ema, parts.device
+        model_state = parts.predictor.model.state_dict()
+        for group, state in (("model", model_state), ("EMA", ema.state if ema is not None else {})):
+            bad = _first_non_finite(state)
+            if bad is not None:
+                raise TrainingDivergedError(
+                    f"training diverged: {group} weight {bad!r} became NaN or infinite by "
+                    f"step {step} (learning rate {config.lr_at(step - 1):g}); lower --lr "
+                    f"(peak {config.lr:g}) or check the data; {self._kept()}"
+                )
+        opt_tensors, opt_part = split_optimizer_state(parts.optimizer.state_dict())
+        rng = {"torch": torch.get_rng_state(), "loss": parts.loss_gen.get_state()}
+        if device.startswith("cuda"):
+            rng["cuda"] = torch.cuda.get_rng_state(torch.device(device))
+        run_info = parts.run_info
+        state_meta = {
+            **run_info,
+            "optimizer": opt_part,
+            "data_position": parts.data.state_dict(),
+            "step": step,
+            "elapsed_s": self.elapsed_before + (time.perf_counter() - self.t_start),
+        }
+        # train_config.json first: a checkpoint never exists without it
+        atomic_write_text(self.out_dir / TRAIN_CONFIG_NAME, json.dumps(
+            {k: run_info[k] for k in ("model_name", "model_config", "train_config", "data",
+                                      "init_from")}, indent=2) + "\n")
+        save_state(self.ckpt_path, {
+            "model": model_state, "optimizer": opt_tensors,
+            "ema": ema.state if ema is not None else {}, "rng": rng}, state_meta)
+        (self.out_dir / LEGACY_CHECKPOINT_NAME).unlink(missing_ok=True)
+        self.saved_step = step
+
+    def _finish(self, parts: _Parts, final_loss: float) -> TrainResult:
+        """Save the trained predictor (the EMA weights when kept) with its model card."""
+        config, predictor, ema = self.config, parts.predictor, parts.ema
+        elapsed = self.elapsed_before + (time.perf_counter() - self.t_start)
         predictor.model.eval()
         if ema is not None:
             predictor.model.load_state_dict(ema.state)
-        final_loss = float(np.mean(recent)) if recent else float("nan")
         card = {
             "training": {
-                "data": data_info,
-                "steps": step,
+                "data": parts.run_info["data"],
+                "steps": self.step,
                 "batch_size": config.batch_size,
                 "wall_time_s": round(elapsed, 1),
                 "final_loss_mean_last_100": final_loss,
-                "hardware": hardware_summary(device),
+                "hardware": hardware_summary(parts.device),
                 "train_config": to_dict(config),
                 "stage": predictor.training_stage,
-                "init_from": run_info["init_from"],
+                "init_from": parts.run_info["init_from"],
                 "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                 **predictor.training_card(),
             }
         }
-        final = predictor.save_pretrained(out_dir / FINAL_DIR, **card)
-        write_model_card(final / "MODEL_CARD.md", model_name, predictor, card["training"])
-        return TrainResult(out_dir, final, step, elapsed, final_loss)
+        final = predictor.save_pretrained(self.out_dir / FINAL_DIR, **card)
+        write_model_card(final / "MODEL_CARD.md", self.model_name, predictor, card["training"])
+        return TrainResult(self.out_dir, final, self.step, elapsed, final_loss)
 
     def _kept(self) -> str:
         if self.saved_step is None:
@@ -636,7 +646,7 @@ class _Run:
             for name in (TRAIN_CONFIG_NAME, LOG_NAME):
                 (self.out_dir / name).unlink(missing_ok=True)
         else:
-            _truncate_log(self.log_path, self.saved_step)
+            train_log.truncate(self.log_path, self.saved_step)
 
 
 def export_checkpoint(run_dir: str | Path, dest: str | Path) -> Path:
@@ -668,7 +678,7 @@ def export_checkpoint(run_dir: str | Path, dest: str | Path) -> Path:
                                    config.data.levels)
         except (FileNotFoundError, InputError):  # the store moved or changed since
             pass
-    recent = _recent_losses(run_dir / LOG_NAME)
+    recent = train_log.recent_mean_loss(run_dir / LOG_NAME)
     training = {
         "data": data,
         "steps": int(meta["step"]),
@@ -688,19 +698,6 @@ def export_checkpoint(run_dir: str | Path, dest: str | Path) -> Path:
     dest = predictor.save_pretrained(dest, training=training)
     write_model_card(dest / "MODEL_CARD.md", meta["model_name"], predictor, training)
     return dest
-
-
-def _recent_losses(log_path: Path, n_steps: int = 100) -> float:
-    """Mean logged loss over roughly the last ``n_steps`` steps of ``log.csv``."""
-    if not log_path.is_file():
-        return float("nan")
-    with log_path.open(newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    if not rows:
-        return float("nan")
-    last = int(rows[-1]["step"])
-    vals = [float(r["loss"]) for r in rows if int(r["step"]) > last - n_steps]
-    return float(np.mean(vals))
 
 
 def write_model_card(path: Path, model_name: str, predictor: Any, training: dict[str, Any],
