@@ -2,24 +2,18 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 pytest.importorskip("mcap_ros2", reason="needs the ros extra (mcap, mcap-ros2-support)")
 
 from genexplore.cli import main  # noqa: E402
-from genexplore.mission import MissionConfig, run_trial  # noqa: E402
-from genexplore.world.town import TownConfig, town_from_seed  # noqa: E402
-
-TINY = TownConfig(size_m=(30.0, 30.0), n_buildings=(2, 4), building_width_m=(5.0, 8.0),
-                  building_depth_m=(4.0, 7.0))
+from tests.helpers.missions import tiny_trial  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    config = MissionConfig(predictor="prior", reward="visible", time_cap_s=15.0, dt_s=0.5,
-                           snapshot_coverages=(0.2,))
-    log = run_trial(town_from_seed((1, 0), TINY), config, np.random.default_rng(0))
+    log = tiny_trial(seed=0, reward="visible", time_cap_s=15.0, snapshot_coverages=(0.2,),
+                     frame_period_s=0.0)
     return log.save(tmp_path_factory.mktemp("trial") / "0")
 
 

@@ -10,6 +10,7 @@ from genexplore.cli import main
 from genexplore.cli.map_cmd import parse_size_m
 from genexplore.world.mapio import load_map, load_map_bundle
 from genexplore.world.town import TownConfig, town_from_seed
+from tests.helpers.files import PNG_SIGNATURE, npy_header, pgm_bytes, png_header
 
 
 def run(capsys, *argv):
@@ -60,7 +61,7 @@ def test_convert_and_show(tmp_path, capsys):
     png = tmp_path / "pics" / "t.png"
     code, stdout, err = run(capsys, "map", "show", str(src), "--out", str(png))
     assert code == 0, err
-    assert str(png) in stdout and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert str(png) in stdout and png.read_bytes().startswith(PNG_SIGNATURE)
 
 
 @pytest.mark.slow
@@ -171,40 +172,18 @@ def test_numeric_string_resolution_converts(tmp_path, capsys):
     assert load_map(tmp_path / "o.npz").resolution_m == 0.05
 
 
-def _npy_bytes(shape, dtype) -> bytes:
-    import io
-
-    buf = io.BytesIO()
-    np.lib.format.write_array_header_1_0(
-        buf, {"descr": np.lib.format.dtype_to_descr(np.dtype(dtype)), "fortran_order": False,
-              "shape": shape})
-    return buf.getvalue()
-
-
-def _png_header(width: int, height: int) -> bytes:
-    import struct
-    import zlib
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
-
-    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0"))
-            + chunk(b"IEND", b""))
-
-
 def test_memory_bombs_refused_one_line(tmp_path, capsys):
     import zipfile
 
     laughs = "".join(f"{k}: &{k} [{', '.join([f'*{p}'] * 9)}]\n"
                      for p, k in zip("abcdefgh", "bcdefghi"))
     (tmp_path / "laughs.yaml").write_text('a: &a ["lol", "lol"]\n' + laughs)
-    (tmp_path / "m.pgm").write_bytes(b"P5\n1 1\n255\n\xfe")
+    (tmp_path / "m.pgm").write_bytes(pgm_bytes(1, 1, b"\xfe"))
     path = _map_yaml(tmp_path, image="big.png")
-    (tmp_path / "big.png").write_bytes(_png_header(12000, 12000))
-    (tmp_path / "huge.npy").write_bytes(_npy_bytes((200_000, 200_000), np.float64))
+    (tmp_path / "big.png").write_bytes(png_header(12000, 12000))
+    (tmp_path / "huge.npy").write_bytes(npy_header((200_000, 200_000), np.float64))
     with zipfile.ZipFile(tmp_path / "huge.npz", "w") as zf:
-        zf.writestr("cells.npy", _npy_bytes((200_000, 200_000), np.uint8))
+        zf.writestr("cells.npy", npy_header((200_000, 200_000), np.uint8))
     for src, needle in [("laughs.yaml", "YAML aliases (*a) are not allowed"),
                         (path.name, "more than the limit of 25000000 cells"),
                         ("huge.npy", "cells of 200000 x 200000 = 4e+10 cells is more than"),

@@ -4,7 +4,7 @@
 import pytest
 
 from genexplore.cli import main
-from tests.helpers.predictors import TINY_LAMA, write_tiny_store
+from tests.helpers.predictors import TINY_LAMA, install_fake_plugins, write_tiny_store
 
 
 @pytest.fixture(scope="module")
@@ -74,16 +74,7 @@ def test_checkpoint_of_another_model(store, tmp_path, capsys):
 
 
 def test_list_shows_installed_plugins(monkeypatch, capsys):
-    import importlib.metadata
-
-    from genexplore.predictors import registry
-
-    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
-    monkeypatch.setattr(registry, "_entry_points_loaded", False)
-    ep = importlib.metadata.EntryPoint("myprior", "genexplore.predictors.prior:PriorPredictor",
-                                       registry.ENTRY_POINT_GROUP)
-    monkeypatch.setattr(importlib.metadata, "entry_points",
-                        lambda *, group: [ep] if group == ep.group else [])
+    install_fake_plugins(monkeypatch)
     assert main(["predictor", "list"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert any(line.startswith("myprior") and "no weights needed" in line for line in lines)

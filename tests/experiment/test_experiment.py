@@ -19,10 +19,7 @@ from genexplore.experiment.run import (
     trial_dir,
 )
 from genexplore.mission import MissionConfig, TrialLog
-from genexplore.world.town import TownConfig
-
-TINY_TOWN = TownConfig(size_m=(30.0, 30.0), n_buildings=(2, 4), building_width_m=(5.0, 8.0),
-                       building_depth_m=(4.0, 7.0))
+from tests.helpers.missions import TINY_TOWN
 
 
 def _config(**kw) -> ExperimentConfig:

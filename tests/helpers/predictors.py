@@ -1,4 +1,5 @@
-"""Tiny synthetic snapshot stores and tiny models of every predictor family.
+"""Tiny synthetic snapshot stores, tiny models of every predictor family, and a fake installed
+plug-in.
 
 The stores are written through the data set's own writer (``StoreWriter``), so they have the
 real schema, but with 40 x 40 synthetic towns (random rectangles) and synthetic "observations"
@@ -146,3 +147,33 @@ def build_tiny_pipeline(folder: Path) -> Path:
     )
     pipe.save_pretrained(folder)
     return folder
+
+
+# -- a plug-in "installed" for one test -------------------------------------------------------
+PLUGIN_TARGET = "genexplore.predictors.prior:PriorPredictor"
+"""What the fake plug-in's entry point names: an importable class, so the plug-in loads."""
+
+
+def install_fake_plugins(monkeypatch, plugins: dict[str, str] | None = None) -> list[str]:
+    """Make the predictor registry find ``plugins`` (name -> ``"module:Class"``; default: one
+    plug-in ``myprior``, the prior under another name) as entry points of installed
+    distributions, read again on the next lookup.  ``monkeypatch`` gives the registry and
+    ``importlib.metadata.entry_points`` back when the test ends.  Returns the list that records
+    each entry-point group the registry asks for."""
+    import importlib.metadata
+
+    from genexplore.predictors import registry
+
+    plugins = {"myprior": PLUGIN_TARGET} if plugins is None else plugins
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
+    monkeypatch.setattr(registry, "_entry_points_loaded", False)
+    eps = [importlib.metadata.EntryPoint(name, target, registry.ENTRY_POINT_GROUP)
+           for name, target in plugins.items()]
+    asked: list[str] = []
+
+    def entry_points(*, group):
+        asked.append(group)
+        return [ep for ep in eps if ep.group == group]
+
+    monkeypatch.setattr(importlib.metadata, "entry_points", entry_points)
+    return asked

@@ -14,19 +14,12 @@ from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 
 from genexplore.interfaces.mcap import expected_counts, export_mcap, msgdef  # noqa: E402
-from genexplore.mission import MissionConfig, run_trial  # noqa: E402
-from genexplore.world.town import TownConfig, town_from_seed  # noqa: E402
-
-TINY = TownConfig(size_m=(30.0, 30.0), n_buildings=(2, 4), building_width_m=(5.0, 8.0),
-                  building_depth_m=(4.0, 7.0))
+from tests.helpers.missions import tiny_trial  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def log():
-    town = town_from_seed((1, 0), TINY)
-    config = MissionConfig(predictor="prior", reward="generative", time_cap_s=20.0, dt_s=0.5,
-                           snapshot_coverages=(0.2, 0.35), frame_period_s=5.0)
-    log = run_trial(town, config, np.random.default_rng(3))
+    log = tiny_trial()
     assert log.frames is not None and log.snapshots  # what the tests below rely on
     # an off-origin map frame, so that a wrong origin or axis order shows
     log.meta = {**log.meta, "origin_m": [-3.5, 12.0]}

@@ -12,11 +12,8 @@ import numpy as np
 import pytest
 
 from genexplore.interfaces.replay import replay_data, write_replay
-from genexplore.mission import MissionConfig, run_trial
-from genexplore.world.town import TownConfig, town_from_seed
+from tests.helpers.missions import tiny_trial
 
-TINY = TownConfig(size_m=(30.0, 30.0), n_buildings=(2, 4), building_width_m=(5.0, 8.0),
-                  building_depth_m=(4.0, 7.0))
 BROWSERS = ("chromium", "chromium-browser", "google-chrome")
 
 
@@ -30,9 +27,7 @@ def browser_path() -> str | None:
 
 @pytest.fixture(scope="module")
 def log():
-    config = MissionConfig(predictor="prior", reward="generative", time_cap_s=20.0, dt_s=0.5,
-                           snapshot_coverages=(0.2, 0.35), frame_period_s=5.0)
-    log = run_trial(town_from_seed((1, 0), TINY), config, np.random.default_rng(3))
+    log = tiny_trial()
     assert log.frames is not None and log.snapshots
     return log
 

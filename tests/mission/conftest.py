@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
-from genexplore.mission import MissionConfig, run_trial
-from genexplore.world.town import TownConfig, town_from_seed
-
-TINY = TownConfig(size_m=(30.0, 30.0), n_buildings=(2, 4), building_width_m=(5.0, 8.0),
-                  building_depth_m=(4.0, 7.0))
+from genexplore.mission import MissionConfig
+from genexplore.world.town import town_from_seed
+from tests.helpers.missions import TINY_TOWN as TINY
+from tests.helpers.missions import tiny_trial
 
 
 @pytest.fixture(scope="module")
@@ -25,8 +23,8 @@ def mission_config(**kw) -> MissionConfig:
 
 
 @pytest.fixture(scope="module")
-def log(town):
-    return run_trial(town, mission_config(time_cap_s=20.0, frame_period_s=5.0), np.random.default_rng(3))
+def log():
+    return tiny_trial()
 
 
 class Exploding:

@@ -11,7 +11,7 @@ from genexplore.predictors.base import MapPredictor
 from genexplore.predictors.lama import LamaPredictor
 from genexplore.predictors.prior import PriorPredictor
 from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
-from tests.helpers.predictors import TINY_FAMILIES, TINY_LAMA
+from tests.helpers.predictors import PLUGIN_TARGET, TINY_FAMILIES, TINY_LAMA, install_fake_plugins
 
 FAMILIES = ("prior", "lama", "repaint", "ldm", "sd")
 
@@ -102,26 +102,12 @@ def test_registry_names_and_unknown_name():
         load_predictor("no/such/folder")
 
 
-def test_installed_plugins_load_through_entry_points(monkeypatch, tmp_path):
-    import importlib.metadata
-
+def test_installed_plugins_load_through_entry_points(monkeypatch):
     from genexplore.predictors import registry
 
-    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
-    monkeypatch.setattr(registry, "_entry_points_loaded", False)
-    eps = [importlib.metadata.EntryPoint("myprior", "genexplore.predictors.prior:PriorPredictor",
-                                         registry.ENTRY_POINT_GROUP),
-           importlib.metadata.EntryPoint("lama", "genexplore.predictors.prior:PriorPredictor",
-                                         registry.ENTRY_POINT_GROUP)]
-    seen = []
-
-    def fake_entry_points(*, group):
-        seen.append(group)
-        return [ep for ep in eps if ep.group == group]
-
-    monkeypatch.setattr(importlib.metadata, "entry_points", fake_entry_points)
+    asked = install_fake_plugins(monkeypatch, {"myprior": PLUGIN_TARGET, "lama": PLUGIN_TARGET})
     assert isinstance(load_predictor("myprior"), PriorPredictor)  # found on first use
-    assert "myprior" in available_predictors() and seen == [registry.ENTRY_POINT_GROUP]
+    assert "myprior" in available_predictors() and asked == [registry.ENTRY_POINT_GROUP]
     assert registry.predictor_class("lama").__name__ == "LamaPredictor"  # built-ins win
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from genexplore.predictors.evaluate import evaluate, markdown_tables
-from tests.helpers.predictors import TINY_LAMA
+from tests.helpers.predictors import TINY_LAMA, install_fake_plugins
 
 
 def block_means(x):
@@ -103,18 +103,11 @@ def test_markdown_handles_missing_values():
 
 def test_plugin_name_is_labelled_as_a_name(monkeypatch):
     """A plug-in's name is a name (not 'family:folder') even before its entry points load."""
-    import importlib.metadata
-
-    from genexplore.predictors import make_predictor, registry
+    from genexplore.predictors import make_predictor
     from genexplore.predictors.evaluate import _label
 
     prior = make_predictor("prior")  # built first: building loads the entry points
-    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
-    monkeypatch.setattr(registry, "_entry_points_loaded", False)
-    ep = importlib.metadata.EntryPoint("myprior", "genexplore.predictors.prior:PriorPredictor",
-                                       registry.ENTRY_POINT_GROUP)
-    monkeypatch.setattr(importlib.metadata, "entry_points",
-                        lambda *, group: [ep] if group == ep.group else [])
+    install_fake_plugins(monkeypatch)
     taken = set()
     assert _label("myprior", prior, taken) == "myprior"
     assert _label("myprior", prior, taken) == "myprior#2"

@@ -8,6 +8,7 @@ import yaml
 
 from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.world.mapio import MapBundle, labels_path, load_map, load_map_bundle, save_map
+from tests.helpers.files import PGM_MAGIC, npy_header, pgm_bytes, png_header
 
 
 @pytest.fixture
@@ -58,7 +59,7 @@ def test_ros_pixel_values_and_top_row_first(tmp_path):
     assert img.dtype == np.uint8 and img.shape == (4, 3)
     np.testing.assert_array_equal(img[0], [0, 0, 0])  # PGM top row = grid's last row
     assert img[-1, 0] == 205 and img[-1, 1] == 254
-    assert (tmp_path / "m.pgm").read_bytes().startswith(b"P5")
+    assert (tmp_path / "m.pgm").read_bytes().startswith(PGM_MAGIC)
 
 
 def test_yaml_without_labels_or_metadata(tmp_path, grid, labels):
@@ -320,24 +321,11 @@ def test_non_utf8_yaml_names_the_file(tmp_path):
         load_map(path)
 
 
-def _png_header(width: int, height: int) -> bytes:
-    """A PNG whose header declares ``width x height`` gray pixels, with a one-byte IDAT."""
-    import struct
-    import zlib
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
-
-    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0"))
-            + chunk(b"IEND", b""))
-
-
 @pytest.mark.parametrize("image,header", [
-    ("big.png", _png_header(12000, 12000)),  # once took 3.8 GB
-    ("bigger.png", _png_header(20000, 20000)),  # beyond Pillow's own bomb limit
-    ("just.png", _png_header(5001, 5000)),  # just over 25 M cells
-    ("big.pgm", b"P5\n12000 12000\n255\n" + b"\0" * 64),
+    ("big.png", png_header(12000, 12000)),  # once took 3.8 GB
+    ("bigger.png", png_header(20000, 20000)),  # beyond Pillow's own bomb limit
+    ("just.png", png_header(5001, 5000)),  # just over 25 M cells
+    ("big.pgm", pgm_bytes(12000, 12000, bytes(64))),
 ], ids=["png-12000", "png-20000", "png-5001x5000", "pgm-12000"])
 def test_image_declaring_too_many_cells_refused_before_decoding(tmp_path, grid, image, header):
     from genexplore.world.grid import MAX_CELLS
@@ -392,28 +380,18 @@ def test_numeric_strings_accepted_like_map_server(tmp_path, grid):
     np.testing.assert_array_equal(g.cells, grid.cells)
 
 
-def _npy_bytes(shape, dtype) -> bytes:
-    import io
-
-    buf = io.BytesIO()
-    np.lib.format.write_array_header_1_0(
-        buf, {"descr": np.lib.format.dtype_to_descr(np.dtype(dtype)), "fortran_order": False,
-              "shape": shape})
-    return buf.getvalue()
-
-
 def test_npy_and_npz_headers_checked_before_loading(tmp_path):
     import zipfile
 
     from genexplore.world.grid import MAX_CELLS
 
-    huge = _npy_bytes((200_000, 200_000), np.float64)
+    huge = npy_header((200_000, 200_000), np.float64)
     assert len(huge) < 300  # a 228-byte file that once raised _ArrayMemoryError
     (tmp_path / "huge.npy").write_bytes(huge)
     with pytest.raises(ValueError, match=r"huge.npy: cells of 200000 x 200000 = 4e\+10 cells is "
                                          f"more than the limit of {MAX_CELLS}"):
         load_map(tmp_path / "huge.npy")
-    (tmp_path / "cube.npy").write_bytes(_npy_bytes((4, 4, 4), np.uint8) + bytes(64))
+    (tmp_path / "cube.npy").write_bytes(npy_header((4, 4, 4), np.uint8) + bytes(64))
     with pytest.raises(ValueError, match=r"cube.npy: cells must be 2-D .*\(4, 4, 4\)"):
         load_map(tmp_path / "cube.npy")
     with zipfile.ZipFile(tmp_path / "huge.npz", "w") as zf:
@@ -421,12 +399,12 @@ def test_npy_and_npz_headers_checked_before_loading(tmp_path):
     with pytest.raises(ValueError, match="huge.npz: array cells of 200000 x 200000"):
         load_map(tmp_path / "huge.npz")
     with zipfile.ZipFile(tmp_path / "meta.npz", "w") as zf:
-        zf.writestr("cells.npy", _npy_bytes((2, 2), np.uint8) + bytes(4))
-        zf.writestr("metadata.npy", _npy_bytes((10**9,), "U100"))
+        zf.writestr("cells.npy", npy_header((2, 2), np.uint8) + bytes(4))
+        zf.writestr("metadata.npy", npy_header((10**9,), "U100"))
     with pytest.raises(ValueError, match="meta.npz: array metadata declares shape"):
         load_map(tmp_path / "meta.npz")
     # a truncated .npy is refused, not zero-filled
-    (tmp_path / "short.npy").write_bytes(_npy_bytes((10, 10), np.uint8) + bytes(7))
+    (tmp_path / "short.npy").write_bytes(npy_header((10, 10), np.uint8) + bytes(7))
     with pytest.raises(ValueError, match="short.npy is not a readable .npy"):
         load_map(tmp_path / "short.npy")
 

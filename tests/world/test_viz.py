@@ -7,6 +7,7 @@ import pytest
 
 from genexplore.world import viz
 from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from tests.helpers.files import PNG_SIGNATURE
 
 
 def test_grid_rgb_colours():
@@ -38,7 +39,7 @@ def test_draw_grid_in_metres_origin_lower_and_paths(tmp_path):
     with pytest.raises(ValueError, match=r"\[T, 2\]"):
         viz.draw_paths(ax, [np.zeros((3, 3))], grid)
     out = viz.save_figure(fig, tmp_path / "sub" / "m.png")
-    assert out.read_bytes()[:4] == b"\x89PNG"
+    assert out.read_bytes().startswith(PNG_SIGNATURE)
 
 
 def test_draw_grid_orientation_in_pixels():
