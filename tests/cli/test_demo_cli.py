@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from genexplore.cli import main
+from tests.helpers.cli import one_line_error, run_cli
 
 
 @pytest.mark.parametrize("argv,needle", [
@@ -14,11 +15,8 @@ from genexplore.cli import main
 ], ids=["predictor", "seed", "predictor-trials"])
 def test_bad_option_refused_before_writing(tmp_path, capsys, argv, needle):
     out = tmp_path / "demo"
-    code = main(["demo", "--out", str(out), *argv])
-    _, err = capsys.readouterr()
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert code == 2 and len(lines) == 1, err
-    assert needle in lines[0]
+    code, _, err = run_cli(capsys, "demo", "--out", out, *argv)
+    assert code == 2 and needle in one_line_error(err)
     assert not out.exists()  # it once wrote the town, the rollout and the GIF first
 
 

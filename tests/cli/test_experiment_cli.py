@@ -8,13 +8,7 @@ import pytest
 
 from genexplore.cli import main
 from genexplore.cli.experiment_cmd import parse_rewards
-
-
-def run(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
-
+from tests.helpers.cli import run_cli as run
 
 TINY = ("--trials", "1", "--predictor", "prior", "--time-cap-s", "5", "--size-m", "30",
         "--workers", "1", "--no-progress")

@@ -13,14 +13,10 @@ import pytest
 from genexplore.cli import main
 from genexplore.world.grid import FREE, OCCUPIED, OccupancyGrid
 from genexplore.world.mapio import save_map
+from tests.helpers.cli import run_cli as run
 
 FAST = ("--predictor", "prior", "--time-cap-s", "5", "--workers", "1", "--no-progress")
 
-
-def run(capsys, *argv):
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def walled(h: int, w: int) -> np.ndarray:

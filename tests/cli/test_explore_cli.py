@@ -9,17 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from genexplore.cli import main
 from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.world.mapio import save_map
+from tests.helpers.cli import run_cli as run
 
 FAST = ("--predictor", "prior", "--time-cap-s", "5", "--no-progress")
 
-
-def run(capsys, *argv):
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def floor_plan_cells() -> np.ndarray:

@@ -7,6 +7,7 @@ import pytest
 pytest.importorskip("mcap_ros2", reason="needs the ros extra (mcap, mcap-ros2-support)")
 
 from genexplore.cli import main  # noqa: E402
+from tests.helpers.cli import one_line_error, run_cli  # noqa: E402
 from tests.helpers.missions import tiny_trial  # noqa: E402
 
 
@@ -42,11 +43,9 @@ def test_export_mcap_writes_a_readable_file(run_dir, tmp_path, capsys):
 def test_bad_run_dir_is_one_line_exit_2(tmp_path, capsys, make, needle):
     run_dir = make(tmp_path / "run")
     out = tmp_path / "trial.mcap"
-    code = main(["export", "mcap", str(run_dir), "--out", str(out)])
-    _, err = capsys.readouterr()
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert code == 2 and len(lines) == 1, err
-    assert lines[0].startswith("error: ") and needle in lines[0]
+    code, _, err = run_cli(capsys, "export", "mcap", run_dir, "--out", out)
+    line = one_line_error(err)
+    assert code == 2 and line.startswith("error: ") and needle in line
     assert not out.exists()
 
 

@@ -6,17 +6,12 @@ import numpy as np
 import pytest
 import yaml
 
-from genexplore.cli import main
 from genexplore.cli.map_cmd import parse_size_m
 from genexplore.world.mapio import load_map, load_map_bundle
 from genexplore.world.town import TownConfig, town_from_seed
+from tests.helpers.cli import one_line_error
+from tests.helpers.cli import run_cli as run
 from tests.helpers.files import PNG_SIGNATURE, npy_header, pgm_bytes, png_header
-
-
-def run(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def test_generate_writes_map_server_files(tmp_path, capsys):
@@ -73,12 +68,6 @@ def test_show_with_rollout(tmp_path, capsys):
                             "--rollout-seed", "0", "--coverage", "0.3")
     assert code == 0, err
     assert "coverage" in stdout and png.stat().st_size > 1000
-
-
-def one_line_error(err: str) -> str:
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 def test_bad_map_file_exit_2_one_line(tmp_path, capsys):
