@@ -1,4 +1,6 @@
-"""The predictor interface, checked on a tiny member of each of the five families."""
+"""The predictor interface beyond the conformance check (tests/predictors/test_checker.py runs
+that on a tiny member of every family): every family is covered, bad grids and arguments are
+refused, the registry and its plug-ins, and checkpoints that do not load."""
 
 import json
 
@@ -10,7 +12,8 @@ from genexplore.predictors import available_predictors, load_predictor, make_pre
 from genexplore.predictors.base import MapPredictor
 from genexplore.predictors.lama import LamaPredictor
 from genexplore.predictors.prior import PriorPredictor
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from genexplore.predictors.registry import predictor_class
+from genexplore.world.grid import OccupancyGrid
 from tests.helpers.predictors import PLUGIN_TARGET, TINY_FAMILIES, TINY_LAMA, install_fake_plugins
 
 FAMILIES = ("prior", "lama", "repaint", "ldm", "sd")
@@ -23,36 +26,6 @@ def test_every_built_in_family_is_covered():
 @pytest.fixture(params=FAMILIES)
 def predictor(request, make_tiny):
     return make_tiny(request.param)
-
-
-@pytest.mark.parametrize("shape", [(40, 40), (30, 50), (50, 23), (8, 8), (64, 64)])
-def test_shapes_and_observed_cells_restored(predictor, shape):
-    rng = np.random.default_rng(sum(shape))
-    cells = rng.choice([UNKNOWN, FREE, OCCUPIED], size=shape, p=[0.5, 0.35, 0.15]).astype(np.uint8)
-    out = predictor.predict(cells, n_samples=3, generator=np.random.default_rng(0))
-    assert out.shape == (3, *shape) and out.dtype == np.float32
-    assert np.all((out >= 0) & (out <= 1))
-    assert np.all(out[:, cells == OCCUPIED] == 1.0)
-    assert np.all(out[:, cells == FREE] == 0.0)
-
-
-def test_predict_many_matches_predict(predictor):
-    rng = np.random.default_rng(5)
-    maps = [rng.integers(0, 3, size=(40, 40)).astype(np.uint8) for _ in range(3)]
-    many = predictor.predict_many(maps, generator=4)
-    assert many.shape == (3, 1, 40, 40)
-    if not predictor.stochastic:  # a stochastic family draws one batch of noise for all maps
-        for m, got in zip(maps, many):
-            np.testing.assert_allclose(predictor.predict(m), got, atol=1e-6)
-    np.testing.assert_allclose(predictor.predict_many(np.stack(maps), generator=4), many,
-                               atol=1e-6)
-
-
-def test_same_generator_same_maps(predictor):
-    cells = np.random.default_rng(3).integers(0, 3, size=(30, 20)).astype(np.uint8)
-    a = predictor.predict(cells, n_samples=2, generator=np.random.default_rng(9))
-    b = predictor.predict(cells, n_samples=2, generator=np.random.default_rng(9))
-    np.testing.assert_array_equal(a, b)
 
 
 def test_all_unknown_map_still_gets_a_prediction(predictor):
@@ -73,9 +46,11 @@ def test_bad_grids_are_refused(predictor, bad, match):
         predictor.predict(bad)
 
 
-def test_map_larger_than_the_model_handles_is_refused(predictor):
-    with pytest.raises(ValueError, match="larger than"):
-        predictor.predict(np.zeros((65, 20), np.uint8))
+def test_map_larger_than_the_model_handles_is_refused_saying_why():
+    # that every family refuses it is the conformance check's rule; the message is the base's
+    with pytest.raises(ValueError, match=r"map of 65x20 cells is larger than this 'prior' model "
+                                         r"handles \(64 cells = 2.0 x its 32-pixel input\)"):
+        make_predictor("prior", resolution=32).predict(np.zeros((65, 20), np.uint8))
 
 
 @pytest.mark.parametrize("kw, match", [(dict(n_samples=0), "n_samples"),
@@ -111,16 +86,6 @@ def test_installed_plugins_load_through_entry_points(monkeypatch):
     assert registry.predictor_class("lama").__name__ == "LamaPredictor"  # built-ins win
 
 
-def test_round_trip_identical_outputs(tmp_path, predictor):
-    cells = np.random.default_rng(2).integers(0, 3, size=(40, 40)).astype(np.uint8)
-    predictor.save_pretrained(tmp_path / "ckpt", note="test")
-    loaded = MapPredictor.from_pretrained(tmp_path / "ckpt")
-    assert type(loaded) is type(predictor) and loaded.config == predictor.config
-    assert loaded.card["note"] == "test"
-    np.testing.assert_array_equal(loaded.predict(cells, generator=1),
-                                  predictor.predict(cells, generator=1))
-
-
 def test_non_finite_weights_are_refused_at_load(tmp_path, predictor):
     import torch
     from safetensors.torch import load_file, save_file
@@ -136,12 +101,14 @@ def test_non_finite_weights_are_refused_at_load(tmp_path, predictor):
         MapPredictor.from_pretrained(folder)
 
 
-def test_checkpoint_of_another_model_is_refused(tmp_path):
-    make_predictor("prior", resolution=32).save_pretrained(tmp_path / "prior")
-    with pytest.raises(ValueError, match="holds a 'prior' predictor, not 'lama'"):
-        LamaPredictor.from_pretrained(tmp_path / "prior")
-    with pytest.raises(ValueError, match="not 'lama'"):
-        MapPredictor.from_pretrained(tmp_path / "prior", expect="lama")
+@pytest.mark.parametrize("name", FAMILIES)
+def test_checkpoint_of_another_family_is_refused(tmp_path, name):
+    other = "lama" if name == "prior" else "prior"
+    folder = make_predictor(other, **TINY_FAMILIES[other]).save_pretrained(tmp_path / other)
+    with pytest.raises(ValueError, match=f"holds a '{other}' predictor, not '{name}'"):
+        predictor_class(name).from_pretrained(folder)
+    with pytest.raises(ValueError, match=f"not '{name}'"):
+        MapPredictor.from_pretrained(folder, expect=name)
 
 
 def test_mismatched_weights_and_broken_checkpoints(tmp_path):

@@ -1,5 +1,7 @@
-"""The conformance check passes on every registered family and catches broken plug-ins;
-a plug-in's checkpoint folder loads in a fresh process through its entry point."""
+"""The conformance check passes on every registered family (the one test of the predictor
+interface that every family must pass: shapes, dtype, observed cells restored, determinism
+for a generator, batches, size limit, save/load round trip), and catches broken plug-ins; a
+plug-in's checkpoint folder loads in a fresh process through its entry point."""
 
 from __future__ import annotations
 
@@ -16,21 +18,40 @@ from genexplore.predictors import (
     PredictorCheckError,
     available_predictors,
     check_predictor,
+    load_predictor,
     register_predictor,
     registry,
 )
 from genexplore.predictors.base import MapPredictor
+from genexplore.predictors.checker import PredictorCheckWarning, tiny_observed_map
 from genexplore.predictors.prior import PriorConfig
 from genexplore.world.grid import FREE, OCCUPIED
 from tests.helpers.predictors import TINY_FAMILIES
 
+#: Observed-map shapes checked beside the checker's default (a non-square map a little smaller
+#: than the model input): the smallest map, a map taller than the 32-pixel models' input and
+#: narrower than it, and one as wide as every tiny model accepts (``resolution x max_scale``
+#: = 64) and taller than the 16-pixel models' input.
+SHAPES = ((8, 8), (50, 23), (30, 64))
 
+
+@pytest.mark.filterwarnings("error::genexplore.predictors.checker.PredictorCheckWarning")
 @pytest.mark.parametrize("name", sorted(set(available_predictors()) - {"default"}))
-def test_every_registered_family_conforms(name, make_tiny):
+def test_every_registered_family_conforms(name, make_tiny, tmp_path):
+    """Every rule of the checker, on a tiny member of the family; a built-in family's doubts
+    (stochastic samples that never differ) are errors here."""
     if name not in TINY_FAMILIES:
         pytest.skip(f"no tiny config for the plug-in {name!r}")
     predictor = make_tiny(name)
     assert check_predictor(predictor) is predictor
+    for shape in SHAPES:
+        check_predictor(predictor, shape=shape, round_trip=False)
+    # stricter than the checker's tolerance: a built-in family reloads bit for bit, with its card
+    cells = tiny_observed_map((40, 40), seed=2)
+    loaded = load_predictor(predictor.save_pretrained(tmp_path / "ckpt", note="test"))
+    assert type(loaded) is type(predictor) and loaded.card["note"] == "test"
+    np.testing.assert_array_equal(loaded.predict(cells, n_samples=2, generator=1),
+                                  predictor.predict(cells, n_samples=2, generator=1))
 
 
 def test_check_by_name_builds_the_family():
@@ -112,8 +133,47 @@ def test_stochastic_family_with_identical_samples_warns(scratch_registry):
     class Same(_Toy):
         stochastic = True
 
-    with pytest.warns(UserWarning, match="identical"):
+    with pytest.warns(PredictorCheckWarning, match="identical"):
         check_predictor(Same(ToyConfig()), round_trip=False)
+
+
+class SamplesDiffer(_Toy):
+    """Not marked stochastic, but its samples differ."""
+
+    def _inpaint(self, images, masks, n_samples, generator):
+        b, s, _ = images.shape
+        return np.linspace(0.2, 0.8, n_samples, dtype=np.float32)[None, :, None, None].repeat(
+            b, 0).repeat(s, 2).repeat(s, 3)
+
+
+class TakesAnArrayForOneMap(_Toy):
+    """Treats a ``uint8 [B, H, W]`` batch as a single map."""
+
+    def predict_many(self, observed, *, n_samples=1, generator=None):
+        if isinstance(observed, np.ndarray):
+            observed = [observed[0]]
+        return super().predict_many(observed, n_samples=n_samples, generator=generator)
+
+
+@pytest.mark.parametrize("cls, match", [
+    (SamplesDiffer, "not marked stochastic but its 2 samples differ"),
+    (TakesAnArrayForOneMap, r"uint8 \[B, H, W\] array differs"),
+])
+def test_broken_rules_before_the_round_trip_are_caught(cls, match):
+    with pytest.raises(PredictorCheckError, match=match):
+        check_predictor(cls(ToyConfig()), round_trip=False)
+
+
+def test_stochastic_family_that_ignores_the_seed_warns():
+    class FixedSeed(_Toy):
+        stochastic = True
+
+        def _inpaint(self, images, masks, n_samples, generator):
+            b, s, _ = images.shape
+            return np.random.default_rng(0).random((b, n_samples, s, s)).astype(np.float32)
+
+    with pytest.warns(PredictorCheckWarning, match="two different seeds gave the same maps"):
+        check_predictor(FixedSeed(ToyConfig()), round_trip=False)
 
 
 # -- a plug-in's folder in a fresh process -----------------------------------------------------

@@ -1,4 +1,6 @@
-"""The LaMa-style FFC network: shapes, Fourier branch, training reduces the loss, save/load."""
+"""The LaMa-style FFC network: shapes, Fourier branch, training reduces the loss, seeded
+initialisation, traced inference (the predictor interface is the conformance check's, in
+test_checker.py)."""
 
 import numpy as np
 import pytest
@@ -73,15 +75,6 @@ def test_sobel_loss_zero_for_equal_maps_and_positive_for_shift():
     w = torch.ones_like(t)
     assert float(sobel_gradient_loss(t, t, w)) == 0.0
     assert float(sobel_gradient_loss(torch.roll(t, 3, dims=-1), t, w)) > 0.05
-
-
-def test_save_load_identical_predictions(tmp_path, tiny_lama):
-    cells = np.random.default_rng(1).integers(0, 3, size=(40, 40)).astype(np.uint8)
-    before = tiny_lama.predict(cells, n_samples=2)
-    tiny_lama.save_pretrained(tmp_path / "lama")
-    loaded = LamaPredictor.from_pretrained(tmp_path / "lama")
-    np.testing.assert_array_equal(loaded.predict(cells, n_samples=2), before)
-    assert np.array_equal(before[0], before[1])  # deterministic family
 
 
 def test_seeded_init_is_reproducible_and_leaves_global_rng():

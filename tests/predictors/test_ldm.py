@@ -1,4 +1,5 @@
-"""Tests for the ``ldm`` family (tiny VAE and latent UNet, 16 x 16 images, 2 sampling steps)."""
+"""Tests for the ``ldm`` family (tiny VAE and latent UNet, 16 x 16 images, 2 sampling steps):
+what is particular to it; the predictor interface is the conformance check's (test_checker.py)."""
 
 from __future__ import annotations
 
@@ -8,9 +9,9 @@ import torch
 
 from genexplore.predictors.ldm import LatentDiffusionConfig, LatentDiffusionPredictor
 from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from tests.helpers.predictors import TINY_FAMILIES
 
-TINY = dict(resolution=16, max_scale=2.0, vae_block_out_channels=(8, 16), vae_norm_num_groups=4,
-            unet_block_out_channels=(16, 32), unet_norm_num_groups=8, num_inference_steps=2)
+TINY = TINY_FAMILIES["ldm"]
 
 
 @pytest.fixture()
@@ -34,33 +35,18 @@ def fixed_batch(n=4, s=16):
     return {"target": target, "image": image, "mask": mask}
 
 
+@pytest.mark.filterwarnings("error::genexplore.predictors.checker.PredictorCheckWarning")
+def test_the_ddim_sampler_conforms_too():
+    """The conformance check (test_checker.py) runs the default sampler; the other one here."""
+    from genexplore.predictors import check_predictor
+
+    check_predictor(LatentDiffusionPredictor(LatentDiffusionConfig(**TINY, sampler="ddim"), seed=0))
+
+
 def test_latent_geometry_and_input_channels(tiny):
     assert tiny.config.latent_size == 8
     assert tiny.model["unet"].config.in_channels == 9  # latent 4 + mask 1 + masked latent 4
     assert LatentDiffusionConfig().latent_size == 16  # shipped: 64 x 64 -> 4 x 16 x 16
-
-
-@pytest.mark.parametrize("sampler", ["dpm", "ddim"])
-def test_predict_shape_restores_observed_cells_and_samples_are_reproducible(sampler):
-    pred = LatentDiffusionPredictor(LatentDiffusionConfig(**TINY, sampler=sampler), seed=0)
-    grid = observed_grid()
-    out = pred.predict(grid, n_samples=3, generator=7)
-    assert out.shape == (3, 16, 16) and out.dtype == np.float32
-    assert out.min() >= 0.0 and out.max() <= 1.0
-    assert np.all(out[:, grid.cells == OCCUPIED] == 1.0)
-    assert np.all(out[:, grid.cells == FREE] == 0.0)
-    unknown = grid.cells == UNKNOWN
-    assert not np.allclose(out[0][unknown], out[1][unknown])  # K independent samples
-    np.testing.assert_array_equal(out, pred.predict(grid, n_samples=3, generator=7))
-    assert not np.array_equal(out, pred.predict(grid, n_samples=3, generator=8))
-
-
-def test_predict_many_batches_maps_and_samples(tiny):
-    cells = np.full((30, 24), UNKNOWN, np.uint8)
-    cells[:10] = FREE
-    out = tiny.predict_many([cells, cells], n_samples=2, generator=np.random.default_rng(0))
-    assert out.shape == (2, 2, 30, 24)
-    assert np.all(out[:, :, :10] == 0.0)
 
 
 def _train_steps(pred, batch, n=8, lr=3e-3):
@@ -130,16 +116,6 @@ def test_save_load_round_trip_keeps_weights_and_latent_scale(tiny, tmp_path):
     grid = observed_grid()
     np.testing.assert_array_equal(loaded.predict(grid, n_samples=2, generator=1),
                                   tiny.predict(grid, n_samples=2, generator=1))
-
-
-def test_checkpoint_of_another_family_is_refused(tmp_path):
-    from genexplore.predictors.repaint import RePaintConfig, RePaintPredictor
-
-    other = RePaintPredictor(RePaintConfig(resolution=16, block_out_channels=(8, 16),
-                                           norm_num_groups=4, max_scale=2.0))
-    folder = other.save_pretrained(tmp_path / "repaint")
-    with pytest.raises(ValueError, match="not 'ldm'"):
-        LatentDiffusionPredictor.from_pretrained(folder)
 
 
 def test_two_stage_training_through_the_generic_trainer(tiny_store, tmp_path):

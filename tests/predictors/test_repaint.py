@@ -1,4 +1,5 @@
-"""Tests for the ``repaint`` family (tiny UNet, 16 x 16, a handful of RePaint steps, CPU)."""
+"""Tests for the ``repaint`` family (tiny UNet, 16 x 16, a handful of RePaint steps, CPU): what
+is particular to it; the predictor interface is the conformance check's (test_checker.py)."""
 
 from __future__ import annotations
 
@@ -9,10 +10,9 @@ import pytest
 import torch
 
 from genexplore.predictors.repaint import RePaintConfig, RePaintPredictor, repaint_keep_mask
-from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from tests.helpers.predictors import TINY_FAMILIES
 
-TINY = dict(resolution=16, max_scale=2.0, block_out_channels=(8, 16), norm_num_groups=4,
-            num_inference_steps=4, jump_length=2, jump_n_sample=2)
+TINY = TINY_FAMILIES["repaint"]
 
 
 @pytest.fixture()
@@ -20,38 +20,10 @@ def tiny():
     return RePaintPredictor(RePaintConfig(**TINY), seed=0)
 
 
-def observed_grid() -> OccupancyGrid:
-    cells = np.full((16, 16), UNKNOWN, np.uint8)
-    cells[:6] = FREE
-    cells[1:3, 2:6] = OCCUPIED
-    return OccupancyGrid(cells)
-
-
 def fixed_batch(n=4, s=16):
     g = torch.Generator().manual_seed(0)
     target = (torch.rand(n, 1, s, s, generator=g) > 0.7).float()
     return {"target": target, "image": 1 - target, "mask": torch.zeros(n, 1, s, s)}
-
-
-def test_predict_shape_restores_observed_cells_and_samples_are_reproducible(tiny):
-    grid = observed_grid()
-    out = tiny.predict(grid, n_samples=3, generator=7)
-    assert out.shape == (3, 16, 16) and out.dtype == np.float32
-    assert out.min() >= 0.0 and out.max() <= 1.0
-    assert np.all(out[:, grid.cells == OCCUPIED] == 1.0)
-    assert np.all(out[:, grid.cells == FREE] == 0.0)
-    unknown = grid.cells == UNKNOWN
-    assert not np.allclose(out[0][unknown], out[1][unknown])  # K independent samples
-    np.testing.assert_array_equal(out, tiny.predict(grid, n_samples=3, generator=7))
-    assert not np.array_equal(out, tiny.predict(grid, n_samples=3, generator=8))
-
-
-def test_predict_many_and_larger_map(tiny):
-    cells = np.full((30, 24), UNKNOWN, np.uint8)
-    cells[:10] = FREE
-    out = tiny.predict_many([cells, cells], n_samples=2, generator=np.random.default_rng(0))
-    assert out.shape == (2, 2, 30, 24)
-    assert np.all(out[:, :, :10] == 0.0)
 
 
 def test_mask_convention_known_region_is_kept(tiny):
@@ -117,25 +89,6 @@ def test_training_loss_is_finite_and_decreases(tiny):
 def test_training_batch_of_wrong_resolution_is_refused(tiny):
     with pytest.raises(ValueError, match=r"expected \[B, 1, 16, 16\]"):
         tiny.training_loss(fixed_batch(s=32))
-
-
-def test_save_load_round_trip_gives_identical_outputs(tiny, tmp_path):
-    from genexplore.predictors.base import MapPredictor
-
-    folder = tiny.save_pretrained(tmp_path / "ckpt")
-    loaded = MapPredictor.from_pretrained(folder)
-    assert isinstance(loaded, RePaintPredictor) and loaded.config == tiny.config
-    grid = observed_grid()
-    np.testing.assert_array_equal(loaded.predict(grid, n_samples=2, generator=1),
-                                  tiny.predict(grid, n_samples=2, generator=1))
-
-
-def test_checkpoint_of_another_family_is_refused(tmp_path):
-    from genexplore.predictors.prior import PriorConfig, PriorPredictor
-
-    folder = PriorPredictor(PriorConfig()).save_pretrained(tmp_path / "prior")
-    with pytest.raises(ValueError, match="not 'repaint'"):
-        RePaintPredictor.from_pretrained(folder)
 
 
 def test_default_config_is_the_papers_sampling():

@@ -1,7 +1,9 @@
 """Tests for the ``sd`` family: the whole user path on CPU with a tiny random SD-inpainting
 pipeline built from configs (as diffusers' own tests do) and a CLIP tokenizer written offline
 from a tiny vocabulary: save the pipeline folder, fine-tune 2 steps with accelerate, resume,
-load the fine-tuned checkpoint, predict with 2 steps."""
+load the fine-tuned checkpoint, predict with 2 steps.  The predictor interface (shapes, observed
+cells restored, samples that differ, the save/load round trip) is the conformance check's, in
+test_checker.py."""
 
 from __future__ import annotations
 
@@ -20,6 +22,7 @@ pytest.importorskip("transformers")
 pytest.importorskip("accelerate")
 
 from tests.helpers.predictors import SD_RES as RES  # noqa: E402
+from tests.helpers.predictors import TINY_FAMILIES  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -30,8 +33,7 @@ def tiny_pipeline(tiny_sd_pipeline) -> Path:
 def make(pipeline_dir, **kw):
     from genexplore.predictors.sd import StableDiffusionConfig, StableDiffusionPredictor
 
-    cfg = dict(pipeline_dir=str(pipeline_dir), resolution=RES, max_scale=4.0,
-               num_inference_steps=2, guidance_scale=1.0)
+    cfg = dict(TINY_FAMILIES["sd"], pipeline_dir=str(pipeline_dir))
     cfg.update(kw)
     return StableDiffusionPredictor(StableDiffusionConfig(**cfg))
 
@@ -41,20 +43,6 @@ def observed_grid() -> OccupancyGrid:
     cells[:8] = FREE
     cells[2:5, 3:9] = OCCUPIED
     return OccupancyGrid(cells)
-
-
-def test_predict_shapes_restores_known_and_samples_differ(tiny_pipeline):
-    pred = make(tiny_pipeline)
-    grid = observed_grid()
-    out = pred.predict(grid, n_samples=3, generator=5)
-    assert out.shape == (3, 20, 24) and out.dtype == np.float32
-    assert np.all(out[:, grid.cells == OCCUPIED] == 1.0)
-    assert np.all(out[:, grid.cells == FREE] == 0.0)
-    unknown = grid.cells == UNKNOWN
-    assert not np.allclose(out[0][unknown], out[1][unknown])
-    np.testing.assert_array_equal(out, pred.predict(grid, n_samples=3, generator=5))
-    many = pred.predict_many([grid, grid], n_samples=2, generator=1)
-    assert many.shape == (2, 2, 20, 24)
 
 
 def test_classifier_free_guidance_path_runs(tiny_pipeline):
@@ -109,19 +97,6 @@ def test_finetune_resume_load_and_predict(tiny_pipeline, tiny_store, tmp_path):
     a = fast.predict(grid, n_samples=2, generator=3)
     assert a.shape == (2, 20, 24)
     assert not np.array_equal(a, base.predict(grid, n_samples=2, generator=3))
-
-    # save/load round trip of the predictor itself gives identical outputs
-    again = MapPredictor.from_pretrained(fast.save_pretrained(tmp_path / "copy"))
-    np.testing.assert_array_equal(again.predict(grid, n_samples=2, generator=3), a)
-
-
-def test_checkpoint_of_another_family_is_refused(tiny_pipeline, tmp_path):
-    from genexplore.predictors.prior import PriorConfig, PriorPredictor
-    from genexplore.predictors.sd import StableDiffusionPredictor
-
-    folder = PriorPredictor(PriorConfig()).save_pretrained(tmp_path / "prior")
-    with pytest.raises(ValueError, match="not 'sd'"):
-        StableDiffusionPredictor.from_pretrained(folder)
 
 
 def test_importing_sd_does_not_import_transformers_or_accelerate():

@@ -8,11 +8,14 @@ It builds a tiny observed map and checks what the rest of genexplore relies on: 
 :meth:`~genexplore.predictors.base.MapPredictor.predict` returns ``float32 [n_samples, H, W]``
 probabilities in ``[0, 1]`` with every observed cell restored exactly, leaves its input alone,
 accepts every documented kind of generator, is a pure function of the generator (same seed,
-same maps), gives ``n_samples`` maps, agrees with :meth:`predict_many`, refuses maps larger
-than the model handles, and that ``save_pretrained`` / ``MapPredictor.from_pretrained`` give
-back an equal config and the same predictions.  A failure raises :class:`PredictorCheckError`
-(an ``AssertionError``) saying which rule broke; doubts that are not errors (a ``stochastic``
-family whose samples never differ) are warnings.
+same maps), gives ``n_samples`` maps (all equal unless the family is ``stochastic``), agrees
+with :meth:`predict_many` (given a list of maps or one ``uint8 [B, H, W]`` array), refuses maps
+larger than the model handles, and that ``save_pretrained`` / ``MapPredictor.from_pretrained``
+give back an equal config and the same predictions.  A failure raises
+:class:`PredictorCheckError` (an ``AssertionError``) saying which rule broke; doubts that are
+not errors (a ``stochastic`` family whose samples never differ, within one call or between two
+seeds: a model that is merely untrained can do that) are :class:`PredictorCheckWarning`
+warnings, which a test suite can turn into errors for its own families.
 """
 
 from __future__ import annotations
@@ -31,6 +34,10 @@ from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 class PredictorCheckError(AssertionError):
     """A predictor broke a rule of the :class:`~genexplore.predictors.base.MapPredictor`
     interface (the message names the rule)."""
+
+
+class PredictorCheckWarning(UserWarning):
+    """A doubt about a predictor that is not a broken rule (the message says which)."""
 
 
 def _require(condition: bool, message: str) -> None:
@@ -127,11 +134,21 @@ def check_predictor(
         got = predictor.predict(obs, n_samples=1, generator=generator)
         _require(got.shape == (1, *shape), f"{where}: predict(generator={generator!r}) "
                  f"returned shape {got.shape}")
-    if cls.stochastic and n_samples > 1:
-        unknown = obs == UNKNOWN
-        if all(np.array_equal(out[0][unknown], o[unknown]) for o in out[1:]):
+    unknown = obs == UNKNOWN
+    if cls.stochastic:
+        if n_samples > 1 and all(np.array_equal(out[0][unknown], o[unknown]) for o in out[1:]):
             warnings.warn(f"{where} is marked stochastic but its {n_samples} samples are "
-                          "identical", stacklevel=2)
+                          "identical", PredictorCheckWarning, stacklevel=2)
+        reseeded = predictor.predict(obs, n_samples=n_samples,
+                                     generator=np.random.default_rng(seed + 1))
+        if np.array_equal(out[:, unknown], reseeded[:, unknown]):
+            warnings.warn(f"{where} is marked stochastic but two different seeds gave the same "
+                          "maps; draw the samples from the generator argument",
+                          PredictorCheckWarning, stacklevel=2)
+    else:
+        _require(all(np.array_equal(out[0], o) for o in out[1:]),
+                 f"{where} is not marked stochastic but its {n_samples} samples differ; set "
+                 "the class attribute stochastic = True, or give equal samples")
     one = predictor.predict(obs, n_samples=1, generator=np.random.default_rng(seed))
     _require(one.shape == (1, *shape), f"{where}: n_samples=1 gave shape {one.shape}")
 
@@ -145,6 +162,12 @@ def check_predictor(
     _require(bool((many[1][:, other == OCCUPIED] == 1.0).all()
                   and (many[1][:, other == FREE] == 0.0).all()),
              f"{where}: predict_many() does not restore the observed cells of every map")
+    stacked = predictor.predict_many(np.stack([obs, other]), n_samples=n_samples,
+                                     generator=np.random.default_rng(seed))
+    _require(isinstance(stacked, np.ndarray) and stacked.shape == many.shape
+             and bool(np.allclose(stacked, many, atol=1e-5)),
+             f"{where}: predict_many() of a uint8 [B, H, W] array differs from predict_many() "
+             "of the list of its maps")
     if not cls.stochastic:
         single = predictor.predict(other, n_samples=n_samples)
         _require(bool(np.allclose(many[1], single, atol=1e-5)),
