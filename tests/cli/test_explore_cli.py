@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from genexplore.cli import main
 from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.world.mapio import save_map
 from tests.helpers.cli import run_cli as run
@@ -60,31 +61,47 @@ def test_floor_plan_is_explored_end_to_end(tmp_path, capsys, plan_yaml):
     assert f"({starts[0, 0]:.2f}, {starts[0, 1]:.2f})" in stdout
 
 
-@pytest.mark.slow  # a whole mission, three figures and a GIF: ~3-10 s
-def test_given_starts_on_a_map_far_from_the_origin(tmp_path, capsys):
+def explore_mission_only(monkeypatch, capsys, *argv):
+    """``(trial log, stdout)`` of ``genexplore explore *argv`` stopped when its mission ends:
+    the figures and the animation after it are the end-to-end test's (above), and they are
+    what takes the time."""
+    import genexplore.mission as mission
+
+    real_run_trial, logs = mission.run_trial, []
+
+    class _Stop(Exception):
+        pass
+
+    def mission_then_stop(*args, **kwargs):
+        logs.append(real_run_trial(*args, **kwargs))
+        raise _Stop
+
+    monkeypatch.setattr(mission, "run_trial", mission_then_stop)
+    with pytest.raises(_Stop):
+        main(["explore", *map(str, argv), "--predictor", "prior", "--time-cap-s", "1",
+              "--no-progress"])
+    return logs[0], capsys.readouterr().out
+
+
+def test_given_starts_on_a_map_far_from_the_origin(tmp_path, capsys, monkeypatch):
     path = save_map(tmp_path / "far.npz", OccupancyGrid(floor_plan_cells(), 0.1, (1000.0, -500.0)))
-    out = tmp_path / "run"
-    code, stdout, err = run(capsys, "explore", "--map", path, "--out", out, "--start", "1005,-498",
-                            "--start", "1003.05,-497.95", "--reward", "visible", *FAST)
-    assert code == 0, err
-    payload = json.loads((out / "trial" / "log.json").read_text())
-    np.testing.assert_allclose(payload["meta"]["starts_m"], [[1005.0, -498.0], [1003.05, -497.95]])
-    assert payload["config"]["n_robots"] == 2 and payload["config"]["reward"] == "visible"
-    assert payload["meta"]["origin_m"] == [1000.0, -500.0]
+    log, _ = explore_mission_only(monkeypatch, capsys, "--map", path, "--out", tmp_path / "run",
+                                  "--start", "1005,-498", "--start", "1003.05,-497.95",
+                                  "--reward", "visible")
+    np.testing.assert_allclose(log.meta["starts_m"], [[1005.0, -498.0], [1003.05, -497.95]])
+    assert log.config.n_robots == 2 and log.config.reward == "visible"
+    assert log.meta["origin_m"] == [1000.0, -500.0]
 
 
-@pytest.mark.slow  # a whole mission, three figures and a GIF: ~3-10 s
-def test_unknown_cells_are_outside_the_world_and_said(tmp_path, capsys):
+def test_unknown_cells_are_outside_the_world_and_said(tmp_path, capsys, monkeypatch):
     cells = np.full((120, 180), UNKNOWN, dtype=np.uint8)
     cells[10:110, 10:170] = floor_plan_cells()
     path = save_map(tmp_path / "ros.yaml", OccupancyGrid(cells, 0.1, (-3.0, 2.0)))
-    out = tmp_path / "run"
-    code, stdout, err = run(capsys, "explore", "--map", path, "--out", out, "--robots", "1", *FAST)
-    assert code == 0, err
+    log, stdout = explore_mission_only(monkeypatch, capsys, "--map", path, "--out", tmp_path / "run",
+                                       "--robots", "1")
     n_unknown = int((cells == UNKNOWN).sum())
     assert f"{n_unknown} cells unknown in the map are outside the world: not traversable, not counted" in stdout
-    meta = json.loads((out / "trial" / "log.json").read_text())["meta"]
-    assert meta["n_outside"] == n_unknown
+    assert log.meta["n_outside"] == n_unknown
 
 
 @pytest.mark.parametrize("extra, message", [

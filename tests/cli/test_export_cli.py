@@ -8,7 +8,7 @@ pytest.importorskip("mcap_ros2", reason="needs the ros extra (mcap, mcap-ros2-su
 
 from genexplore.cli import main  # noqa: E402
 from tests.helpers.cli import one_line_error, run_cli  # noqa: E402
-from tests.helpers.missions import tiny_trial  # noqa: E402
+from tests.helpers.missions import stand_in_experiment, tiny_trial  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -49,8 +49,9 @@ def test_bad_run_dir_is_one_line_exit_2(tmp_path, capsys, make, needle):
     assert not out.exists()
 
 
-@pytest.mark.slow
-def test_experiment_mcap_writes_one_per_trial(tmp_path, capsys):
+def test_experiment_mcap_writes_one_per_trial(run_dir, tmp_path, capsys, monkeypatch):
+    # the experiment's trials are the tiny saved one, copied (the experiment is tested elsewhere)
+    stand_in_experiment(monkeypatch, run_dir)
     out = tmp_path / "exp"
     argv = ["experiment", "--rewards", "constant", "--out", str(out), "--trials", "2",
             "--predictor", "prior", "--time-cap-s", "5", "--size-m", "30", "--workers", "1",
