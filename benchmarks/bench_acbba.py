@@ -4,8 +4,10 @@ Run: ``python benchmarks/run.py acbba``.  Instances: agents and tasks uniform on
 rewards in [0.5, 2], speed 1 m/s, bundle 3, discount 0.95, all-to-all network with 10 ms
 latency.  Wall time is one cold ``Team.run`` (best of a few for the small cases) on one core;
 "warm" is a re-allocation after the first task of agent 0 is removed and agent 0 moves onto it.
-Messages are copies (one per receiver) beside broadcasts.  Targets (issue 13): 30 x 50 within
-0.5 s and 100 x 1000 within 5 s, cold, one core (``OMP_NUM_THREADS=1``).
+Messages are copies (one per receiver) beside broadcasts.  Targets: 30 x 50 within 0.5 s and
+100 x 1000 within 5 s, cold, one core (``OMP_NUM_THREADS=1``); the team re-allocates at every
+prediction step of a mission, so a cold run must stay short for teams up to the 30 robots the
+CLI accepts.
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ import numpy as np
 #: torch threads (the target is stated for 2; GENEXPLORE_BENCH_THREADS overrides, e.g. 1 on a
 #: machine whose second core is busy).
 THREADS = int(os.environ.get("GENEXPLORE_BENCH_THREADS", "2"))
-#: The issue's target for ldm, K = 4 samples of one map (seconds).
+#: The speed target for ldm, K = 4 samples of one map (seconds).
 LDM_TARGET_S = 0.4
 
 

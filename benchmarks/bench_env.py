@@ -1,6 +1,7 @@
 """Exploration environment speed on one core: env steps per second, 3 robots on a 200 x 200 town.
 
-Target (issue 15): at least 2,000 env steps/s without prediction.  One env step is one
+Target: at least 2,000 env steps/s without prediction (a learning agent takes millions of
+steps; at that rate a million take under ten minutes).  One env step is one
 prediction period (2.5 s of simulated time = 5 motion steps of 0.5 s, each followed by one
 360-ray 10 m lidar scan per robot that moved), so an env step holds up to 15 scans; the lidar
 alone (~0.1 ms a scan, ``bench_lidar``; 1.3-1.9 ms an env step measured) caps it near

@@ -1,9 +1,10 @@
 """Lidar speed on one core: one 360-ray, 10 m scan on a 200 x 200 town, and visible-unknown counts.
 
-Targets (issue 2): at most 0.1 ms per scan.  ``count_visible_unknown`` is timed per query point
-on a half-explored map, as the visible-entropy reward calls it.  Times are CPU time of this
-process (``time.process_time``): the machine is shared, and wall-clock time would count the
-time other jobs hold the core.
+Target: at most 0.1 ms per scan (every robot scans after every motion step, in the data
+engine's rollouts and in a mission, so the scan sets the pace of both).
+``count_visible_unknown`` is timed per query point on a half-explored map, as the
+visible-entropy reward calls it.  Times are CPU time of this process (``time.process_time``):
+the machine is shared, and wall-clock time would count the time other jobs hold the core.
 """
 
 from __future__ import annotations

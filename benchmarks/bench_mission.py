@@ -1,6 +1,6 @@
 """Mission speed: simulated seconds per CPU second of one 3-robot trial of 400 s, one core.
 
-Rows (targets of the speed issue and of the any-map issue):
+Rows (each with its speed target):
 
 * ``prior``: the default mission config (the ``generative`` setting) with the ``prior``
   predictor (no learned model): the cost of the mission loop itself.  Target >= 250x.

@@ -25,7 +25,7 @@ MAP_SHAPE = (200, 200)
 #: Samples per call for families that draw several (the entropy module uses K samples).
 SAMPLES = {"ldm": 4}
 TARGET_MS = 100.0
-#: The issue's target for the default ``lama`` on one core (ms per 200 x 200 map).
+#: The speed target for the default ``lama`` on one core (ms per 200 x 200 map).
 LAMA_TARGET_MS = 10.0
 
 

@@ -1,6 +1,6 @@
 """Data-generation speed on one core: bounce-walk rollouts on 200 x 200 towns.
 
-Target (issue 2): the data engine needs >= 50 snapshots/s on 2 cores, so one core must run a
+Target: the data engine needs >= 50 snapshots/s on 2 cores, so one core must run a
 9-snapshot training rollout (10 % .. 90 % coverage) well under 0.3 s.  Town generation is not
 timed; the observable mask is computed once per map (as the data engine does) and is timed.
 Times are CPU time of this process (``time.process_time``): the machine is shared, and

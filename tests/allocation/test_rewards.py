@@ -118,7 +118,7 @@ def test_visible_reward_empty_and_frame():
         VisibleEntropyReward(n_rays=0)
 
 
-# -- fallback (issue 12 §4) ---------------------------------------------------------------------
+# -- fallback: a visible-entropy floor where the signal is zero ---------------------------------
 
 
 def _two_rooms():
@@ -169,7 +169,7 @@ def test_fallback_off_by_default_and_validated():
     assert GenerativeEntropyReward(fallback_weight=np.float32(1e-3)).fallback_weight > 0  # numpy ok
 
 
-# -- registry (issue 12 §5) ---------------------------------------------------------------------
+# -- registry: rewards by name --------------------------------------------------------------------
 
 
 def test_register_reward_and_options(monkeypatch):

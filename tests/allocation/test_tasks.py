@@ -213,7 +213,7 @@ def test_config_json_round_trip():
     assert from_dict(TaskConfig, to_dict(cfg)) == cfg
 
 
-# -- covering tasks (issue 12) ------------------------------------------------------------------
+# -- covering tasks: frontier split and uncertainty tasks -----------------------------------------
 
 
 def _legacy_frontier_clusters(cells, min_cells, front):

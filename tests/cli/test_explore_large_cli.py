@@ -1,4 +1,5 @@
-"""``genexplore explore`` on the largest map the issue asks for: 2,000 x 2,000 cells at 0.1 m."""
+"""``genexplore explore`` on the largest map it is meant to handle: 2,000 x 2,000 cells at 0.1 m
+(a 200 m x 200 m floor)."""
 
 from __future__ import annotations
 

@@ -122,7 +122,7 @@ def test_parse_size_m():
 
 
 # --------------------------------------------------------------------------------------------
-# issue 11: every bad map gets one line naming the file and field, exit 2
+# every bad map gets one line naming the file and field, exit 2, never a traceback
 # --------------------------------------------------------------------------------------------
 def _map_yaml(tmp_path, **fields):
     from genexplore.world.grid import OccupancyGrid

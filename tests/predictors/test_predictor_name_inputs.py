@@ -1,4 +1,4 @@
-"""Issue 11 A5: a config whose ``"predictor"`` is a list is refused with one line, never with
+"""A config whose ``"predictor"`` is a list is refused with one line, never with
 ``TypeError: unhashable type``."""
 
 from __future__ import annotations

@@ -202,7 +202,7 @@ def test_config_json_round_trip():
     assert from_dict(EntropyConfig, to_dict(cfg)) == cfg
 
 
-# -- the signals registry (issue 12) -------------------------------------------------------
+# -- the signals registry: signals chosen by name ---------------------------------------
 from genexplore.core.errors import InputError  # noqa: E402
 from genexplore.uncertainty.signals import (  # noqa: E402
     SIGNALS,

@@ -146,7 +146,7 @@ def good_yaml(tmp_path, grid, **changes):
         ({"resolution": 0.0}, r"resolution must be in \[0.001, 1000\]"),
         ({"resolution": -1}, r"resolution must be in \[0.001, 1000\]"),
         ({"resolution": "fine"}, "resolution must be a number, got 'fine'"),
-        # nonsense that was accepted (issue 11 A6): cell sizes far outside 1 mm .. 1 km
+        # nonsense that was once accepted: cell sizes far outside 1 mm .. 1 km
         ({"resolution": 1e-300}, r"resolution must be in \[0.001, 1000\], got 1e-300"),
         ({"resolution": 1e300}, r"resolution must be in \[0.001, 1000\], got 1e\+300"),
         ({"resolution": "1e300"}, r"resolution must be in \[0.001, 1000\]"),
@@ -263,7 +263,7 @@ def test_failed_writes_leave_nothing(tmp_path, grid, labels, monkeypatch):
 
 
 # --------------------------------------------------------------------------------------------
-# issue 11: inputs that cost gigabytes, paths that are no image, values out of range
+# hostile or broken inputs: files that cost gigabytes, paths that are no image, values out of range
 # --------------------------------------------------------------------------------------------
 BILLION_LAUGHS = """\
 a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]

@@ -181,7 +181,8 @@ def test_open_field_leaves_part_of_street_empty():
         ({"open_field_prob": 1.5}, "open_field_prob"),
         ({"angle_jitter_deg": 90.0}, "angle_jitter_deg"),
         ({"setback_m": (-1.0, 2.0)}, "setback_m"),
-        # issue 11 A4/A6: a town of 1e6 m must not start a 2M x 2M store; cell size bounded
+        # a town of 1e6 m must not start a 2M x 2M store (gigabytes before any error); the cell
+        # size is bounded
         ({"size_m": (1e6, 1e6)}, r"size_m 1e\+06 x 1e\+06 m at resolution_m 0.5: a grid of "
                                  r"2000000 x 2000000 = 4e\+12 cells is more than the limit of "
                                  r"25000000 cells"),

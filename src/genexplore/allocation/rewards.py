@@ -22,14 +22,14 @@ settings and in logs:
 
 A reward is called as ``reward(observed, entropy, task_positions_m) -> [N] float64``.
 
-**Fallback** (issue 12).  ACBBA bids on nothing worth 0, so where the ``generative`` signal is
+**Fallback**.  ACBBA bids on nothing worth 0, so where the ``generative`` signal is
 zero at every task (an oracle of the prediction errors, or an entropy that has collapsed) the
 robots stop although observable cells remain unknown.  With ``fallback_weight = w > 0`` the
 generative reward becomes ``(signal + w * visible) / (1 + w)``, ``visible`` being the visible
 entropy reward above (with ``range_m``, ``n_rays``): positive at every task that still sees an
 unknown cell, 0 at a task with nothing left to see.  Visible is at most 1, so the fallback
 moves a reward by at most ``w`` and only orders tasks whose signals differ by less than that
-(``w = 1e-3`` in the issue's measurements); dividing by ``1 + w`` keeps rewards in ``[0, 1]``
+(the mission default is ``w = 1e-3``); dividing by ``1 + w`` keeps rewards in ``[0, 1]``
 and changes no decision.  ``w = 0`` (the default) computes no visibility and gives exactly the
 paper's reward.
 

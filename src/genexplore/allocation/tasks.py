@@ -26,7 +26,7 @@ rules it leaves open are fixed here (tested in ``tests/test_tasks.py``):
   would add nothing (cells behind walls are not frontier, so they do not keep it alive).
 * Task ids are consecutive integers from 0, unique and never reused.
 
-**Covering tasks** (issue 12; all off in ``TaskConfig()``, the paper's task set, which then
+**Covering tasks** (all off in ``TaskConfig()``, the paper's task set, which then
 gives exactly the tasks it always gave).  One task per frontier cluster leaves long clusters
 along building walls, and small pockets of unknown space, outside every task's reward box, so
 the reward can never point the robots there.  Two options close those gaps:
@@ -89,8 +89,8 @@ _SQUARE = ndimage.generate_binary_structure(2, 2)
 
 #: Named task sets: option overrides of :class:`TaskConfig` (see :meth:`TaskConfig.preset`).
 #: ``paper`` is today's task set (quasirandom + one task per frontier cluster); ``covering``
-#: adds the covering tasks of the module docstring with the values the issue-12 prototype
-#: used (one task per cluster of unknown cells above 0.5 bits, same spacing rules) plus the
+#: adds the covering tasks of the module docstring with the values they were first measured
+#: with (one task per cluster of unknown cells above 0.5 bits, same spacing rules) plus the
 #: frontier split.  Which one becomes the mission default is decided by measurement.
 TASK_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},

@@ -75,10 +75,6 @@ for _module, _name in _COMMANDS:
     app.command(name=_name)(getattr(_mod, _name))
 
 
-class UserError(InputError):
-    """An error caused by the user's input; printed as one line, exit code 2."""
-
-
 # Only these are the user's doing.  Any other exception (a ValueError or KeyError from deep
 # inside numpy or from our own code) is a bug and keeps its traceback.
 _USER_ERRORS = (InputError, FileNotFoundError, FileExistsError, IsADirectoryError,

@@ -18,7 +18,7 @@ import typer
 from genexplore.cli.experiment_cmd import COMM_RANGE_HELP, LARGE_MAPS_HELP
 from genexplore.core.errors import InputError
 
-#: The team sizes ``--robots`` accepts (the issue's range; ACBBA is benchmarked up to 30).
+#: The team sizes ``--robots`` accepts: 1 to 30, the team sizes ACBBA is benchmarked for.
 MAX_ROBOTS = 30
 
 #: Animation frame period: one frame per prediction step of the default config.

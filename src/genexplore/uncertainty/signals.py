@@ -39,7 +39,9 @@ the choices made here are:
 
 Uncertainty signals, chosen by name
 -----------------------------------
-Measured on the shipped deterministic ``lama`` (issue 12), the saturating belief above
+Measured on the shipped deterministic ``lama`` (each signal scored as a detector of the
+prediction's wrong cells, as :mod:`genexplore.experiment.uncertainty` scores a run), the
+saturating belief above
 collapses: most cells, wrong or right, sit at the saturation floor, and as a detector of
 "this unknown cell is wrong in the latest prediction" it is barely better than the distance
 to the nearest observed cell, while the predictor's own per-step entropy is far better.  So
@@ -370,7 +372,8 @@ class PredictiveEntropy(UncertaintySignal):
     """``predictive``: binary entropy (bits) of the latest sample-mean predicted probability.
 
     No memory: it is exactly what the predictor says about this step, so a calibrated
-    predictor's ``p`` ranks its own likely errors (the issue-12 measurement).
+    predictor's ``p`` ranks its own likely errors (measured: far better than the belief at
+    finding them, see the module docstring).
     """
 
     name = "predictive"
