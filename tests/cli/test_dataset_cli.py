@@ -17,25 +17,13 @@ from genexplore.cli import main
 from genexplore.cli.dataset_cmd import resolve_config
 from genexplore.core.config import save_config
 from genexplore.datagen.dataset import SnapshotStore
-from genexplore.datagen.generate import DatasetConfig, SplitConfig, generate_dataset
-from genexplore.robot.lidar import LidarConfig
-from genexplore.world.town import TownConfig
-
-TINY_TOWN = TownConfig(size_m=(20.0, 20.0), n_buildings=(2, 4), building_width_m=(4.0, 7.0),
-                       building_depth_m=(3.0, 6.0), arm_thickness_m=(1.5, 2.5))
-
-
-def tiny_config(seed=0, n_train=3, n_test=2):
-    return DatasetConfig(
-        seed=seed,
-        splits=(SplitConfig("train", n_train, 2, (0.2, 0.5, 0.8)),
-                SplitConfig("test", n_test, 1, (0.35, 0.65))),
-        town=TINY_TOWN, lidar=LidarConfig(range_m=5.0, n_rays=90))
+from genexplore.datagen.generate import generate_dataset
+from tests.helpers.datasets import tiny_dataset_config as tiny_config
 
 
 @pytest.fixture
 def config_file(tmp_path):
-    return save_config(tmp_path / "tiny.json", tiny_config())
+    return save_config(tmp_path / "tiny.json", tiny_config(seed=0))
 
 
 def _arrays(path):

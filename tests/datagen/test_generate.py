@@ -20,20 +20,8 @@ from genexplore.datagen.generate import (
     rollout_gif,
 )
 from genexplore.datagen.robots import BounceConfig
-from genexplore.robot.lidar import LidarConfig
 from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, observable_mask
-from genexplore.world.town import TownConfig
-
-TINY_TOWN = TownConfig(size_m=(20.0, 20.0), n_buildings=(2, 4), building_width_m=(4.0, 7.0),
-                       building_depth_m=(3.0, 6.0), arm_thickness_m=(1.5, 2.5))
-
-
-def tiny_config(seed=1, n_train=3, n_test=2, **kw):
-    return DatasetConfig(
-        seed=seed,
-        splits=(SplitConfig("train", n_train, 2, (0.2, 0.5, 0.8)),
-                SplitConfig("test", n_test, 1, (0.35, 0.65))),
-        town=TINY_TOWN, lidar=LidarConfig(range_m=5.0, n_rays=90), **kw)
+from tests.helpers.datasets import tiny_dataset_config as tiny_config
 
 
 def _arrays(path):
