@@ -133,8 +133,10 @@ def test_stochastic_family_with_identical_samples_warns(scratch_registry):
     class Same(_Toy):
         stochastic = True
 
-    with pytest.warns(PredictorCheckWarning, match="identical"):
+    with pytest.warns(PredictorCheckWarning) as warned:
         check_predictor(Same(ToyConfig()), round_trip=False)
+    messages = " | ".join(str(w.message) for w in warned)
+    assert "its 2 samples are identical" in messages and "two different seeds" in messages
 
 
 class SamplesDiffer(_Toy):
