@@ -2,24 +2,19 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 pytest.importorskip("mcap_ros2", reason="needs the ros extra (mcap, mcap-ros2-support)")
 
 from genexplore.cli import main  # noqa: E402
-from genexplore.mission import MissionConfig, run_trial  # noqa: E402
-from genexplore.world.town import TownConfig, town_from_seed  # noqa: E402
-
-TINY = TownConfig(size_m=(30.0, 30.0), n_buildings=(2, 4), building_width_m=(5.0, 8.0),
-                  building_depth_m=(4.0, 7.0))
+from tests.helpers.cli import one_line_error, run_cli  # noqa: E402
+from tests.helpers.missions import stand_in_experiment, tiny_trial  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    config = MissionConfig(predictor="prior", reward="visible", time_cap_s=15.0, dt_s=0.5,
-                           snapshot_coverages=(0.2,))
-    log = run_trial(town_from_seed((1, 0), TINY), config, np.random.default_rng(0))
+    log = tiny_trial(seed=0, reward="visible", time_cap_s=15.0, snapshot_coverages=(0.2,),
+                     frame_period_s=0.0)
     return log.save(tmp_path_factory.mktemp("trial") / "0")
 
 
@@ -48,16 +43,15 @@ def test_export_mcap_writes_a_readable_file(run_dir, tmp_path, capsys):
 def test_bad_run_dir_is_one_line_exit_2(tmp_path, capsys, make, needle):
     run_dir = make(tmp_path / "run")
     out = tmp_path / "trial.mcap"
-    code = main(["export", "mcap", str(run_dir), "--out", str(out)])
-    _, err = capsys.readouterr()
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert code == 2 and len(lines) == 1, err
-    assert lines[0].startswith("error: ") and needle in lines[0]
+    code, _, err = run_cli(capsys, "export", "mcap", run_dir, "--out", out)
+    line = one_line_error(err)
+    assert code == 2 and line.startswith("error: ") and needle in line
     assert not out.exists()
 
 
-@pytest.mark.slow
-def test_experiment_mcap_writes_one_per_trial(tmp_path, capsys):
+def test_experiment_mcap_writes_one_per_trial(run_dir, tmp_path, capsys, monkeypatch):
+    # the experiment's trials are the tiny saved one, copied (the experiment is tested elsewhere)
+    stand_in_experiment(monkeypatch, run_dir)
     out = tmp_path / "exp"
     argv = ["experiment", "--rewards", "constant", "--out", str(out), "--trials", "2",
             "--predictor", "prior", "--time-cap-s", "5", "--size-m", "30", "--workers", "1",

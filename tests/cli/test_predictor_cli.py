@@ -4,8 +4,7 @@
 import pytest
 
 from genexplore.cli import main
-from tests.helpers.predictors import TINY_LAMA, write_tiny_store
-from tests.helpers.registries import scratch_registry
+from tests.helpers.predictors import TINY_LAMA, install_fake_plugins, write_tiny_store
 
 
 @pytest.fixture(scope="module")
@@ -75,15 +74,7 @@ def test_checkpoint_of_another_model(store, tmp_path, capsys):
 
 
 def test_list_shows_installed_plugins(monkeypatch, capsys):
-    import importlib.metadata
-
-    from genexplore.predictors import registry
-
-    scratch_registry(monkeypatch, registry.PREDICTORS, reread_entry_points=True)
-    ep = importlib.metadata.EntryPoint("myprior", "genexplore.predictors.prior:PriorPredictor",
-                                       registry.ENTRY_POINT_GROUP)
-    monkeypatch.setattr(importlib.metadata, "entry_points",
-                        lambda *, group: [ep] if group == ep.group else [])
+    install_fake_plugins(monkeypatch)
     assert main(["predictor", "list"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert any(line.startswith("myprior") and "no weights needed" in line for line in lines)

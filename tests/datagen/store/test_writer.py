@@ -145,7 +145,7 @@ def test_generate_regenerates_maps_that_fail_verification(tmp_path, capsys):
     generate_dataset(cfg, out, workers=1, progress=False)
     reference = {k: np.asarray(v[:]) for k, v in zarr.open_group(str(out), mode="r")["train"]
                  .arrays()}
-    (out / "train/truth/c/0/0/0").unlink()  # the example: 1.000 accuracy, exit 0
+    (out / "train/truth/c/0/0/0").unlink()  # one missing chunk once read as 1.000 accuracy with exit 0
     truncate(out / "train/snapshots/c/2/0/0/0/0")
     config_file = save_config(tmp_path / "cfg.json", cfg)
     argv = ["dataset", "generate", "--config", str(config_file), "--out", str(out),
