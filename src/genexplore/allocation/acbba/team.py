@@ -8,6 +8,15 @@ messages.  An agent handles each copy as it arrives (merge, repair its bundle) b
 once per instant: a flush event, sorting after every delivery due at that instant, sends the
 registers it rewrote, with their values at that moment.  State persists
 between :meth:`Team.run` calls, so a re-allocation after a small change starts warm.
+
+A run cut short (``max_time_s`` or ``max_messages``; the mission caps messages, and a team of
+20-30 robots reaches the cap) leaves deliveries and broadcasts pending for the next run.  A
+delivery names tasks by id, but a pending broadcast names the sender's registers by task
+*column*, and removing tasks renumbers the columns: :meth:`Team.remove_tasks` carries the
+pending columns over by task id (the removed tasks are dropped; everyone forgets them), and an
+agent that leaves takes its pending broadcast with it (a rejoining agent with the same id has
+fresh registers).  Without this the next run broadcast the wrong registers, or indexed past
+the end of the shrunken task arrays.
 """
 
 from __future__ import annotations
@@ -181,10 +190,17 @@ class Team:
         for j in ids:
             del self.tasks[j]
         for agent_id, agent in self.agents.items():
+            # a run cut short (time or message limit) can leave an agent's broadcast pending;
+            # its registers are held as task indices, which the removal renumbers: carry them
+            # over by task id (the removed ones are forgotten by everyone, so they are dropped)
+            box = self._pending.get(agent_id)
+            held = [int(agent.ids[j]) for j in box] if box else []
             if agent.remove_tasks(ids):
                 self._mark(agent_id, "replan")
             else:
                 self._mark(agent_id, "build")
+            if box:
+                self._pending[agent_id] = {agent.index[t]: None for t in held if t in agent.index}
 
     def update_rewards(self, rewards: Mapping[int, float]) -> None:
         """New rewards ``{task_id: reward}``; every agent re-bids (scores changed)."""
@@ -224,6 +240,7 @@ class Team:
         self._agent(agent_id, "remove_agent")
         del self.agents[int(agent_id)]
         self._dirty.pop(int(agent_id), None)
+        self._pending.pop(int(agent_id), None)  # its pending broadcast is never sent
         self._send_state.discard(int(agent_id))
         self._reach = {}
         for other_id, other in self.agents.items():
@@ -356,7 +373,7 @@ class Team:
             elif kind == _FLUSH:
                 self._in_flight -= 1
                 agent_id = payload  # type: ignore[assignment]
-                box = self._pending.pop(agent_id)
+                box = self._pending.pop(agent_id, None)
                 agent = self.agents.get(agent_id)
                 if agent is None or not box:
                     continue  # gone, or took news but rewrote none of its own registers
