@@ -140,7 +140,7 @@ class TrialLog:
         path = folder / "log.json"
         if not path.is_file():
             raise FileNotFoundError(f"no trial log in {folder} (missing log.json)")
-        from genexplore.core.fileio import read_json_file
+        from genexplore.core.fileio import check_npz_headers, read_json_file
 
         payload = read_json_file(path, "trial log", max_bytes=64 << 20, error=DataError)
         if not isinstance(payload, dict) or payload.get("format") not in (LOG_FORMAT, _V1_FORMAT):
@@ -166,6 +166,7 @@ class TrialLog:
 
         try:
             with np.load(folder / "arrays.npz", allow_pickle=False) as data:
+                check_npz_headers(data, "", error=DataError)  # every header, before any data is read
                 base = {k: data[k] for k in ("trajectory_m", "trajectory_time_s", "truth", "team_map", "entropy")}
                 for key in data.files:
                     if key.startswith("snap/"):

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from genexplore.core.errors import DataError
-from genexplore.core.fileio import atomic_path
+from genexplore.core.fileio import atomic_path, parse_json
 
 STATE_FORMAT = "genexplore-trainer-state-v1"
 #: The tensor groups a trainer state may hold.
@@ -63,10 +63,7 @@ def load_state(
             f"{path} is not a genexplore training checkpoint (format {header.get('format')!r}, "
             f"expected {STATE_FORMAT!r})"
         )
-    try:
-        meta = json.loads(header.get("state", ""))
-    except json.JSONDecodeError as exc:
-        raise DataError(f"training checkpoint {path}: its state is not valid JSON ({exc})") from None
+    meta = parse_json(header.get("state", ""), f"training checkpoint {path}: its state", error=DataError)
     if not isinstance(meta, dict):
         raise DataError(f"training checkpoint {path}: its state is no JSON object")
     missing = [k for k in required if k not in meta]
