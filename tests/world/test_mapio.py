@@ -427,7 +427,7 @@ def test_npy_and_npz_headers_checked_before_loading(tmp_path):
         load_map(tmp_path / "meta.npz")
     # a truncated .npy is refused, not zero-filled
     (tmp_path / "short.npy").write_bytes(_npy_bytes((10, 10), np.uint8) + bytes(7))
-    with pytest.raises(ValueError, match="short.npy is not a readable .npy"):
+    with pytest.raises(ValueError, match="short.npy is truncated or damaged: its header declares .*100 bytes"):
         load_map(tmp_path / "short.npy")
 
 

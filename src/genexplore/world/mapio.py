@@ -11,6 +11,9 @@ Formats, chosen by the file extension:
   ``scale``, ``raw``).  Reading follows ``map_server``: a pixel's occupancy is
   ``p = (255 - v) / 255`` (``v / 255`` when ``negate``), averaged over colour channels;
   ``p > occupied_thresh`` is occupied, ``p < free_thresh`` free, anything between unknown.
+  A 1-bit image (PNG, PBM, BMP, TIFF) reads as black 0 / white 255; a 16-bit one (PNG, TIFF,
+  or a PGM whose maxval lies above 255) on its own scale, ``p = (65535 - v) / 65535``
+  (Pillow scales a PGM's maxval to the full 16 bits, as ``map_server`` normalises by it).
   In ``scale`` mode a fully transparent pixel is unknown; in ``raw`` mode the pixel value is
   the ROS occupancy value itself (0..100, 255 = unknown) and is thresholded as ``v / 100``.
   Writing uses trinary mode like ``map_saver``: occupied 0 (black), free 254 (white), unknown
@@ -26,6 +29,9 @@ Formats, chosen by the file extension:
 
 Limits, checked before anything large is read or allocated: a map holds at most
 :data:`genexplore.world.grid.MAX_CELLS` cells (taken from the image, ``.npy`` or ``.npz`` header);
+an array header must also name the dtype its array needs (``uint8`` cells, integer labels) and
+no more bytes than follow it in the file (or the ``.npz`` member), so a header of a wide dtype
+(``|V120``: 3 GB for 25 M cells) in a small or sparse file is refused from its first bytes;
 ``resolution`` lies in [:data:`MIN_RESOLUTION_M`, :data:`MAX_RESOLUTION_M`] and each origin
 coordinate within +-:data:`MAX_ORIGIN_M`; a YAML file has at most :data:`MAX_YAML_BYTES`
 bytes, no aliases (``*name``) and at most :data:`MAX_YAML_DEPTH` levels of nesting.  Numeric
@@ -43,16 +49,26 @@ from __future__ import annotations
 import functools
 import io
 import json
+import os
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 import numpy as np
 
 from genexplore.core.config import check_int, check_number
 from genexplore.core.errors import InputError
-from genexplore.core.fileio import MAX_TEXT_BYTES, atomic_path, open_regular, read_bounded
+from genexplore.core.fileio import (
+    MAX_TEXT_BYTES,
+    atomic_path,
+    check_array_bytes,
+    npy_header,
+    open_regular,
+    parse_json,
+    read_bounded,
+    read_npz,
+)
 from genexplore.world.grid import FREE, MAX_CELLS, OCCUPIED, UNKNOWN, OccupancyGrid, check_cell_count
 
 #: Pixel values written for each state (ROS map_saver, trinary mode).
@@ -441,6 +457,7 @@ def _read_image(path: Path, image_path: Path) -> np.ndarray:
             try:
                 with Image.open(fh) as im:
                     width, height = im.size
+                    mode = im.mode
             except Image.DecompressionBombError:
                 raise InputError(
                     f"{where} {image_path.name} declares more pixels than Pillow's "
@@ -465,34 +482,39 @@ def _read_image(path: Path, image_path: Path) -> np.ndarray:
         img.ndim == 3 and img.shape[2] not in (1, 2, 3, 4)
     ):
         raise InputError(f"{where} {image_path.name} has unsupported shape {img.shape}")
+    if img.dtype == np.bool_:
+        # a 1-bit image (Pillow mode "1": PNG, PBM, BMP, TIFF): black 0, white 255, as an
+        # 8-bit reader (map_server's) sees it
+        img = np.where(img, np.uint8(255), np.uint8(0))
+    elif img.dtype == np.int32 and (mode.startswith("I;16") or (mode == "I" and fmt == "PNM")):
+        # Pillow hands a 16-bit PGM (maxval above 255, scaled to 0..65535) as 32-bit integers
+        if img.size and (int(img.min()) < 0 or int(img.max()) > 65535):
+            raise InputError(f"{where} {image_path.name} has 16-bit pixels outside 0..65535")
+        img = img.astype(np.uint16)
     if img.dtype not in (np.uint8, np.uint16):
         raise InputError(f"{where} {image_path.name} has unsupported pixel type {img.dtype}")
     return img
 
 
 # -- numpy files -----------------------------------------------------------------------------
-def _npy_header(fh: BinaryIO) -> tuple[tuple[int, ...], np.dtype]:
-    """Shape and dtype from a ``.npy`` header, without reading the data."""
-    from numpy.lib import format as npformat
-
-    version = npformat.read_magic(fh)
-    if version == (1, 0):
-        shape, _, dtype = npformat.read_array_header_1_0(fh)
-    elif version == (2, 0):
-        shape, _, dtype = npformat.read_array_header_2_0(fh)
-    else:  # 3.0 only differs in allowing non-Latin-1 field names, which no map array has
-        raise ValueError(f"unsupported .npy format version {version[0]}.{version[1]}")
-    return tuple(int(v) for v in shape), dtype
-
-
-def _check_npy_header(what: str, shape: tuple[int, ...], dtype: np.dtype, *, grid: bool) -> None:
-    """Refuse an array header before its data is read: a map array (``grid``) must be 2-D
-    within :data:`MAX_CELLS`; the small arrays (resolution, origin, metadata) at most
-    :data:`MAX_SMALL_ARRAY_BYTES`."""
-    if grid:
+def _check_npy_header(what: str, key: str, shape: tuple[int, ...], dtype: np.dtype) -> None:
+    """Refuse an array header before its data is allocated.  The grid arrays (``cells``,
+    ``labels``) must be 2-D within :data:`MAX_CELLS`, ``cells`` of dtype ``uint8`` and
+    ``labels`` of an integer dtype (so at most 8 bytes a cell: a header of a wide dtype such
+    as ``|V120`` would otherwise cost gigabytes before the dtype is refused); the small
+    arrays (resolution, origin, metadata) at most :data:`MAX_SMALL_ARRAY_BYTES`.  The caller
+    then checks the bytes against the file's size
+    (:func:`genexplore.core.fileio.check_array_bytes`)."""
+    if key in ("cells", "labels"):
         if len(shape) != 2:
             raise InputError(f"{what} must be 2-D [rows, cols], got shape {shape}")
         check_cell_count(what, shape)
+        if key == "cells" and dtype != np.uint8:
+            raise InputError(f"{what} must have dtype uint8 with values in {{0 unknown, 1 free, "
+                             f"2 occupied}}, got dtype {dtype}")
+        if key == "labels" and dtype.kind not in "iu":
+            raise InputError(f"{what} must be non-negative integers (0 = no building), got "
+                             f"dtype {dtype}")
         return
     n_bytes = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
     if n_bytes > MAX_SMALL_ARRAY_BYTES:
@@ -505,10 +527,11 @@ def _load_npy(path: Path) -> np.ndarray:
 
     with open_regular(path, "map file") as fh:
         try:
-            shape, dtype = _npy_header(fh)
+            shape, dtype = npy_header(fh)
         except (ValueError, OSError, EOFError) as exc:
             raise InputError(f"map file {path} is not a readable .npy array ({_short(exc)})") from None
-        _check_npy_header(f"map file {path}: cells", shape, dtype, grid=True)
+        _check_npy_header(f"map file {path}: cells", "cells", shape, dtype)
+        check_array_bytes(f"map file {path}", shape, dtype, os.fstat(fh.fileno()).st_size - fh.tell())
         fh.seek(0)
         try:
             return npformat.read_array(fh, allow_pickle=False)
@@ -516,32 +539,15 @@ def _load_npy(path: Path) -> np.ndarray:
             raise InputError(f"map file {path} is not a readable .npy array ({_short(exc)})") from None
 
 
-def _read_npz(path: Path, what: str, grid_keys: tuple[str, ...], small_keys: tuple[str, ...]
-              ) -> dict[str, np.ndarray]:
-    """The arrays ``grid_keys + small_keys`` present in an ``.npz`` (others are not read); each
-    header is checked (:func:`_check_npy_header`) before its data is read."""
-    import zipfile
-
-    arrays: dict[str, np.ndarray] = {}
-    with open_regular(path, what) as fh:
-        try:
-            with np.load(fh, allow_pickle=False) as data:
-                names = set(data.zip.namelist())
-                for key in grid_keys + small_keys:
-                    member = key + ".npy"
-                    if member not in names:
-                        continue
-                    with data.zip.open(member) as m:
-                        shape, dtype = _npy_header(m)
-                    _check_npy_header(f"{what} {path}: array {key}", shape, dtype,
-                                      grid=key in grid_keys)
-                    arrays[key] = data[key]
-                found = sorted(data.files)
-        except InputError:
-            raise
-        except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
-            raise InputError(f"{what} {path} is not a readable .npz archive ({_short(exc)})") from None
-    arrays["_found"] = np.asarray(found)
+def _read_npz(path: Path, what: str, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """The arrays ``keys`` present in an ``.npz`` (others are not read), with ``_found``: the
+    names of all it holds; each header is checked (:func:`_check_npy_header`, then its bytes
+    against the member's size) before its data is read."""
+    arrays, found = read_npz(
+        path, what, keys,
+        check=lambda key, shape, dtype: _check_npy_header(f"{what} {path}: array {key}", key,
+                                                          shape, dtype))
+    arrays["_found"] = np.asarray(sorted(found))
     return arrays
 
 
@@ -553,8 +559,7 @@ def _npz_number(path: Path, key: str, arr: np.ndarray, low: float, high: float) 
 
 
 def _load_npz(path: Path) -> MapBundle:
-    arrays = _read_npz(path, "map file", ("cells", "labels"),
-                       ("resolution_m", "origin_m", "metadata"))
+    arrays = _read_npz(path, "map file", ("cells", "labels", "resolution_m", "origin_m", "metadata"))
     found = [str(v) for v in arrays.pop("_found")]
     if "cells" not in arrays:
         raise InputError(f"map file {path} has no 'cells' array (found: {', '.join(found) or 'none'})")
@@ -574,10 +579,7 @@ def _load_npz(path: Path) -> MapBundle:
         if meta.shape != () or meta.dtype.kind != "U":
             raise InputError(f"map file {path}: metadata must be one JSON string, got an array "
                              f"of shape {meta.shape} and dtype {meta.dtype}")
-        try:
-            metadata = json.loads(str(meta))
-        except json.JSONDecodeError as exc:
-            raise InputError(f"map file {path}: metadata is not valid JSON ({exc})") from None
+        metadata = parse_json(str(meta), f"map file {path}: metadata")
         if not isinstance(metadata, dict):
             raise InputError(f"map file {path}: metadata must be a JSON object")
     labels = None
@@ -644,7 +646,7 @@ def _load_yaml(path: Path) -> MapBundle:
     labels = None
     side = labels_path(path)
     if side.exists():
-        arrays = _read_npz(side, "labels file", ("labels",), ())
+        arrays = _read_npz(side, "labels file", ("labels",))
         if "labels" not in arrays:
             raise InputError(f"labels file {side} has no 'labels' array")
         raw = arrays["labels"]
