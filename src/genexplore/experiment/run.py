@@ -55,7 +55,7 @@ from genexplore.core.config import (
     to_dict,
 )
 from genexplore.core.errors import InputError
-from genexplore.core.fileio import atomic_write_text, exclusive_lock
+from genexplore.core.fileio import atomic_write_text, check_path_text, exclusive_lock
 from genexplore.core.parallel import check_backend, run_jobs
 from genexplore.mission import MissionConfig, TrialLog, available_settings, run_trial
 from genexplore.world.town import TownConfig
@@ -190,6 +190,7 @@ def resolve_maps(spec: str | Path) -> list[Path]:
     import glob
 
     text = str(spec)
+    check_path_text(text, "--maps")  # a NUL byte or an over-long name: one line, no traceback
     path = Path(text).expanduser()
     if path.is_dir():
         found = sorted(p for p in path.iterdir() if _is_map_file(p))
