@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from genexplore.core.errors import InputError
+from genexplore.core.fileio import check_path_text
 from genexplore.experiment.config import ExperimentConfig
 from genexplore.mission import MissionConfig, TrialLog, run_trial
 
@@ -42,6 +43,7 @@ def resolve_maps(spec: str | Path) -> list[Path]:
     import glob
 
     text = str(spec)
+    check_path_text(text, "--maps")  # a NUL byte or an over-long name: one line, no traceback
     path = Path(text).expanduser()
     if path.is_dir():
         found = sorted(p for p in path.iterdir() if _is_map_file(p))
