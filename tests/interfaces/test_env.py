@@ -13,7 +13,7 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 from pettingzoo.test import parallel_api_test, parallel_seed_test  # noqa: E402
 
 from genexplore.core.errors import InputError  # noqa: E402
-from genexplore.interfaces.env import ENV_ID, REWARDS, EnvConfig, ExploreEnv, ExploreParallelEnv, make_config  # noqa: E402
+from genexplore.interfaces.env import ENV_ID, ENV_REWARDS, EnvConfig, ExploreEnv, ExploreParallelEnv, make_config  # noqa: E402
 from genexplore.world.grid import FREE, OCCUPIED, OccupancyGrid  # noqa: E402
 from genexplore.world.town import TownConfig  # noqa: E402
 
@@ -195,7 +195,7 @@ def test_prediction_channels_hold_the_predictor_output():
     assert env.sim.prediction is not None and env.sim.prediction.shape == (40, 40)
 
 
-@pytest.mark.parametrize("reward", REWARDS)
+@pytest.mark.parametrize("reward", ENV_REWARDS)
 def test_reward_names(reward):
     env = small_env(reward=reward, predict=(reward != "entropy_reduction"))
     _, infos = env.reset(seed=1)

@@ -1,10 +1,11 @@
 """Exploration as a PettingZoo / Gymnasium environment, for training learned explorers.
 
-The environment runs the mission's world: the same truth (:class:`genexplore.mission.loop._World`),
-team map (``_TeamMap``), lidar (:class:`genexplore.robot.lidar.Lidar`), planner
-(:class:`genexplore.robot.planner.GridPlanner`), predictor (:func:`genexplore.predictors.load_predictor`)
-and uncertainty signal (:func:`genexplore.uncertainty.signals.make_signal`), configured by a
-:class:`~genexplore.mission.MissionConfig`.  What the mission's ACBBA allocation decides (where
+The environment runs the mission's world (:mod:`genexplore.mission.world`): the same truth,
+team map, lidar, robots and motion rule (a :class:`~genexplore.mission.world.Scene`), the same
+predictor (:func:`genexplore.predictors.load_predictor`) and uncertainty signal
+(:func:`genexplore.uncertainty.signals.make_signal`), configured by a
+:class:`~genexplore.mission.MissionConfig`.  This module keeps only what is the env's own: the
+spaces, the crops, the rewards and the Gymnasium wrapper.  What the mission's ACBBA allocation decides (where
 each robot goes next) is the agents' action instead::
 
     from genexplore.interfaces.env import ExploreParallelEnv
@@ -26,11 +27,13 @@ units of the crop's half-width ``crop_cells / 2 * resolution_m`` (16 m for 64 ce
 ``goal = (x_m + a[0] * half_m, y_m + a[1] * half_m)`` (x east = columns, y north = rows),
 clipped to the map.  The robot drives toward it along the shortest path on the team map
 (unknown cells count as free, known obstacles inflated by ``robot_radius_m``): the straight
-line when it is clear, else the :class:`~genexplore.robot.planner.GridPlanner`'s path, at
-``speed_mps``, re-planning when a newly seen obstacle blocks the path; it stops at the goal
-(within ``tasks.reach_radius_m``) and stays put when the goal cannot be reached on the known map
-(``info["planned"]`` is False).  A move that would cross a truly occupied cell is refused, so
-robots never enter an obstacle.
+line when it is clear, else the grid planner's path
+(:class:`~genexplore.robot.planner.StraightFirstPlanner`), at ``speed_mps``; it stops at the
+goal (within ``tasks.reach_radius_m``) and stays put when the goal cannot be reached on the
+known map (``info["planned"]`` is False).  Driving, the collision test (a move that would
+cross a truly occupied cell is refused, so robots never enter an obstacle) and re-planning
+(when a newly seen obstacle cuts the path) are the mission's motion rule
+(:class:`genexplore.mission.world.Motion`), so a robot moves as it does in a trial.
 
 **Observation** (per robot): ``Dict(map=Box(0, 1, (4, C, C), float32), position=Box(0, 1, (2,), float32))``
 with ``C = crop_cells`` (default 64), an egocentric, north-up crop centred on the robot's
@@ -67,7 +70,10 @@ prediction).
 
 **Randomness.**  ``reset(seed=s)`` seeds ``self.np_random``; the town seed (for a generated
 town), the starts (:func:`genexplore.mission.trial.choose_starts`) and the predictor's
-generator are all drawn from it, so the same seed gives the same episode.
+generator are all drawn from it, so the same seed gives the same episode.  The streams are the
+trial's (:func:`genexplore.mission.world.mission_streams`): on a given map, ``reset(seed=s)``
+starts where ``run_trial(map, config, numpy.random.default_rng(s))`` starts, and the predictor
+draws from the same stream.
 
 **Predictor.**  The default is ``prior`` (no learning, ~3 ms on 200 x 200) so that the
 environment steps fast; ``predictor="lama"`` or ``"default"`` (the shipped checkpoint) runs the
@@ -99,7 +105,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
                       "pip install 'genexplore[env]'") from exc
 
 ENV_ID = "genexplore/Explore-v0"
-REWARDS = ("new_cells", "accuracy_gain", "entropy_reduction")
+ENV_REWARDS = ("new_cells", "accuracy_gain", "entropy_reduction")
 N_CHANNELS = 4
 
 
@@ -114,7 +120,7 @@ class EnvConfig:
     ``mission``: the world's parameters (robots, speed, time step, prediction period, lidar,
     robot radius, starts, uncertainty signal, ``stop_coverage``, ``time_cap_s``); its
     ``predictor`` names the predictor (default ``prior``).  ``crop_cells``: the side of the
-    egocentric crop (even, 8-512).  ``reward``: one of :data:`REWARDS`.  ``predict``: False
+    egocentric crop (even, 8-512).  ``reward``: one of :data:`ENV_REWARDS`.  ``predict``: False
     skips prediction (channels 1-2 then show the observed map and its unknown cells).
     ``max_steps``: env steps before truncation (None: ``time_cap_s / prediction_period_s``).
     ``town``: the generated towns' config; ``town_seed``: None draws a town seed from
@@ -135,7 +141,7 @@ class EnvConfig:
         check_int("crop_cells", self.crop_cells, 8, 512)
         if self.crop_cells % 2:
             raise InputError(f"crop_cells must be even, got {self.crop_cells}")
-        check_choice("reward", self.reward, REWARDS)
+        check_choice("reward", self.reward, ENV_REWARDS)
         check_bool("predict", self.predict)
         if self.max_steps is not None:
             check_int("max_steps", self.max_steps, 1, 10_000_000)
@@ -272,9 +278,10 @@ class ExploreParallelEnv(ParallelEnv):
 
     # -- the world --------------------------------------------------------------------------
     def _world(self) -> tuple[Any, OccupancyGrid, dict | None]:
-        """(the ``_World``, its grid, the town's metadata) for this reset; the last 8 are kept,
-        so resets on the same town skip generating it and its observable cells."""
-        from genexplore.mission.loop import _World
+        """(the :class:`~genexplore.mission.world.World`, its grid, the town's metadata) for this
+        reset; the last 8 are kept, so resets on the same town skip generating it and its
+        observable cells."""
+        from genexplore.mission.world import World
 
         if self._user_grid is not None:
             key = "user"
@@ -291,7 +298,7 @@ class ExploreParallelEnv(ParallelEnv):
 
                 town = town_from_seed(key, self.config.town)
                 grid, meta = town.grid, town.metadata()
-            hit = (_World(grid), grid, meta)
+            hit = (World(grid), grid, meta)
             if len(self._worlds) >= 8:
                 self._worlds.pop(next(iter(self._worlds)))
             self._worlds[key] = hit
@@ -299,15 +306,16 @@ class ExploreParallelEnv(ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         from genexplore.mission.trial import choose_starts
+        from genexplore.mission.world import mission_streams
 
         if seed is not None:
             self._np_random, self._np_random_seed = gymnasium.utils.seeding.np_random(seed)
         rng = self.np_random
         world, grid, meta = self._world()
-        rng_starts, rng_pred = rng.spawn(2)
-        starts = choose_starts(grid, self.config.mission, rng_starts)
+        streams = mission_streams(rng)  # the trial's layout: the same starts and predictor stream
+        starts = choose_starts(grid, self.config.mission, streams.starts)
         self.sim = _EnvState(world, self.config, self._predictor if self.config.predict else None,
-                             starts, rng_pred, meta)
+                             starts, streams.predictor, meta)
         self.agents = list(self.possible_agents)
         return self._observations(), self._infos()
 
@@ -368,9 +376,10 @@ class ExploreParallelEnv(ParallelEnv):
         return self.sim.positions()
 
     def planner(self):
-        """The env's :class:`~genexplore.robot.planner.GridPlanner`, brought up to the team map (for
-        scripted policies that price travel as the mission does)."""
-        self.sim._refresh_planner()
+        """The env's planner (a :class:`~genexplore.robot.planner.GridPlanner` that takes the
+        straight line when it is clear), brought up to the team map (for scripted policies that
+        price travel as the mission does: the same ``travel_cell_m``)."""
+        self.sim.motion.refresh_planner()
         return self.sim.planner
 
     def action_toward(self, agent: str, goal_xy) -> np.ndarray:
@@ -401,27 +410,26 @@ class ExploreParallelEnv(ParallelEnv):
 
 
 class _EnvState:
-    """One episode's state, composed of the mission's building blocks."""
+    """One episode's state: the mission's :class:`~genexplore.mission.world.Scene` (world, team
+    map, lidar, planner, robots, motion rule) plus the env's prediction, reward and crops.
+
+    Each robot's goal is the one entry of its queue (goal id = robot index, in :attr:`goals`);
+    a cut path is re-planned at once (the mission re-plans at the next move; the map is the
+    same then), so ``planned`` in the step's info is up to date."""
 
     def __init__(self, world: Any, config: EnvConfig, predictor: Any, starts_m: np.ndarray,
                  rng_pred: np.random.Generator, town_meta: dict | None):
-        from genexplore.mission.loop import Robot, _TeamMap
-        from genexplore.robot.lidar import Lidar
-        from genexplore.robot.planner import GridPlanner
+        from genexplore.mission.plugins import make_planner
+        from genexplore.mission.world import Scene
         from genexplore.uncertainty.signals import make_signal
 
         m = config.mission
         self.cfg, self.m = config, m
-        self.world = world
+        self.scene = Scene(world, m, starts_m, make_planner("straight_first", m, world), own_maps=False)
+        self.world, self.map, self.robots = world, self.scene.map, self.scene.robots
+        self.planner, self.motion = self.scene.planner, self.scene.motion
         self.res, self.origin, self.shape = world.resolution_m, world.origin_m, world.shape
-        self.map = _TeamMap(world, int(math.ceil(m.lidar.range_m / self.res)) + 2)
-        self.lidar = Lidar(m.lidar, self.res, self.origin)
-        self.reach_m = float(m.tasks.reach_radius_m)
-        self.planner = GridPlanner(self.res, robot_radius_m=m.robot_radius_m, origin_m=self.origin,
-                                   goal_tolerance_m=self.reach_m)
-        self.robots = [Robot(i, xy, self.shape) for i, xy in enumerate(starts_m)]
-        self.goals: list[np.ndarray | None] = [None] * len(self.robots)
-        self.planned = [True] * len(self.robots)
+        self.goals: dict[int, np.ndarray] = {}
         self.predictor, self.rng_pred = predictor, rng_pred
         self.signal = make_signal(None, self.shape, m.entropy) if predictor is not None else None
         self.prediction: np.ndarray | None = None
@@ -430,8 +438,6 @@ class _EnvState:
         self.t_s = 0.0
         self.half_m = config.crop_cells / 2 * self.res
         self.size_m = (self.shape[1] * self.res, self.shape[0] * self.res)
-        self._scanned_at: list[tuple[float, float] | None] = [None] * len(self.robots)
-        self._legs: list[list] = [[] for _ in self.robots]  # each path as Python floats
         self._need_acc = config.reward == "accuracy_gain" or predictor is not None
         self.sense()
         self.refresh()
@@ -439,107 +445,32 @@ class _EnvState:
         self.uncertainty_sum = self._uncertainty_sum()
 
     # -- parts --------------------------------------------------------------------------------
+    @property
+    def planned(self) -> list[bool]:
+        """Per robot: False when its last waypoint was unreachable on the known map."""
+        return [r.planned for r in self.robots]
+
     def positions(self) -> np.ndarray:
-        return np.stack([r.xy for r in self.robots])
+        return self.scene.positions()
 
     def explored(self) -> float:
-        return self.map.n_known_observable / self.world.n_observable
+        return self.scene.explored()
 
     def sense(self) -> int:
-        """Every robot that moved since its last scan scans the truth (a scan from the same
-        pose sees exactly what the last one saw, so a standing robot is skipped)."""
-        new = 0
-        for i, robot in enumerate(self.robots):
-            pose = (float(robot.xy[0]), float(robot.xy[1]))
-            if pose == self._scanned_at[i]:
-                continue
-            self._scanned_at[i] = pose
-            n = self.lidar.scan(self.world.cells, robot.xy[0], robot.xy[1], self.map.cells,
-                                count_within=self.world.observable)
-            self.map.note_scan(robot.xy, n)
-            new += n
-        return new
+        """Every robot that moved since its last scan scans the truth (:meth:`Scene.sense`)."""
+        return self.scene.sense()
 
-    def _refresh_planner(self) -> None:
-        if self.map.dirty:
-            self.planner.update(self.map.cells)
-            self.map.dirty = False
-
-    def _plan(self, i: int) -> None:
-        robot, goal = self.robots[i], self.goals[i]
+    def _set_goal(self, i: int, goal: np.ndarray) -> None:
+        robot = self.robots[i]
+        self.goals[i] = goal
+        robot.queue = [i]
         robot.clear_path()
-        if goal is None:
-            return
-        from genexplore.robot.planner import segment_hits
-
-        self._refresh_planner()
-        # the straight line is the shortest path when no inflated known obstacle lies on it
-        # (the robot's own cell aside, as for the planner's start); only otherwise is the grid
-        # search run: it costs ~4 ms on 200 x 200, the straight check microseconds
-        x, y = float(robot.xy[0]), float(robot.xy[1])
-        gx, gy = float(goal[0]), float(goal[1])
-        skip_r, skip_c = self._cell(robot.xy)
-        if not segment_hits(self.planner.blocked, x, y, gx, gy, self.origin[0], self.origin[1], self.res,
-                            skip_r, skip_c, True):
-            path = np.array([[x, y], [gx, gy]])
-        else:
-            path = self.planner.plan(robot.xy, goal)
-        self.planned[i] = path is not None
-        if path is None:
-            self.goals[i] = None
-        else:
-            robot.path, robot.leg = path, 1
-            self._legs[i] = path.tolist()
+        self.motion.ensure_path(robot, self.goals)
 
     def _check_paths(self) -> None:
-        """Re-plan the robots whose remaining path now crosses a (newly seen) inflated obstacle."""
-        from genexplore.robot.planner import polyline_hits
-
-        if not self.map.new_occupied:
-            return
-        self.map.new_occupied = []
-        self._refresh_planner()
-        for i, robot in enumerate(self.robots):
-            if robot.path is not None:
-                way = np.vstack([robot.xy, robot.path[robot.leg:]])
-                if polyline_hits(self.planner.blocked, way, self.origin[0], self.origin[1], self.res, True, False):
-                    self._plan(i)
-
-    def _drive(self, i: int) -> None:
-        """Drive robot ``i`` ``speed_mps * dt_s`` along its path (Python floats: this runs
-        ``n_robots * steps_per_prediction`` times an env step)."""
-        from genexplore.robot.planner import segment_hits
-
-        robot = self.robots[i]
-        if robot.path is None and self.goals[i] is not None:
-            self._plan(i)  # the last move was refused: plan again on the fresher map
-        if robot.path is None:
-            return
-        budget = self.m.speed_mps * self.m.dt_s
-        x, y = float(robot.xy[0]), float(robot.xy[1])
-        goal = self.goals[i]
-        gx, gy = float(goal[0]), float(goal[1])
-        legs = self._legs[i]
-        ox, oy = self.origin
-        while budget > 1e-12:
-            tx, ty = legs[robot.leg]
-            dx, dy = tx - x, ty - y
-            dist = math.hypot(dx, dy)
-            step = min(dist, budget)
-            f = step / dist if dist > 0 else 0.0
-            nx, ny = x + dx * f, y + dy * f
-            if segment_hits(self.world.occupied, x, y, nx, ny, ox, oy, self.res, -1, -1, True):
-                robot.clear_path()  # refused: the truth blocks it
-                break
-            x, y = nx, ny
-            budget -= step
-            if step >= dist - 1e-12:
-                robot.leg += 1
-            if robot.leg >= len(legs) or math.hypot(gx - x, gy - y) <= self.reach_m:
-                robot.clear_path()
-                self.goals[i] = None
-                break
-        robot.xy = np.array([x, y])
+        """Re-plan the robots whose remaining path a newly seen obstacle cuts (:meth:`Motion.check_paths`)."""
+        for robot in self.scene.check_paths():
+            self.motion.ensure_path(robot, self.goals)
 
     def refresh(self) -> None:
         """Predict and fold the prediction into the signal (skipped without a predictor)."""
@@ -574,12 +505,10 @@ class _EnvState:
             gy = float(robot.xy[1]) + a[1] * self.half_m
             gx = min(max(gx, self.origin[0] + eps), self.origin[0] + self.size_m[0] - eps)
             gy = min(max(gy, self.origin[1] + eps), self.origin[1] + self.size_m[1] - eps)
-            self.goals[i] = np.array([gx, gy])
-            self._plan(i)
+            self._set_goal(i, np.array([gx, gy]))
         new = 0
         for _ in range(self.m.steps_per_prediction):
-            for i in range(len(self.robots)):
-                self._drive(i)
+            self.scene.move(self.goals)
             new += self.sense()
             self._check_paths()
         self.refresh()
@@ -673,4 +602,4 @@ def _register() -> None:
 
 _register()
 
-__all__ = ["ENV_ID", "REWARDS", "EnvConfig", "ExploreEnv", "ExploreParallelEnv", "make_config"]
+__all__ = ["ENV_ID", "ENV_REWARDS", "EnvConfig", "ExploreEnv", "ExploreParallelEnv", "make_config"]

@@ -1,8 +1,9 @@
 """One trial from start to end: choose the starts, load the predictor, run the simulation.
 
-Randomness: the trial's generator is split with ``Generator.spawn`` into independent streams
-(starts, tasks, network, predictor), so the starts depend only on the trial's seed, not on the
-reward setting: every reward of one trial starts from the same cells.
+Randomness: the trial's generator is split into independent streams (starts, tasks, network,
+predictor: :func:`genexplore.mission.world.mission_streams`, the one place that knows the
+layout), so the starts depend only on the trial's seed, not on the reward setting: every
+reward of one trial starts from the same cells.
 """
 
 from __future__ import annotations
@@ -16,19 +17,11 @@ from genexplore.core.errors import InputError
 from genexplore.mission.config import MissionConfig
 from genexplore.mission.log import TrialLog
 from genexplore.mission.loop import Simulation
+from genexplore.mission.world import mission_streams, simulation_grid
 from genexplore.world.grid import OccupancyGrid
 
-
-def simulation_grid(truth: OccupancyGrid) -> OccupancyGrid:
-    """``truth`` as the simulation sees it: cells UNKNOWN in the map file (a ROS map's unmapped
-    surroundings) are outside the world, so they are walls; a map without any is returned as it is."""
-    from genexplore.world.grid import OCCUPIED, UNKNOWN
-
-    outside = truth.cells == UNKNOWN
-    if not outside.any():
-        return truth
-    return OccupancyGrid(np.where(outside, OCCUPIED, truth.cells).astype(np.uint8), truth.resolution_m,
-                         truth.origin_m)
+__all__ = ["REFERENCE_RESOLUTION_M", "check_predictor_name", "check_starts", "choose_starts", "run_trial",
+           "scale_to_resolution", "simulation_grid"]
 
 
 def choose_starts(truth: OccupancyGrid, config: MissionConfig, rng: np.random.Generator) -> np.ndarray:
@@ -126,6 +119,8 @@ def run_trial(
     predictor: Any = None,
     progress: bool = False,
     starts_m: Any = None,
+    allocator: Any = None,
+    planner: Any = None,
 ) -> TrialLog:
     """Run one exploration trial on ``truth`` (a :class:`~genexplore.world.town.Town` or an
     :class:`~genexplore.world.grid.OccupancyGrid`) and return its :class:`TrialLog`.
@@ -136,7 +131,9 @@ def run_trial(
     robots than start cells, an unknown predictor) raises :class:`InputError` before any work.
     ``starts_m`` ``[n_robots, 2]`` (x_m, y_m) gives the starts (checked by :func:`check_starts`)
     instead of :func:`choose_starts`; the start stream is drawn either way, so the other
-    streams do not depend on it.
+    streams do not depend on it.  ``allocator`` and ``planner`` replace the default ACBBA
+    allocator and grid planner (a registered name, a factory or an object:
+    :mod:`genexplore.mission.plugins`); the log does not record them.
     """
     check_instance("config", config, MissionConfig)
     check_instance("rng", rng, np.random.Generator)
@@ -148,16 +145,17 @@ def run_trial(
         town_meta = truth.metadata() if hasattr(truth, "metadata") else None
     else:
         raise InputError(f"truth must be a Town or an OccupancyGrid, got {type(truth).__name__}")
-    rng_starts, *streams = rng.spawn(4)
+    streams = mission_streams(rng)
     if starts_m is None:
-        starts = choose_starts(grid, config, rng_starts)
+        starts = choose_starts(grid, config, streams.starts)
     else:
         starts = check_starts(grid, starts_m, config.n_robots)
     if predictor is None:
         from genexplore.predictors import load_predictor
 
         predictor = load_predictor(config.predictor)
-    return Simulation(grid, config, predictor, starts, town_meta, streams).run(progress)
+    return Simulation(grid, config, predictor, starts, town_meta, streams.simulation,
+                      allocator=allocator, planner=planner).run(progress)
 
 
 #: The cell size the mission's cell-counted defaults were chosen at (the towns' 0.5 m).

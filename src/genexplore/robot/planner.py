@@ -491,3 +491,25 @@ class GridPlanner:
             geodesic = np.where(ok, cost[gr, gc], np.inf)
         straight = np.linalg.norm(goals - start, axis=1)
         return np.maximum(geodesic, straight) / float(speed_mps)
+
+
+class StraightFirstPlanner(GridPlanner):
+    """A :class:`GridPlanner` that takes the straight line when it is clear.
+
+    The straight segment start -> goal is the shortest path when no blocked cell (inflated
+    known obstacle) lies on it (:func:`segment_hits`, the robot's own cell aside, as for the
+    grid search's start; a point off the map blocks); only otherwise is the grid search run.
+    The check costs microseconds, the search milliseconds on a 200 x 200 map, so a learned
+    policy's nearby waypoints are cheap.  The path is ``[start, goal]`` with the exact goal (no
+    snapping), so a goal on a blocked cell always goes to the grid search."""
+
+    def plan(self, start_xy, goal_xy) -> np.ndarray | None:
+        start = self._as_points("start_xy", start_xy)[0]
+        goal = self._as_points("goal_xy", goal_xy)[0]
+        x, y, gx, gy = float(start[0]), float(start[1]), float(goal[0]), float(goal[1])
+        ox, oy = self.origin_m
+        res = self.resolution_m
+        skip_r, skip_c = math.floor((y - oy) / res), math.floor((x - ox) / res)
+        if not segment_hits(self.blocked, x, y, gx, gy, ox, oy, res, skip_r, skip_c, True):
+            return np.array([[x, y], [gx, gy]])
+        return super().plan(start_xy, goal_xy)
