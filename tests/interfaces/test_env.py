@@ -285,3 +285,17 @@ def test_example_runs_both_policies():
     assert [ln.split()[0] for ln in lines] == ["random", "acbba"]
     # four steps of each policy ran (the target is out of reach in 10 s)
     assert all("predicted accuracy: not within 10 s" in ln for ln in lines)
+
+
+def test_episode_streams_are_the_trials():
+    """reset(seed=s) on a map starts where run_trial(map, config, default_rng(s)) starts, and the
+    predictor draws from the trial's predictor stream (genexplore.mission.world.mission_streams)."""
+    from genexplore.mission.trial import choose_starts
+    from genexplore.mission.world import mission_streams
+
+    env = small_env()
+    env.reset(seed=11)
+    streams = mission_streams(np.random.default_rng(11))
+    assert np.array_equal(env.positions(), choose_starts(blocks_grid(), env.config.mission, streams.starts))
+    assert env.sim.rng_pred.bit_generator.seed_seq.spawn_key == streams.predictor.bit_generator.seed_seq.spawn_key
+    assert env.sim.motion is env.sim.scene.motion and env.sim.scene.robots is env.sim.robots

@@ -7,6 +7,7 @@ import numpy as np
 
 from genexplore.allocation.acbba import NetworkConfig
 from genexplore.mission.loop import Simulation
+from genexplore.mission.world import mission_streams
 from genexplore.predictors import load_predictor
 
 from .conftest import mission_config
@@ -26,7 +27,7 @@ class _Recording(Simulation):
 def _simulate(town, starts_m, range_m, seed=0):
     cfg = mission_config(n_robots=len(starts_m), time_cap_s=150.0, stop_coverage=0.9,
                          snapshot_coverages=(0.2,), network=NetworkConfig(range_m=range_m))
-    streams = np.random.default_rng(seed).spawn(4)[1:]
+    streams = mission_streams(np.random.default_rng(seed)).simulation
     sim = _Recording(town.grid, cfg, load_predictor("prior"), np.asarray(starts_m, dtype=float),
                      None, streams)
     return sim, sim.run()

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from genexplore.mission import SERIES_COLUMNS, TrialLog, available_rewards, choose_starts, run_trial
+from genexplore.mission.world import mission_streams
 from genexplore.world.grid import FREE, OccupancyGrid
 
 from .conftest import mission_config as _config
@@ -83,7 +84,7 @@ def test_each_reward_runs_from_the_same_starts(town, reward):
     out = run_trial(town, cfg, np.random.default_rng(3))
     assert out.config.reward == reward
     assert out.series["explored"].iloc[-1] > out.series["explored"].iloc[0]
-    ref = choose_starts(town.grid, cfg, np.random.default_rng(3).spawn(1)[0])
+    ref = choose_starts(town.grid, cfg, mission_streams(np.random.default_rng(3)).starts)
     assert np.allclose(out.meta["starts_m"], ref)
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from genexplore.mission.loop import Simulation
+from genexplore.mission.world import mission_streams
 from genexplore.predictors import load_predictor
 
 from .conftest import mission_config
@@ -14,7 +15,7 @@ from .conftest import mission_config
 
 def _simulation(town, **kw):
     cfg = mission_config(**kw)
-    streams = np.random.default_rng(0).spawn(4)[1:]
+    streams = mission_streams(np.random.default_rng(0)).simulation
     g = town.grid
     starts = np.array([g.cell_to_world(1, 1), g.cell_to_world(1, 5), g.cell_to_world(5, 1)])
     return Simulation(g, cfg, load_predictor("prior"), starts, None, streams)

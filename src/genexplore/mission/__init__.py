@@ -10,13 +10,21 @@ Approach" for the data flow)::
                     folds the predictions in; the task pool is updated (frontier tasks added,
                     reached / blocked tasks removed); rewards are recomputed under the
                     selected setting and ACBBA re-allocates over its simulated network
-                    (the Team is kept and warm-started across calls); metrics are logged.
+                    (the Team is kept and warm-started across calls; another allocator can
+                    be injected); metrics are logged.
 
 The package has one module per job:
 
 * :mod:`~genexplore.mission.config`: :class:`MissionConfig`, a value valid by itself;
 * :mod:`~genexplore.mission.log`: :class:`TrialLog` (what a trial leaves, saved and loaded)
   and the recorder that builds it;
+* :mod:`~genexplore.mission.world`: the world (truth, observable cells, outside is wall), the
+  team map, the robots and the one motion rule (path following at speed, never into an
+  obstacle, re-planning when a new obstacle cuts a path), shared with the learning
+  environment; and the trial's random-stream layout (:func:`mission_streams`);
+* :mod:`~genexplore.mission.plugins`: the :class:`Allocator` and :class:`Planner` protocols,
+  their registries (:data:`ALLOCATORS`, :data:`PLANNERS`) and the defaults (ACBBA, the grid
+  planner), injected into the simulation;
 * :mod:`~genexplore.mission.loop`: the simulation (sense, predict, update the uncertainty,
   allocate, move, log), one method each;
 * :mod:`~genexplore.mission.trial`: :func:`run_trial` and the robots' starts.
@@ -66,9 +74,30 @@ from genexplore.mission.config import (
 )
 from genexplore.mission.log import LOG_FORMAT, METRIC_COLUMNS, SERIES_COLUMNS, TrialLog, TrialRecorder
 from genexplore.mission.loop import Simulation
+from genexplore.mission.plugins import (
+    ALLOCATORS,
+    PLANNERS,
+    AllocationRequest,
+    Allocator,
+    Assignment,
+    Planner,
+    register_allocator,
+    register_planner,
+)
 from genexplore.mission.trial import check_predictor_name, choose_starts, run_trial
+from genexplore.mission.world import STREAMS, mission_streams
 
 __all__ = [
+    "ALLOCATORS",
+    "PLANNERS",
+    "STREAMS",
+    "AllocationRequest",
+    "Allocator",
+    "Assignment",
+    "Planner",
+    "mission_streams",
+    "register_allocator",
+    "register_planner",
     "DEFAULT_FALLBACK_WEIGHT",
     "DEFAULT_SIGNAL",
     "DEFAULT_TASK_PRESET",
