@@ -1,18 +1,29 @@
 """Exploration environment speed on one core: env steps per second, 3 robots on a 200 x 200 town.
 
-Target (issue 15): at least 2,000 env steps/s without prediction.  One env step is one
-prediction period (2.5 s of simulated time = 5 motion steps of 0.5 s, each followed by one
-360-ray 10 m lidar scan per robot that moved), so an env step holds up to 15 scans; the lidar
-alone (~0.1 ms a scan, ``bench_lidar``; 1.3-1.9 ms an env step measured) caps it near
-500-700 steps/s, and the grid searches for waypoints behind known obstacles (~3 ms each, about
-one step in two on a town) take as long again.  The target is out of reach without a faster
-lidar or a shorter env step.  The rows:
+Targets: at least 2,000 env steps/s without prediction (issue 15), and at least 1,000 steps/s
+with the ``prior`` predictor and 0.5 s steps (``prediction_period_s=0.5``: one motion step, up
+to 3 scans and one prediction per env step).  The rows:
 
-* ``steps/s no prediction``: the default env, ``predict=False``, random waypoints;
-* ``steps/s prior``: with the ``prior`` predictor and the ``predictive`` signal (the default);
-* ``steps/s no prediction, 0.5 s step``: ``prediction_period_s=0.5`` (one motion step and up
-  to 3 scans per env step), the configuration closest to the target's intent;
-* ``scan share``: the lidar's part of the no-prediction step.
+* ``steps/s no prediction (2.5 s step)``: the default env, ``predict=False``, random waypoints
+  (an env step = 5 motion steps of 0.5 s, each followed by one 360-ray 10 m lidar scan per
+  robot that moved: up to 15 scans);
+* ``scan share``: the lidar's part of that step;
+* ``steps/s no prediction (0.5 s step)``;
+* ``steps/s prior prediction (0.5 s step)``: the 1,000 steps/s target;
+* ``predictor share``: the part of that step spent in the predictor's ``predict``;
+* ``steps/s prior prediction (2.5 s step)``: the default env.
+
+Where the time goes (cProfile and per-part timers of the target row, town 0, random
+waypoints; a shared machine at load ~8, so compare figures of one run): about 2.2 ms a step,
+of which the ``prior`` predictor's ``predict`` is ~1.4 ms (65 %): encoding the 200 x 200 map to
+the 128-pixel model input (two float64 area-resize matrix products, ~0.7 ms) and decoding
+(bilinear back to 200 x 200 and restoring the observed cells, ~0.4 ms), all to return "unknown
+is free, observed cells as observed".  The env's own work is ~0.7 ms: the info's predicted-map
+accuracy (``exploration_metrics``, ~0.2 ms), 3 lidar scans (~0.1 ms), planning the 3 waypoints
+(the straight line when clear, ~0.07 ms), the 3 crops (~0.07 ms), the signal update (~0.06 ms).
+The predictor alone is above 1 ms, so the 1,000 target needs a cheaper prior (its output is
+the observed map's occupied cells, 0 elsewhere, with no resampling): with such a fast path the
+same step measured ~1,500 steps/s.  The predictor is not the environment's to change.
 
 Times are CPU time of this process (``time.process_time``; the machine is shared).  Episodes
 are reset when they end; resets (town generation) are not counted.
@@ -25,8 +36,8 @@ import time
 N_STEPS = 1000
 
 
-def _rate(env, n_steps: int, seed: int = 0) -> tuple[float, float]:
-    """(env steps per CPU second, share of it in the lidar)."""
+def _rate(env, n_steps: int, seed: int = 0) -> tuple[float, float, float]:
+    """(env steps per CPU second, share of it in the lidar, share in the predictor's predict)."""
     import genexplore.robot.lidar as lidar_mod
 
     env.reset(seed=seed)
@@ -34,18 +45,23 @@ def _rate(env, n_steps: int, seed: int = 0) -> tuple[float, float]:
         env.action_space(a).seed(seed + i)
     for _ in range(5):  # warm up (numba dispatch, planner buffers)
         env.step({a: env.action_space(a).sample() for a in env.agents})
-    scan_s = [0.0]
+    scan_s, predict_s = [0.0], [0.0]
     kernel = lidar_mod.scan_kernel
 
-    def timed_kernel(*args):
-        t0 = time.process_time()
-        try:
-            return kernel(*args)
-        finally:
-            scan_s[0] += time.process_time() - t0
+    def timed(fn, acc):
+        def call(*args, **kw):
+            t0 = time.process_time()
+            try:
+                return fn(*args, **kw)
+            finally:
+                acc[0] += time.process_time() - t0
+        return call
 
+    predictor = env._predictor
     total, done = 0.0, 0
-    lidar_mod.scan_kernel = timed_kernel
+    lidar_mod.scan_kernel = timed(kernel, scan_s)
+    if predictor is not None:
+        predictor.predict = timed(predictor.predict, predict_s)  # this instance only
     try:
         while done < n_steps:
             if not env.agents:
@@ -57,7 +73,9 @@ def _rate(env, n_steps: int, seed: int = 0) -> tuple[float, float]:
             done += 1
     finally:
         lidar_mod.scan_kernel = kernel
-    return done / total, scan_s[0] / total
+        if predictor is not None:
+            del predictor.predict
+    return done / total, scan_s[0] / total, predict_s[0] / total
 
 
 def run() -> list[dict]:
@@ -65,17 +83,26 @@ def run() -> list[dict]:
 
     rows = []
     env = ExploreParallelEnv(predict=False, n_robots=3, town_seed=0)
-    rate, scan_share = _rate(env, N_STEPS)
+    rate, scan_share, _ = _rate(env, N_STEPS)
     rows.append({"name": "steps/s no prediction (2.5 s step)", "value": rate, "unit": "steps/s",
-                 "target": ">= 2000", "note": "3 robots, 200x200, 15 scans/step"})
+                 "target": ">= 2000", "target_op": ">=", "target_value": 2000.0,
+                 "note": "3 robots, 200x200, 15 scans/step"})
     rows.append({"name": "scan share, no prediction", "value": 100 * scan_share, "unit": "%",
                  "note": "of the step's CPU time in the lidar kernel"})
     env = ExploreParallelEnv(predict=False, n_robots=3, town_seed=0, prediction_period_s=0.5)
-    rate, _ = _rate(env, N_STEPS)
+    rate, _, _ = _rate(env, N_STEPS)
     rows.append({"name": "steps/s no prediction (0.5 s step)", "value": rate, "unit": "steps/s",
-                 "target": ">= 2000", "note": "prediction_period_s=0.5: 3 scans/step"})
+                 "target": ">= 2000", "target_op": ">=", "target_value": 2000.0,
+                 "note": "prediction_period_s=0.5: 3 scans/step"})
+    env = ExploreParallelEnv(predictor="prior", n_robots=3, town_seed=0, prediction_period_s=0.5)
+    rate, _, predict_share = _rate(env, N_STEPS)
+    rows.append({"name": "steps/s prior prediction (0.5 s step)", "value": rate, "unit": "steps/s",
+                 "target": ">= 1000", "target_op": ">=", "target_value": 1000.0,
+                 "note": "3 robots, 200x200, prediction_period_s=0.5, predictive signal, accuracy in info"})
+    rows.append({"name": "predictor share, prior (0.5 s step)", "value": 100 * predict_share, "unit": "%",
+                 "note": "of the step's CPU time in the prior's predict (encode, inpaint, decode)"})
     env = ExploreParallelEnv(predictor="prior", n_robots=3, town_seed=0)
-    rate, _ = _rate(env, N_STEPS // 3)
+    rate, _, _ = _rate(env, N_STEPS // 3)
     rows.append({"name": "steps/s prior prediction (2.5 s step)", "value": rate, "unit": "steps/s",
                  "note": "predictive signal, accuracy in info"})
     return rows

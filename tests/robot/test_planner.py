@@ -343,3 +343,20 @@ def test_coarse_travel_times_on_a_fine_map():
     assert np.all(t_coarse[:3] >= np.linalg.norm(goals[:3] - [2.0, 1.0], axis=1) - 1e-9)
     # the paths are planned on the map's own cells either way
     assert np.array_equal(coarse.plan((2.0, 1.0), goals[0]), exact.plan((2.0, 1.0), goals[0]))
+
+
+def test_straight_first_takes_the_clear_straight_line_else_the_grid_path():
+    from genexplore.robot.planner import StraightFirstPlanner
+
+    cells = np.full((20, 20), CellState.FREE, dtype=np.uint8)
+    cells[2:18, 10] = CellState.OCCUPIED
+    grid_planner, straight = GridPlanner(0.5), StraightFirstPlanner(0.5)
+    for p in (grid_planner, straight):
+        p.update(cells)
+    start, clear_goal, behind = np.array([1.3, 1.1]), np.array([4.1, 8.2]), np.array([8.25, 5.25])
+    assert np.array_equal(straight.plan(start, clear_goal), [start, clear_goal])  # exact ends, no snapping
+    assert len(grid_planner.plan(start, clear_goal)) > 2  # the grid path runs over cell centres
+    assert np.array_equal(straight.plan(start, behind), grid_planner.plan(start, behind))  # the wall is in the way
+    on_wall = np.array([5.25, 5.25])  # a goal on a blocked cell goes to the grid search, which snaps it
+    assert np.array_equal(straight.plan(start, on_wall), grid_planner.plan(start, on_wall))
+    assert len(straight.plan(start, on_wall)) > 2

@@ -237,7 +237,7 @@ class ExploreParallelEnv(ParallelEnv):
             check_choice("render_mode", render_mode, self.metadata["render_modes"])
         self.render_mode = render_mode
         self._user_grid = grid
-        self._worlds: dict[Any, Any] = {}  # town seed (or "user") -> _World, so resets reuse them
+        self._worlds: dict[Any, Any] = {}  # town seed (or "user") -> (World, grid, meta), so resets reuse them
         mission = self.config.mission
         self.possible_agents = [f"robot_{i}" for i in range(mission.n_robots)]
         self.agents: list[str] = []

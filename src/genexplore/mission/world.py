@@ -36,7 +36,11 @@ re-plans the same way in a trial and in an env episode:
   reward setting.  :func:`~genexplore.mission.trial.run_trial` and the env both use it (the env
   draws its starts and predictor from the same children as a trial with the same seed).
 
-Decisions: the motion rule keeps the mission's exact arithmetic (positions advance by
+Decisions: the data engine's bounce walk (:mod:`genexplore.datagen.robots`) keeps its own
+collision test, an exact cell walk of each move inside its numba step kernel: it is a
+different rule (it also refuses a move that clips an occupied cell's corner by less than the
+quarter-cell sampling here can see), and its data sets must stay byte for byte what they were,
+so neither side was changed to the other's.  The motion rule keeps the mission's exact arithmetic (positions advance by
 ``x + dx * (step / dist)`` in float64, the order the mission always used), so trial logs are
 unchanged by the move out of the loop; it runs on Python floats, because the loop body runs
 ``n_robots`` times a step and numpy's per-call overhead would dominate it.

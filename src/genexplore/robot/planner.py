@@ -25,6 +25,8 @@ Rules (tested in ``tests/test_planner.py``):
   line between the exact points.  Unreachable goals get ``inf``.  On a map finer than
   ``travel_cell_m`` the geodesic is searched on cells of about that size (a 0.1 m map's
   travel times cost what a 0.5 m map's do; see :meth:`GridPlanner.travel_time_s`).
+* **Straight first** (:class:`StraightFirstPlanner`, the learning environment's planner): the
+  straight segment to the goal when no blocked cell lies on it, else the grid search.
 * **Caching.**  One full Dijkstra from a start cell gives the cost to every cell and the
   predecessor of every cell at once; both are cached per start cell until the blocked cells
   change, so :meth:`GridPlanner.plan` from a robot whose travel times were just computed
