@@ -8,6 +8,7 @@ import yaml
 
 from genexplore.cli import main
 from genexplore.cli.map_cmd import parse_size_m
+from genexplore.world.floorplan import FloorPlanConfig, floorplan_from_seed
 from genexplore.world.mapio import load_map, load_map_bundle
 from genexplore.world.town import TownConfig, town_from_seed
 
@@ -47,6 +48,42 @@ def test_generate_size_resolution_and_formats(tmp_path, capsys):
                        "--size-m", "20")
     assert code == 0, err
     assert load_map(tmp_path / "c.npy").shape == (40, 40)
+
+
+def test_generate_floorplan_writes_map_server_files(tmp_path, capsys):
+    out = tmp_path / "plan.yaml"
+    code, stdout, err = run(capsys, "map", "generate", "--kind", "floorplan", "--seed", "3", "--out", str(out))
+    assert code == 0, err
+    assert str(out) in stdout and "floorplan-v1" in stdout and "doors" in stdout
+    bundle = load_map_bundle(out)
+    plan = floorplan_from_seed(3)
+    assert bundle.grid == plan.grid and bundle.grid.resolution_m == 0.1
+    np.testing.assert_array_equal(bundle.labels, plan.labels)
+    assert bundle.metadata == plan.metadata() and bundle.metadata["generator"] == "genexplore.floorplan"
+    assert (tmp_path / "plan.pgm").is_file()
+    assert yaml.safe_load(out.read_text())["image"] == "plan.pgm"
+
+
+def test_generate_floorplan_size_and_resolution(tmp_path, capsys):
+    code, _, err = run(capsys, "map", "generate", "--kind", "floorplan", "--seed", "1", "--out",
+                       str(tmp_path / "p.npz"), "--size-m", "30x20", "--resolution-m", "0.2")
+    assert code == 0, err
+    bundle = load_map_bundle(tmp_path / "p.npz")
+    assert bundle.grid.shape == (100, 150) and bundle.grid.resolution_m == 0.2
+    cfg = FloorPlanConfig(width_m=(30.0, 30.0), height_m=(20.0, 20.0), resolution_m=0.2)
+    assert bundle.grid == floorplan_from_seed(1, cfg).grid
+    code, _, err = run(capsys, "map", "generate", "--kind", "floorplan", "--seed", "1", "--out",
+                       str(tmp_path / "q.yaml"), "--size-m", "3")
+    assert code == 2 and "width_m min 3.0 must hold one room" in one_line_error(err)
+    code, _, err = run(capsys, "map", "generate", "--kind", "house", "--seed", "1", "--out", str(tmp_path / "r.yaml"))
+    line = one_line_error(err)
+    assert code == 2 and "--kind" in line and "town, floorplan" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.npz"]
+
+
+def test_generate_help_names_the_kinds(capsys):
+    code, out, _ = run(capsys, "map", "generate", "--help")
+    assert code == 0 and "--kind" in out and "floorplan" in out
 
 
 def test_convert_and_show(tmp_path, capsys):

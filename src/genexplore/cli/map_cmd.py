@@ -1,7 +1,10 @@
 """``genexplore map``: generate, convert and draw occupancy maps.
 
-* ``generate`` draws a town (:mod:`genexplore.world.town`) and writes it in ROS ``map_server``
-  format (YAML + PGM/PNG, labels in ``<stem>.labels.npz``) or as ``.npz`` / ``.npy``;
+* ``generate`` draws a town (:mod:`genexplore.world.town`) or, with ``--kind floorplan``, an
+  indoor floor plan (:mod:`genexplore.world.floorplan`) and writes it in ROS ``map_server``
+  format (YAML + PGM/PNG, labels in ``<stem>.labels.npz``) or as ``.npz`` / ``.npy``.  Each kind
+  keeps its own defaults: a town is 100 m square at 0.5 m, a floor plan's size is drawn per
+  seed (40-90 m x 20-70 m) at 0.1 m; ``--size-m`` fixes the size of either;
 * ``convert`` rewrites a map in another format (e.g. a user's ROS map to ``.npz``);
 * ``show`` draws a map as a picture, optionally with a data-generation rollout on it.
 """
@@ -39,24 +42,54 @@ def parse_size_m(text: str) -> tuple[float, float]:
     return (values[0], values[1])
 
 
+#: What ``map generate --kind`` draws.
+MAP_KINDS = ("town", "floorplan")
+
+
 @app.command()
 def generate(
-    seed: int = typer.Option(..., "--seed", min=0, help="Town seed (the same seed gives the same town)."),
+    seed: int = typer.Option(..., "--seed", min=0, help="Map seed (the same seed and options give the same map)."),
     out: Path = typer.Option(..., "--out", help="Output map: .yaml/.yml (map_server), .npz or .npy."),
-    size_m: str = typer.Option("100", "--size-m", help="Map size in metres: 100 or WIDTHxHEIGHT."),
-    resolution_m: float = typer.Option(0.5, "--resolution-m", help="Cell size in metres."),
+    kind: str = typer.Option(
+        "town", "--kind",
+        help="What to generate: 'town' (a curved street with buildings, open ground; the paper's "
+        "maps) or 'floorplan' (an indoor plan walled all round: corridors, rooms, halls and "
+        "doors, labels per wall segment).",
+    ),
+    size_m: Optional[str] = typer.Option(
+        None, "--size-m",
+        help="Map size in metres: 100 or WIDTHxHEIGHT. Default: 100 for a town; for a floor plan "
+        "drawn per seed, 40-90 x 20-70.",
+    ),
+    resolution_m: Optional[float] = typer.Option(
+        None, "--resolution-m", help="Cell size in metres. Default: 0.5 for a town, 0.1 for a floor plan."),
     image_format: str = typer.Option("pgm", "--image-format", help="Image of a YAML map: pgm or png."),
 ) -> None:
-    """Generate a town map (paper default: 100 m x 100 m at 0.5 m per cell)."""
+    """Generate a town map (paper default: 100 m x 100 m at 0.5 m per cell) or a floor plan."""
     from genexplore.world.mapio import YAML_SUFFIXES, labels_path, save_map
-    from genexplore.world.town import TownConfig, town_from_seed
 
-    config = TownConfig(size_m=parse_size_m(size_m), resolution_m=resolution_m)
-    town = town_from_seed(seed, config)
-    extra = {} if out.suffix.lower() == ".npy" else {"labels": town.labels, "metadata": town.metadata()}
-    save_map(out, town.grid, image_format=image_format, **extra)
-    h, w = town.grid.shape
-    typer.echo(f"wrote {out} ({w} x {h} cells, {town.n_buildings} buildings, {town.version}, seed {seed})")
+    if kind not in MAP_KINDS:
+        raise InputError(f"--kind must be one of {', '.join(MAP_KINDS)}, got {kind!r}")
+    size = None if size_m is None else parse_size_m(size_m)
+    if kind == "town":
+        from genexplore.world.town import TownConfig, town_from_seed
+
+        config = TownConfig(size_m=size or (100.0, 100.0), resolution_m=0.5 if resolution_m is None else resolution_m)
+        world = town_from_seed(seed, config)
+        summary = f"{world.n_buildings} buildings"
+    else:
+        from genexplore.world.floorplan import FloorPlanConfig, floorplan_from_seed
+
+        fields: dict = {} if resolution_m is None else {"resolution_m": resolution_m}
+        if size is not None:
+            fields.update(width_m=(size[0], size[0]), height_m=(size[1], size[1]))
+        world = floorplan_from_seed(seed, FloorPlanConfig(**fields))
+        summary = (f"{world.count('room')} rooms, {world.count('hall')} halls, "
+                   f"{len(world.doors)} doors")
+    extra = {} if out.suffix.lower() == ".npy" else {"labels": world.labels, "metadata": world.metadata()}
+    save_map(out, world.grid, image_format=image_format, **extra)
+    h, w = world.grid.shape
+    typer.echo(f"wrote {out} ({w} x {h} cells, {summary}, {world.version}, seed {seed})")
     if out.suffix.lower() in YAML_SUFFIXES:
         typer.echo(f"  image {out.with_suffix('.' + image_format)}, labels {labels_path(out)}")
 
