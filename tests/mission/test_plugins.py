@@ -42,7 +42,7 @@ class NearestFrontier:
     cluster (by the mission's travel times), from nothing but the request."""
 
     def allocate(self, request: AllocationRequest) -> Assignment:
-        from genexplore.allocation.tasks import frontier_clusters
+        from genexplore.allocation.clusters import frontier_clusters
 
         grid = request.team_map
         clusters = frontier_clusters(grid.cells, 4)

@@ -13,7 +13,7 @@ these protocols without touching the loop:
   the first; ids that are not in the pool are ignored; a robot left out stays idle), plus the
   messages it sent and whether it converged (logged).  An allocator may keep state between
   calls (ACBBA's team is warm-started).  A nearest-frontier baseline, for instance, reads the
-  frontier clusters of ``request.team_map`` (:func:`genexplore.allocation.tasks.frontier_clusters`),
+  frontier clusters of ``request.team_map`` (:func:`genexplore.allocation.clusters.frontier_clusters`),
   prices each robot's way to them with ``request.travel_time`` and queues the pool's task in
   the cluster it picks (every cluster of ``min_frontier_cells`` cells holds a frontier task).
 * :class:`Planner` (registry :data:`PLANNERS`, default ``"grid"``): plans paths on the team
