@@ -86,12 +86,21 @@ def test_a_zero_signal_still_ends_the_exploration_with_the_floor():
     base = MissionConfig(predictor="prior", reward="generative", entropy="oracle", time_cap_s=60.0,
                          tasks=TaskConfig(), snapshot_coverages=(0.5,))
     with_floor = run_trial(_open_field(), base, np.random.default_rng(0))
-    without = run_trial(_open_field(), dataclasses.replace(base, reward_fallback_weight=0.0),
+    without = run_trial(_open_field(), dataclasses.replace(base, reward_fallback_weight=0.0, stall_floor_weight=0.0),
                         np.random.default_rng(0))
     moved = lambda log: float(np.abs(np.diff(log.trajectory_m, axis=0)).sum())  # noqa: E731
     assert moved(without) == 0.0  # ACBBA bids on nothing worth 0: the team idles
     assert moved(with_floor) > 20.0
     assert with_floor.series["explored"].iloc[-1] > without.series["explored"].iloc[-1]
+    # with no floor but the stall reaction, the idle team is a stalled one: after the stall
+    # window the floor is raised and it moves (and the log says when it was stalled)
+    rescued = run_trial(_open_field(), dataclasses.replace(base, reward_fallback_weight=0.0),
+                        np.random.default_rng(0))
+    window = rescued.config.stall_window_s
+    assert rescued.series["stalled"].any() and rescued.meta["stalls_s"][0][0] == 0.0
+    steps_before = int(window / rescued.config.dt_s)
+    assert float(np.abs(np.diff(rescued.trajectory_m[:steps_before], axis=0)).sum()) == 0.0
+    assert moved(rescued) > 10.0
 
 
 def test_augment_feeds_eight_predictions(town):

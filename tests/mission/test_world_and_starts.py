@@ -36,6 +36,9 @@ def test_town_trial_is_bit_identical_to_a_saved_run():
     saved = np.load(DATA / "town_1_0_seed3_5s.npz")
     log = run_trial(town_from_seed((1, 0), TINY), mission_config(time_cap_s=5.0), np.random.default_rng(3))
     for col in log.series.columns:
+        if col == "stalled":  # a column the saved run's code did not log: none of its 5 s stalled
+            assert not log.series[col].any()
+            continue
         np.testing.assert_array_equal(log.series[col].to_numpy().astype(np.float64), saved[f"series/{col}"],
                                       err_msg=col)
     for name in ("trajectory_m", "truth", "team_map", "entropy"):
@@ -141,7 +144,10 @@ def test_scale_to_resolution_rescales_only_what_counts_cells():
     cfg = mission_config()
     assert scale_to_resolution(cfg, 0.5) is cfg
     fine = scale_to_resolution(cfg, 0.1)
-    assert fine.tasks.min_frontier_cells == cfg.tasks.min_frontier_cells * 5
+    # a length: 4 m of frontier at 0.5 m, but never more than the robot's width on a finer map,
+    # so a door the robot passes (here 1 m wide: 10 cells at 0.1 m) gets a frontier task
+    assert cfg.tasks.min_frontier_cells * 5 > 10
+    assert fine.tasks.min_frontier_cells == round(2 * cfg.robot_radius_m / 0.1) == 10
     assert fine.tasks.min_uncertainty_cells == cfg.tasks.min_uncertainty_cells * 25
     assert fine.lidar.n_rays >= 2 * np.pi * cfg.lidar.range_m / 0.1
     assert fine.lidar.range_m == cfg.lidar.range_m and fine.robot_radius_m == cfg.robot_radius_m

@@ -1,9 +1,12 @@
 """The field's exploration baselines: nearest frontier and coordinated frontier assignment.
 
-Both choose among the task pool's tasks that lie on a frontier (a known-free cell 4-adjacent to
-an unknown cell): a task is a *frontier task* when a frontier cell of the team map lies within
-``radius_m`` of it (the pool's tasks are snapped to cells, so the radius is the task's reach
-radius).  They ignore the rewards: these baselines know nothing but the observed map.
+Both choose among the task pool's tasks that lie at a frontier (a known-free cell 4-adjacent to
+an unknown cell): a task is a *frontier task* when a cell of a frontier cluster of at least
+``min_frontier_cells`` cells (Yamauchi's smallest frontier region) lies within the task set's
+``cover_radius_m`` of it.  That is the radius within which the covering task set puts a task
+for every frontier cell, so every frontier has a frontier task, and a robot standing on one sees
+past the frontier (the lidar reaches farther than the radius).  They ignore the rewards: these
+baselines know nothing but the observed map.
 
 **Nearest frontier** (Yamauchi, "A frontier-based approach for autonomous exploration",
 IEEE CIRA 1997; the multi-robot version: Yamauchi, "Frontier-based exploration using multiple
@@ -37,25 +40,37 @@ every target t' is reduced by the probability that t' is seen from t,
   target at the sensor's range from another adds nothing seen twice);
 * with more robots than frontier tasks, the extra robots repeat the procedure over the targets
   at their discounted utilities (several robots may then share a target, as in the paper).
+
+Both run as mission allocators (:class:`NearestFrontierAllocator`,
+:class:`CoordinatedFrontierAllocator`, registered as ``nearest-frontier`` and
+``coordinated-frontier`` in :mod:`genexplore.mission.plugins`): every prediction period each
+robot gets its target, followed by its next nearest unclaimed frontier tasks up to ACBBA's
+bundle size (so it does not wait for the next allocation when it arrives early), through the
+same mission, metrics and logs as ACBBA.  A robot that reaches no frontier task idles; the
+trial ends when no task is left.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from genexplore.allocation.allocator import AllocationRequest, AllocatorSetup, Assignment
 from genexplore.core.config import check_number, check_positive
 from genexplore.core.errors import InputError
 
 
-def frontier_tasks(cells: np.ndarray, tasks_rc: np.ndarray, radius_cells: float) -> np.ndarray:
+def frontier_tasks(cells: np.ndarray, tasks_rc: np.ndarray, radius_cells: float, min_cells: int = 1) -> np.ndarray:
     """Bool ``[T]``: which tasks (``tasks_rc`` ``[T, 2]`` fractional (row, col) cells) have a
-    frontier cell of ``cells`` within ``radius_cells``."""
+    cell of a frontier cluster (8-connected, at least ``min_cells`` cells) of ``cells`` within
+    ``radius_cells``."""
     from scipy.spatial import cKDTree
 
-    from genexplore.allocation.clusters import frontier_mask
+    from genexplore.allocation.clusters import frontier_mask, label_clusters
 
     tasks_rc = np.asarray(tasks_rc, dtype=np.float64).reshape(-1, 2)
-    front = np.argwhere(frontier_mask(np.asarray(cells)))
+    cl = label_clusters(frontier_mask(np.asarray(cells)))
+    keep = cl.sizes[cl.lab] >= min_cells
+    front = np.stack([cl.rows[keep], cl.cols[keep]], axis=1)
     if len(tasks_rc) == 0 or len(front) == 0:
         return np.zeros(len(tasks_rc), dtype=bool)
     # cell centres: a task at fractional cell (r, c) is within radius of frontier cell (i, j)
@@ -127,3 +142,73 @@ def coordinated_frontier(travel_s: np.ndarray, tasks_m: np.ndarray, is_frontier:
         d = np.hypot(*(pts - pts[t]).T)
         utility = utility - np.maximum(0.0, 1.0 - d / range_m)
     return out
+
+
+class _FrontierAllocator:
+    """The shared part of the two baselines: which pool tasks are frontier tasks, and every
+    robot's travel time to them (the mission's :data:`~genexplore.allocation.allocator.TravelTime`)."""
+
+    def __init__(self, setup: AllocatorSetup):
+        cfg = setup.config
+        self.radius_m = float(cfg.tasks.cover_radius_m)
+        self.min_cells = int(cfg.tasks.min_frontier_cells)
+        self.range_m = float(cfg.lidar.range_m)
+        self.queue_len = int(cfg.acbba.bundle_size)
+        self.targets: dict[int, int] = {}  # robot -> task id it drives to
+
+    def _frontier(self, request: AllocationRequest) -> tuple[np.ndarray, np.ndarray]:
+        grid = request.team_map
+        tasks_m = np.asarray(request.tasks_m, dtype=np.float64).reshape(-1, 2)
+        rc = np.stack([(tasks_m[:, 1] - grid.origin_m[1]) / grid.resolution_m,
+                       (tasks_m[:, 0] - grid.origin_m[0]) / grid.resolution_m], axis=1)
+        is_f = frontier_tasks(grid.cells, rc, self.radius_m / grid.resolution_m, self.min_cells)
+        travel = np.full((len(request.positions_m), len(tasks_m)), np.inf)
+        if is_f.any():
+            idx = np.flatnonzero(is_f)
+            for i, xy in enumerate(np.asarray(request.positions_m, dtype=np.float64)):
+                travel[i, idx] = request.travel_time(i, xy, tasks_m[idx])
+        return travel, is_f
+
+    def _answer(self, request: AllocationRequest, picks: list[int | None], travel: np.ndarray,
+                is_f: np.ndarray) -> Assignment:
+        """Each robot's target first, then its next nearest frontier tasks that are no other
+        robot's target (up to the bundle size), so a robot that reaches its target before the
+        next allocation drives on instead of waiting for it."""
+        ids = np.asarray(request.task_ids, dtype=np.int64)
+        self.targets = {i: int(ids[k]) for i, k in enumerate(picks) if k is not None}
+        taken = {k for k in picks if k is not None}
+        queues = {}
+        for i, k in enumerate(picks):
+            if k is None:
+                continue
+            rest = [j for j in np.argsort(travel[i], kind="stable")
+                    if is_f[j] and np.isfinite(travel[i, j]) and j != k and j not in taken]
+            queues[i] = [int(ids[j]) for j in [k, *rest][: self.queue_len]]
+        return Assignment(queues)
+
+
+class NearestFrontierAllocator(_FrontierAllocator):
+    """Yamauchi's nearest-frontier exploration (module docstring): every robot drives to its
+    nearest frontier task, keeping its target unless another is ``switch_margin_s`` nearer."""
+
+    #: How much nearer (s) another frontier must be before a robot leaves its target.
+    switch_margin_s = 2.5
+
+    def allocate(self, request: AllocationRequest) -> Assignment:
+        travel, is_f = self._frontier(request)
+        index = {int(t): k for k, t in enumerate(np.asarray(request.task_ids, dtype=np.int64))}
+        current = [index.get(self.targets.get(i, -1)) for i in range(len(travel))]
+        return self._answer(request, nearest_frontier(travel, is_f, current, self.switch_margin_s), travel, is_f)
+
+
+class CoordinatedFrontierAllocator(_FrontierAllocator):
+    """Burgard et al.'s coordinated exploration (module docstring): greedy assignment of
+    frontier tasks by utility minus relative travel cost, with the utility of frontiers in
+    sight of an assigned one discounted (``beta`` = 1, visibility linear to the lidar range)."""
+
+    beta = 1.0
+
+    def allocate(self, request: AllocationRequest) -> Assignment:
+        travel, is_f = self._frontier(request)
+        picks = coordinated_frontier(travel, request.tasks_m, is_f, self.range_m, self.beta)
+        return self._answer(request, picks, travel, is_f)

@@ -145,6 +145,11 @@ LARGE_MAPS_HELP = ("How the predictor handles a map larger than its input: tile 
                    "whole map brought down to the input; faster).")
 
 
+ALLOCATOR_HELP = ("Task allocator of every setting that does not pick its own: acbba (the paper's, the "
+                  "default), nearest-frontier (Yamauchi 1997), coordinated-frontier (Burgard et al. 2005), "
+                  "or a registered one. The settings nearest-frontier and coordinated-frontier pick theirs.")
+
+
 def experiment(
     out: Path = typer.Option(..., "--out", help="Output folder (trials, figures, tables)."),
     rewards: str = typer.Option("constant,visible,generative", "--rewards",
@@ -167,6 +172,10 @@ def experiment(
                                               "towns and seeds, and team_size.png/.csv/.md."),
     comm_range_m: Optional[float] = typer.Option(None, "--comm-range-m", help=COMM_RANGE_HELP),
     large_maps: str = typer.Option("tile", "--large-maps", help=LARGE_MAPS_HELP),
+    starts_per_map: int = typer.Option(1, "--starts-per-map", min=1, max=100,
+                                       help="With --maps: trials per map, each from its own seeded start "
+                                            "(default 1)."),
+    allocator: Optional[str] = typer.Option(None, "--allocator", help=ALLOCATOR_HELP),
     predictor: str = typer.Option("default", "--predictor",
                                   help="Predictor name (prior, lama, repaint, ldm, sd, default) or checkpoint folder."),
     seed: int = typer.Option(0, "--seed", help="Base seed: trial i uses town seed (seed, i)."),
@@ -206,12 +215,18 @@ def experiment(
     check_choice("--large-maps", large_maps, LARGE_MODES)
     if maps is None and large_maps != "tile":
         raise InputError("--large-maps applies to --maps (the generated towns fit the predictor's input)")
+    if maps is None and starts_per_map != 1:
+        raise InputError("--starts-per-map applies to --maps (give --trials for towns)")
+    if allocator is not None:
+        from genexplore.mission.plugins import ALLOCATORS
+
+        check_choice("--allocator", allocator, ALLOCATORS.names())
     map_paths: list = []
     digests: tuple[str, ...] = ()
     if maps is not None:
         if size_m is not None:
             raise InputError("--size-m sets the generated towns' size; it does not go with --maps")
-        map_paths = resolve_maps(maps)
+        map_paths = [p for p in resolve_maps(maps) for _ in range(starts_per_map)]
         if trials is not None and trials != len(map_paths):
             raise InputError(f"--trials {trials} but --maps {maps} gives {len(map_paths)} map(s); each trial is "
                              f"one map (leave --trials out)")
@@ -231,6 +246,8 @@ def experiment(
         overrides["n_robots"] = sizes[0]
     if maps is not None:
         overrides["start"] = "region"  # a floor plan walled all round has no free edge cell
+    if allocator is not None:
+        overrides["allocator"] = allocator
     base = MissionConfig(predictor=predictor)
     if comm_range_m is not None:
         overrides["network"] = comm_network(base.network, comm_range_m)

@@ -16,6 +16,7 @@ from typing import Optional
 import typer
 
 from genexplore.cli.experiment_cmd import (
+    ALLOCATOR_HELP,
     COMM_RANGE_HELP,
     DT_HELP,
     LARGE_MAPS_HELP,
@@ -50,6 +51,22 @@ def parse_start(text: str) -> tuple[float, float]:
     return x, y
 
 
+
+
+def stall_summary(log) -> str:
+    """One line on the stall detector: whether the team stalled, how often and how long."""
+    stalls = log.meta.get("stalls_s") or []
+    if not stalls:
+        return "no stall: the team kept seeing new cells or reaching tasks while a frontier remained"
+    lengths = [b - a for a, b in stalls]
+    react = ("; the reward raised its visible-entropy floor while stalled"
+             if log.config.stall_floor_weight > log.config.reward_fallback_weight and log.config.reward == "generative"
+             else "")
+    return (f"the team stalled {len(stalls)} time(s) (no new area and no task reached for "
+            f"{log.config.stall_window_s:g} s with a frontier left): {sum(lengths):g} s in all, the longest "
+            f"{max(lengths):g} s from t = {stalls[lengths.index(max(lengths))][0]:g} s{react}")
+
+
 def explore(
     map_path: Path = typer.Option(..., "--map", help="Map file: ROS map_server .yaml (+ PGM/PNG), .npy or .npz."),
     out: Path = typer.Option(..., "--out", help="Output folder (trial log, figures, animation)."),
@@ -76,6 +93,7 @@ def explore(
     n_samples: Optional[int] = typer.Option(None, "--n-samples", help=N_SAMPLES_HELP),
     comm_range_m: Optional[float] = typer.Option(None, "--comm-range-m", help=COMM_RANGE_HELP),
     large_maps: str = typer.Option("tile", "--large-maps", help=LARGE_MAPS_HELP),
+    allocator: Optional[str] = typer.Option(None, "--allocator", help=ALLOCATOR_HELP),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
     """Explore one map with a team of robots; write the trial log, figures and an animation.
@@ -95,6 +113,10 @@ def explore(
     from genexplore.world.mapio import load_map
 
     check_choice("--reward", reward, available_settings())
+    if allocator is not None:
+        from genexplore.mission.plugins import ALLOCATORS
+
+        check_choice("--allocator", allocator, ALLOCATORS.names())
     check_choice("--large-maps", large_maps, LARGE_MODES)
     if entropy is not None:
         from genexplore.uncertainty.signals import available_signals
@@ -121,13 +143,17 @@ def explore(
     config = dataclasses.replace(base, **overrides)
     if entropy is not None:
         config = dataclasses.replace(config, entropy=dataclasses.replace(config.entropy, signal=entropy))
+    if allocator is not None:
+        config = dataclasses.replace(config, allocator=allocator)
     config = scale_to_resolution(apply_setting(config, reward), grid.resolution_m)
     rng = np.random.default_rng(seed)
     if starts:
         starts_m = check_starts(grid, starts, robots)
     else:
-        # drawn as run_trial draws them (its first spawned stream), so the log's starts are these
-        starts_m = choose_starts(grid, config, np.random.default_rng(seed).spawn(4)[0])
+        # drawn as run_trial draws them (from the trial's start stream), so the log's starts are these
+        from genexplore.mission.world import mission_streams
+
+        starts_m = choose_starts(grid, config, mission_streams(np.random.default_rng(seed)).starts)
     n_outside = int((grid.cells == UNKNOWN).sum())
     res = grid.resolution_m
     (ox, oy), (w, h) = grid.origin_m, grid.size_m
@@ -144,6 +170,9 @@ def explore(
                else "downscaled whole where the map is larger than its input")
         typer.echo(f"predictor {model.name}: run at its training resolution {TRAINING_RESOLUTION_M:g} m "
                    f"(x{model.factor} by area), {how}")
+    else:
+        typer.echo(f"predictor {model.name}")
+    typer.echo(f"setting {reward}: reward {config.reward}, allocator {config.allocator}")
     if config.network.range_m is not None:
         typer.echo(f"communication range {config.network.range_m:g} m: task-allocation messages reach only "
                    f"teammates within it, relayed through the team")
@@ -169,6 +198,7 @@ def explore(
     typer.echo(f"explored {100 * float(final['explored']):.1f} % in {log.duration_s:g} s "
                f"({log.meta['end_reason']}); predicted-map accuracy "
                f"{100 * float(final['pred_acc_observable']):.1f} %")
+    typer.echo(stall_summary(log))
     typer.echo(f"outputs in {out}:")
     for path in written:
         typer.echo(f"  {path}")

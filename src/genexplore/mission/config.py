@@ -46,6 +46,16 @@ DEFAULT_TASK_PRESET = "covering"
 DEFAULT_MIN_UNCERTAINTY_CELLS = 4
 DEFAULT_FALLBACK_WEIGHT = 1e-3
 
+#: The stall detector (:class:`genexplore.mission.loop.Simulation`): the team is *stalled* when
+#: for this long it has neither newly seen 1 m^2 of the map in a prediction period nor reached a
+#: task, while the team map still has a frontier.  Every trial logs it (the ``stalled`` column);
+#: with ``stall_floor_weight`` > 0 the ``generative`` reward reacts by raising its
+#: visible-entropy floor to that weight until the team makes progress again.  A constant floor
+#: of 0.3 ends the stalls on floor plans but costs the towns (where stalls are rare) 10 % of
+#: their time to 99.8 %: reacting only when stalled keeps the towns' low floor.
+DEFAULT_STALL_WINDOW_S = 20.0
+DEFAULT_STALL_FLOOR_WEIGHT = 0.3
+
 #: Every signal scored at the snapshots (``uncertainty.csv``), the oracle included.
 SCORED_SIGNALS = ("paper", "predictive", "stream", "samples", "oracle")
 
@@ -55,12 +65,17 @@ SCORED_SIGNALS = ("paper", "predictive", "stream", "samples", "oracle")
 #: and reward exactly, so their trial logs are those of the literal reproduction; ``generative``
 #: is this project's method (the defaults of :class:`MissionConfig`).  Any other registered reward
 #: is a setting of its own name that pins only the reward.
+_PAPER_MISSION = {"resolvable_only": False, "stall_floor_weight": 0.0}
 SETTINGS: dict[str, dict[str, Any]] = {
-    "constant": {"reward": "constant", "signal": "paper", "tasks": "paper"},
-    "visible": {"reward": "visible", "signal": "paper", "tasks": "paper"},
+    "constant": {"reward": "constant", "signal": "paper", "tasks": "paper", **_PAPER_MISSION},
+    "visible": {"reward": "visible", "signal": "paper", "tasks": "paper", **_PAPER_MISSION},
     "generative": {"reward": "generative"},
     "generative-paper": {"reward": "generative", "signal": "paper", "tasks": "paper",
-                         "reward_fallback_weight": 0.0},
+                         "reward_fallback_weight": 0.0, **_PAPER_MISSION},
+    # the field's baselines (genexplore.allocation.frontier): they ignore the rewards and the
+    # uncertainty, and drive to frontier tasks of the default (covering) task set
+    "nearest-frontier": {"reward": "constant", "allocator": "nearest-frontier", **_PAPER_MISSION},
+    "coordinated-frontier": {"reward": "constant", "allocator": "coordinated-frontier", **_PAPER_MISSION},
 }
 
 
@@ -80,8 +95,7 @@ def apply_setting(config: "MissionConfig", name: str) -> "MissionConfig":
         changes["entropy"] = dataclasses.replace(config.entropy, signal=pins["signal"])
     if "tasks" in pins:
         changes["tasks"] = _task_preset(pins["tasks"], config.tasks)
-    if "reward_fallback_weight" in pins:
-        changes["reward_fallback_weight"] = pins["reward_fallback_weight"]
+    changes.update({k: v for k, v in pins.items() if k not in ("reward", "signal", "tasks")})
     return dataclasses.replace(config, **changes)
 
 
@@ -138,6 +152,14 @@ class MissionConfig:
     ``samples`` signal.  :func:`apply_setting` gives the experiment's settings, among them the
     paper's literal ``generative-paper``.  ``frame_period_s`` > 0 records a small
     animation frame (team map + entropy) every that many seconds; 0 records none.
+
+    ``allocator`` names the task allocator (:data:`genexplore.mission.plugins.ALLOCATORS`:
+    ``acbba``, the paper's; ``nearest-frontier`` and ``coordinated-frontier``, the field's
+    baselines).  ``resolvable_only``: the reward and the uncertainty tasks count a cell's
+    uncertainty only while some scan could still resolve it
+    (:meth:`genexplore.mission.loop.Simulation.resolvable_uncertainty`).  ``stall_window_s`` and
+    ``stall_floor_weight``: the stall detector and its reaction
+    (:data:`DEFAULT_STALL_WINDOW_S`).  The paper's settings turn both off.
     """
 
     n_robots: int = 3
@@ -158,6 +180,10 @@ class MissionConfig:
     frame_period_s: float = 0.0
     reward_fallback_weight: float = DEFAULT_FALLBACK_WEIGHT
     augment: bool = False
+    allocator: str = "acbba"
+    resolvable_only: bool = True
+    stall_window_s: float = DEFAULT_STALL_WINDOW_S
+    stall_floor_weight: float = DEFAULT_STALL_FLOOR_WEIGHT
     scored_signals: tuple[str, ...] = SCORED_SIGNALS
     lidar: LidarConfig = field(default_factory=LidarConfig)
     tasks: TaskConfig = field(default_factory=_default_tasks)
@@ -199,6 +225,13 @@ class MissionConfig:
         check_range("frame_period_s", self.frame_period_s, 0.0, 1e6)
         check_range("reward_fallback_weight", self.reward_fallback_weight, 0.0, 1.0)
         check_bool("augment", self.augment)
+        check_bool("resolvable_only", self.resolvable_only)
+        check_range("stall_window_s", self.stall_window_s, 0.0, 1e6)
+        check_positive("stall_window_s", self.stall_window_s)
+        check_range("stall_floor_weight", self.stall_floor_weight, 0.0, 1.0)
+        from genexplore.mission.plugins import ALLOCATORS
+
+        check_choice("allocator", self.allocator, ALLOCATORS.names())
         if isinstance(self.entropy, str):
             object.__setattr__(self, "entropy", EntropyConfig(signal=self.entropy))
         from genexplore.uncertainty.signals import available_signals

@@ -44,6 +44,8 @@ SERIES_COLUMNS = (
     "n_messages",
     "converged",
 )
+#: Columns a trial log has when the code that wrote it knew them (a log of older code lacks them).
+OPTIONAL_SERIES_COLUMNS = ("stalled",)
 
 
 @dataclass(eq=False)
@@ -51,7 +53,8 @@ class TrialLog:
     """What one trial leaves behind; saved by :meth:`save`, read back by :meth:`load`.
 
     * ``series``: a ``pandas.DataFrame`` with one row per prediction step (and t = 0):
-      :data:`SERIES_COLUMNS` plus ``x_<i>``/``y_<i>`` robot positions (m).
+      :data:`SERIES_COLUMNS` plus ``x_<i>``/``y_<i>`` robot positions (m), and ``stalled``
+      (whether the mission's stall detector saw the team stalled at that step).
     * ``trajectory_m``: ``float32 [S, R, 2]`` robot positions at every time step;
       ``trajectory_time_s``: ``[S]``.
     * ``truth``, ``team_map``: ``uint8 [H, W]`` ground truth and final team map;
@@ -224,7 +227,7 @@ class TrialRecorder:
 
     def record(self, t_s: float, step: int, metrics: dict[str, float], *, positions_m: np.ndarray,
                team_map: np.ndarray, entropy: np.ndarray, prediction: np.ndarray | None,
-               tasks_m: np.ndarray, n_messages: int, converged: bool,
+               tasks_m: np.ndarray, n_messages: int, converged: bool, stalled: bool = False,
                extra_snapshot: dict[str, np.ndarray] | None = None) -> None:
         """One row of the series (a prediction step), and a snapshot / a frame when one is due.
 
@@ -232,7 +235,7 @@ class TrialRecorder:
         scored at that instant)."""
         row: dict[str, Any] = {"time_s": t_s, **{k: metrics[k] for k in METRIC_COLUMNS},
                                "n_tasks": int(len(tasks_m)), "n_messages": int(n_messages),
-                               "converged": bool(converged)}
+                               "converged": bool(converged), "stalled": bool(stalled)}
         for i, (x, y) in enumerate(np.asarray(positions_m, dtype=np.float64)):
             row[f"x_{i}"] = float(x)
             row[f"y_{i}"] = float(y)

@@ -75,16 +75,28 @@ class Simulation:
                         for name in config.scored_signals
                         if name != config.entropy.signal and name in STATEFUL_SIGNALS}
         self.pool = TaskPool(self.map.grid, config.tasks, self.rng_tasks)
-        self.reward_fn = make_reward(config.reward, offer={
-            "range_m": config.lidar.range_m, "n_rays": config.lidar.n_rays,
-            "fallback_weight": config.reward_fallback_weight})
+        offer = {"range_m": config.lidar.range_m, "n_rays": config.lidar.n_rays,
+                 "fallback_weight": config.reward_fallback_weight}
+        self.reward_fn = make_reward(config.reward, offer=offer)
+        # the reward while the team is stalled: the same with a raised visible-entropy floor
+        # (only rewards that take a floor react; MissionConfig.stall_floor_weight)
+        self.stalled_reward_fn = self.reward_fn
+        if config.stall_floor_weight > config.reward_fallback_weight:
+            self.stalled_reward_fn = make_reward(config.reward, offer={
+                **offer, "fallback_weight": config.stall_floor_weight})
+        # the stall detector: the last time the team made progress, the known cells then, the
+        # tasks reached so far; whether it is stalled now, and the stalls seen (start, end) in s
+        self.stall = StallDetector(config.stall_window_s, 1.0 / world.resolution_m ** 2)
+        # unknown cells whose uncertainty no scan can resolve (MissionConfig.resolvable_only)
+        self.unresolvable = np.zeros(self.shape, dtype=bool)
+        self.t_s = 0.0
         self.starts_m = np.asarray(starts_m, dtype=np.float64)
         self.predictions: np.ndarray | None = None  # latest predicted maps [K, H, W]
         self.prediction: np.ndarray | None = None  # their mean occupancy probability [H, W]
         self.visited: list[np.ndarray] = []  # robot positions since the last task update
         self.tasks_by_id: dict[int, np.ndarray] = {}  # task id -> position (m), set by allocate
-        self.allocator = make_allocator(allocator, AllocatorSetup(config, self.rng_net, self.positions(),
-                                                                  self._travel_time))
+        setup = AllocatorSetup(config, self.rng_net, self.positions(), self._travel_time)
+        self.allocator = make_allocator(config.allocator if allocator is None else allocator, setup)
         # a plug-in other than the default is named in the log's meta (the default adds nothing,
         # so logs of default trials stay as they were)
         self.plugins = {k: v for k, v in (("allocator", _label(allocator, DEFAULT_ALLOCATOR)),
@@ -169,17 +181,22 @@ class Simulation:
         with self._timed("tasks"):
             passed = np.concatenate([self.positions(), *self.visited]) if self.visited else self.positions()
             self.visited = []
-            uncertainty = self.entropy.entropy if self.cfg.tasks.uncertainty_tasks else None
+            signal = self.resolvable_uncertainty(passed)
+            uncertainty = signal if self.cfg.tasks.uncertainty_tasks else None
+            reached_before = self.pool.removal_counts["reached"]
             self.pool.update(self.map.cells, passed, uncertainty)
+            self.stall.update(self.t_s, int(np.count_nonzero(self.map.cells)),
+                              self.pool.removal_counts["reached"] > reached_before, self._has_frontier())
         with self._timed("reward"):
             ids = np.asarray(self.pool.ids, dtype=np.int64)
             pos = np.asarray(self.pool.positions_m(), dtype=np.float64).reshape(-1, 2)
-            rewards = np.asarray(self.reward_fn(self.map.grid, self.entropy.entropy, pos), dtype=np.float64)
+            reward_fn = self.stalled_reward_fn if self.stall.stalled else self.reward_fn
+            rewards = np.asarray(reward_fn(self.map.grid, signal, pos), dtype=np.float64)
         with self._timed("allocate"):
             self.motion.refresh_planner()
             answer = self.allocator.allocate(AllocationRequest(
                 team_map=self.map.grid, positions_m=self.positions(), task_ids=ids, tasks_m=pos, rewards=rewards,
-                pool=self.pool, uncertainty=self.entropy.entropy, travel_time=self._travel_time))
+                pool=self.pool, uncertainty=signal, travel_time=self._travel_time))
             self.n_messages += int(answer.n_messages)
             self.converged = bool(answer.converged)
             live = set(int(i) for i in ids)
@@ -189,6 +206,33 @@ class Simulation:
                 if robot.goal_id is None or not queue or queue[0] != robot.goal_id:
                     robot.clear_path()
             self.tasks_by_id = {int(i): p for i, p in zip(ids, pos)}  # the pool changes only here
+
+    def resolvable_uncertainty(self, scan_points_m: np.ndarray) -> np.ndarray:
+        """The signal's field with the cells no scan can resolve set to 0, when
+        ``resolvable_only`` (else the field itself): unknown cells the rays of a scan from one
+        of ``scan_points_m`` (the places the robots passed since the last allocation) missed
+        although nothing hides them (:func:`genexplore.robot.lidar.missed_unknown`; marks
+        accumulate over the trial), and enclosed unknown cells (inside walls or buildings whose
+        outline is seen: :func:`genexplore.allocation.clusters.enclosed_unknown_mask`).  Their
+        uncertainty would otherwise draw the reward and the uncertainty tasks to places where
+        looking again shows nothing new: on floor plans, thin unknown strips inside walls."""
+        field = self.entropy.entropy
+        if not self.cfg.resolvable_only:
+            return field
+        from genexplore.allocation.clusters import enclosed_unknown_mask
+        from genexplore.robot.lidar import missed_unknown
+
+        pts = np.asarray(scan_points_m, dtype=np.float64).reshape(-1, 2)
+        missed_unknown(self.map.cells, (pts[:, 1] - self.origin[1]) / self.res, (pts[:, 0] - self.origin[0]) / self.res,
+                       self.lidar.range_cells, out=self.unresolvable)
+        hidden = self.unresolvable | enclosed_unknown_mask(self.map.cells)
+        return np.where(hidden, 0.0, field).astype(field.dtype, copy=False) if hidden.any() else field
+
+    def _has_frontier(self) -> bool:
+        """Whether the team map has a frontier cluster the task pool would propose a task at."""
+        from genexplore.allocation.clusters import frontier_clusters
+
+        return bool(frontier_clusters(self.map.cells, self.cfg.tasks.min_frontier_cells))
 
     def move(self) -> None:
         """Every robot drives ``speed_mps * dt_s`` along its path (``motion`` time; the rule is
@@ -261,7 +305,8 @@ class Simulation:
         recorder.record(t_s, step, m, positions_m=self.positions(), team_map=self.map.cells,
                         entropy=self.entropy.entropy, prediction=self.prediction,
                         tasks_m=np.asarray(self.pool.positions_m(), dtype=np.float64).reshape(-1, 2),
-                        n_messages=self.n_messages, converged=self.converged, extra_snapshot=extra)
+                        n_messages=self.n_messages, converged=self.converged, stalled=self.stall.stalled,
+                        extra_snapshot=extra)
         return m["explored"]
 
     def run(self, progress: bool = False) -> TrialLog:
@@ -283,6 +328,7 @@ class Simulation:
         try:
             for step in range(1, cfg.max_steps + 1):
                 t_s = step * cfg.dt_s
+                self.t_s = t_s
                 self.move()
                 self.sense()
                 self.check_paths()
@@ -318,8 +364,42 @@ class Simulation:
         if self.world.inside is not None:  # only then, so a map without any keeps its log as it was
             meta["n_outside"] = int((~self.world.inside).sum())
         meta.update(self.plugins)
+        meta["stalls_s"] = [[round(a, 6), round(b, 6)] for a, b in self.stall.closed(self.t_s)]
         return recorder.finish(truth=self.world.cells, team_map=self.map.cells, entropy=self.entropy.entropy,
                                meta=meta)
+
+
+class StallDetector:
+    """Whether the team is stalled: for ``window_s`` it has neither newly known ``min_new_cells``
+    cells in one allocation period nor reached a task, while a frontier remains
+    (:data:`genexplore.mission.config.DEFAULT_STALL_WINDOW_S` says why).  Only the team's own
+    knowledge is used (its map and its tasks), never the truth."""
+
+    def __init__(self, window_s: float, min_new_cells: float):
+        self.window_s = float(window_s)
+        self.min_new_cells = float(min_new_cells)
+        self.last_progress_s = 0.0
+        self.known = -1
+        self.stalled = False
+        self.stalls: list[list[float]] = []  # [start_s, end_s or nan while open]
+
+    def update(self, t_s: float, n_known: int, reached_a_task: bool, has_frontier: bool) -> bool:
+        """Take one allocation period's state; returns whether the team is stalled now."""
+        progress = reached_a_task or self.known < 0 or n_known - self.known >= self.min_new_cells
+        self.known = n_known
+        if progress or not has_frontier:
+            self.last_progress_s = t_s
+        stalled = t_s - self.last_progress_s >= self.window_s - 1e-9
+        if stalled and not self.stalled:
+            self.stalls.append([self.last_progress_s, float("nan")])
+        elif self.stalled and not stalled:
+            self.stalls[-1][1] = t_s
+        self.stalled = stalled
+        return stalled
+
+    def closed(self, end_s: float) -> list[tuple[float, float]]:
+        """Every stall as (start_s, end_s), an open one ending at ``end_s``."""
+        return [(a, end_s if b != b else b) for a, b in self.stalls]
 
 
 def _label(plugin: Any, default: str) -> str | None:

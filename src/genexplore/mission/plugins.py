@@ -35,70 +35,19 @@ Registries (:class:`genexplore.core.registry.Registry`) refuse a taken name unle
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any, Callable, Protocol, runtime_checkable
 
 import numpy as np
 
+from genexplore.allocation.allocator import (  # noqa: F401 - the protocol is part of this module's face
+    AllocationRequest,
+    Allocator,
+    AllocatorSetup,
+    Assignment,
+    TravelTime,
+)
 from genexplore.core.errors import InputError
 from genexplore.core.registry import Registry
-from genexplore.world.grid import OccupancyGrid
-
-#: ``travel_time(robot_index, from_xy (2,), to_xy (n, 2)) -> (n,)`` seconds.
-TravelTime = Callable[[int, np.ndarray, np.ndarray], np.ndarray]
-
-
-# --------------------------------------------------------------------------------------------
-# the allocator
-# --------------------------------------------------------------------------------------------
-@dataclass(frozen=True, eq=False)
-class AllocationRequest:
-    """What an allocator sees at one allocation (arrays are read-only views; do not keep them).
-
-    ``team_map``: the fused map (unknown 0, free 1, occupied 2); ``positions_m``: ``[R, 2]``
-    robot positions, row ``i`` = robot ``i``; ``task_ids`` ``[T]``, ``tasks_m`` ``[T, 2]`` and
-    ``rewards`` ``[T]``: the pool's tasks and their rewards under the mission's reward;
-    ``pool``: the :class:`~genexplore.allocation.tasks.TaskPool` itself; ``uncertainty``: the
-    signal's field ``[H, W]`` (bits); ``travel_time``: the mission's travel times
-    (:data:`TravelTime`)."""
-
-    team_map: OccupancyGrid
-    positions_m: np.ndarray
-    task_ids: np.ndarray
-    tasks_m: np.ndarray
-    rewards: np.ndarray
-    pool: Any
-    uncertainty: np.ndarray
-    travel_time: TravelTime
-
-
-@dataclass(frozen=True)
-class Assignment:
-    """An allocator's answer: ``queues`` robot index -> task ids in driving order."""
-
-    queues: dict[int, list[int]] = field(default_factory=dict)
-    n_messages: int = 0
-    converged: bool = True
-
-
-@dataclass(frozen=True, eq=False)
-class AllocatorSetup:
-    """What an allocator factory gets once per trial: ``config`` (the
-    :class:`~genexplore.mission.config.MissionConfig`), ``rng`` (the trial's network stream),
-    ``starts_m`` ``[R, 2]`` and ``travel_time`` (the same function the requests carry)."""
-
-    config: Any
-    rng: np.random.Generator
-    starts_m: np.ndarray
-    travel_time: TravelTime
-
-
-@runtime_checkable
-class Allocator(Protocol):
-    """Decides, every prediction period, which tasks each robot drives to (module docstring)."""
-
-    def allocate(self, request: AllocationRequest) -> Assignment: ...
-
 
 AllocatorFactory = Callable[[AllocatorSetup], Allocator]
 
@@ -133,6 +82,8 @@ def _position_map(positions_m: np.ndarray) -> dict[int, tuple[float, float]]:
 
 ALLOCATORS: Registry[AllocatorFactory] = Registry("allocator", entry_point_group="genexplore.allocators")
 ALLOCATORS.register("acbba", ACBBAAllocator)
+ALLOCATORS.register("nearest-frontier", "genexplore.allocation.frontier:NearestFrontierAllocator")
+ALLOCATORS.register("coordinated-frontier", "genexplore.allocation.frontier:CoordinatedFrontierAllocator")
 DEFAULT_ALLOCATOR = "acbba"
 
 

@@ -169,7 +169,8 @@ def scale_to_resolution(config: MissionConfig, resolution_m: float,
 
     Everything physical is already in metres (lidar range, robot radius, speed, task spacing
     and reach, the reward box); three settings count cells and are rescaled: the smallest
-    frontier (a length, times ``reference_m / resolution_m``), the smallest uncertain cluster
+    frontier (a length, times ``reference_m / resolution_m``, but at most the robot's width in
+    cells on a finer map, so a door the robot passes is a frontier), the smallest uncertain cluster
     (an area, times its square), and the lidar's rays, raised so that neighbouring rays at full
     range are at most one cell apart (360 rays at 10 m are 0.17 m apart, more than a 0.1 m
     cell, which would leave unseen speckles that become tasks).  At ``reference_m`` it returns
@@ -182,9 +183,13 @@ def scale_to_resolution(config: MissionConfig, resolution_m: float,
     if abs(res - reference_m) < 1e-12:
         return config
     ratio = reference_m / res
+    # the smallest frontier a task is proposed at: as long as the reference's (a length), but
+    # never longer than the robot is wide, so a door the robot fits through is a frontier
+    # (a 4 m frontier at 0.1 m cells would leave every door of a floor plan without a task)
+    min_frontier = min(config.tasks.min_frontier_cells * ratio, max(1.0, 2.0 * config.robot_radius_m / res))
     tasks = dataclasses.replace(
         config.tasks,
-        min_frontier_cells=max(1, int(round(config.tasks.min_frontier_cells * ratio))),
+        min_frontier_cells=max(1, int(round(min_frontier))),
         min_uncertainty_cells=max(1, int(round(config.tasks.min_uncertainty_cells * ratio * ratio))))
     rays = max(config.lidar.n_rays, int(np.ceil(2.0 * np.pi * config.lidar.range_m / res)))
     return dataclasses.replace(config, tasks=tasks, lidar=dataclasses.replace(config.lidar, n_rays=rays))
