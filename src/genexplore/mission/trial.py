@@ -186,7 +186,9 @@ def scale_to_resolution(config: MissionConfig, resolution_m: float,
     # the smallest frontier a task is proposed at: as long as the reference's (a length), but
     # never longer than the robot is wide, so a door the robot fits through is a frontier
     # (a 4 m frontier at 0.1 m cells would leave every door of a floor plan without a task)
-    min_frontier = min(config.tasks.min_frontier_cells * ratio, max(1.0, 2.0 * config.robot_radius_m / res))
+    min_frontier = config.tasks.min_frontier_cells * ratio
+    if ratio > 1.0:
+        min_frontier = min(min_frontier, max(1.0, 2.0 * config.robot_radius_m / res))
     tasks = dataclasses.replace(
         config.tasks,
         min_frontier_cells=max(1, int(round(min_frontier))),
