@@ -299,3 +299,41 @@ def test_episode_streams_are_the_trials():
     assert np.array_equal(env.positions(), choose_starts(blocks_grid(), env.config.mission, streams.starts))
     assert env.sim.rng_pred.bit_generator.seed_seq.spawn_key == streams.predictor.bit_generator.seed_seq.spawn_key
     assert env.sim.motion is env.sim.scene.motion and env.sim.scene.robots is env.sim.robots
+
+
+# -- bad input: one InputError line, at construction or at the step -------------------------
+@pytest.mark.parametrize("actions, match", [
+    (None, "actions must be a dict"),
+    ([[0.1, 0.2]], "actions must be a dict"),
+    ({"robot_0": "up"}, "action for robot_0 must be 2 finite real numbers"),
+    ({"robot_0": object()}, "action for robot_0"),
+    ({"robot_0": np.array([1 + 2j, 0.0])}, "action for robot_0"),
+    ({"robot_0": [0.1]}, "action for robot_0"),
+    ({"robot_0": [np.nan, 0.0]}, "action for robot_0"),
+    ({"robot_9": [0.1, 0.2]}, "unknown agent"),
+])
+def test_bad_actions_are_one_input_error(actions, match):
+    from genexplore.core.errors import InputError
+
+    env = ExploreParallelEnv(predict=False, max_steps=3)
+    env.reset(seed=0)
+    with pytest.raises(InputError, match=match):
+        env.step(actions)
+
+
+def test_a_predictor_that_is_no_predictor_is_refused_at_construction():
+    from genexplore.core.errors import InputError
+
+    with pytest.raises(InputError, match="predictor must be a predictor name"):
+        ExploreParallelEnv(predictor=123)
+
+
+def test_a_walled_floor_plan_resets_in_its_largest_free_region():
+    from genexplore.world.grid import FREE, OCCUPIED, OccupancyGrid
+
+    cells = np.full((60, 80), OCCUPIED, np.uint8)
+    cells[2:-2, 2:-2] = FREE
+    env = ExploreParallelEnv(OccupancyGrid(cells, 0.5), predict=False, max_steps=2)
+    obs, _ = env.reset(seed=0)
+    assert set(obs) == set(env.possible_agents) and env.config.mission.start == "region"
+    env.step({a: env.action_space(a).sample() for a in env.agents})

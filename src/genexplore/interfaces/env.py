@@ -85,6 +85,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -215,6 +216,29 @@ _NO_FIELD = np.zeros((1, 1), dtype=np.float32)
 _BELOW_ONE = float(np.nextafter(np.float32(1), np.float32(0)))  # the position box is [0, 1]; keep < 1
 
 
+def _waypoint(agent: str, action: Any) -> tuple[float, float]:
+    """One agent's action as a waypoint in [-1, 1]^2: two finite real numbers (a list, tuple
+    or array of shape (2,)), clipped; anything else is one :class:`InputError` naming the agent."""
+    try:
+        a = np.asarray(action)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.shape != (2,) or a.dtype.kind not in "biuf":
+        raise InputError(f"action for {agent} must be 2 finite real numbers in [-1, 1], got {action!r}")
+    x, y = float(a[0]), float(a[1])
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise InputError(f"action for {agent} must be 2 finite real numbers in [-1, 1], got {action!r}")
+    return min(max(x, -1.0), 1.0), min(max(y, -1.0), 1.0)
+
+
+def _has_free_edge(grid: OccupancyGrid) -> bool:
+    """Whether any cell of the map's outer ring is free (else robots cannot start on its edge)."""
+    from genexplore.world.grid import FREE
+
+    c = grid.cells
+    return bool((c[0] == FREE).any() or (c[-1] == FREE).any() or (c[:, 0] == FREE).any() or (c[:, -1] == FREE).any())
+
+
 class ExploreParallelEnv(ParallelEnv):
     """The multi-robot exploration environment (PettingZoo parallel API); see the module docstring.
 
@@ -230,9 +254,16 @@ class ExploreParallelEnv(ParallelEnv):
                  predictor: Any = None, render_mode: str | None = None, **overrides: Any):
         if isinstance(predictor, str):  # a name: as mission.predictor
             overrides["predictor"], predictor = predictor, None
+        elif predictor is not None and not callable(getattr(predictor, "predict", None)):
+            raise InputError(f"predictor must be a predictor name, a checkpoint folder or an object with "
+                             f"predict(), got {type(predictor).__name__} {predictor!r}")
         self.config = make_config(config, **overrides)
         if grid is not None:
             check_instance("grid", grid, OccupancyGrid)
+            if self.config.mission.start != "region" and not _has_free_edge(grid):
+                # a floor plan walled all round: start in its largest free region, as explore does
+                self.config = dataclasses.replace(
+                    self.config, mission=dataclasses.replace(self.config.mission, start="region"))
         if render_mode is not None:
             check_choice("render_mode", render_mode, self.metadata["render_modes"])
         self.render_mode = render_mode
@@ -322,14 +353,17 @@ class ExploreParallelEnv(ParallelEnv):
     def step(self, actions: dict[str, Any]):
         if self.sim is None or not self.agents:
             raise InputError("step() without a running episode: call reset() first")
+        if not isinstance(actions, Mapping):
+            raise InputError(f"actions must be a dict of agent name -> action, got {type(actions).__name__}")
+        unknown = [a for a in actions if a not in self.possible_agents]
+        if unknown:
+            raise InputError(f"actions for unknown agent(s) {', '.join(map(repr, unknown))}; "
+                             f"agents: {', '.join(self.possible_agents)}")
         sim = self.sim
         goals = {}
         for i, agent in enumerate(self.possible_agents):
             if agent in actions and agent in self.agents:
-                a = actions[agent]
-                if np.shape(a) != (2,) or not (math.isfinite(a[0]) and math.isfinite(a[1])):
-                    raise InputError(f"action for {agent} must be 2 finite numbers in [-1, 1], got {a!r}")
-                goals[i] = (min(max(float(a[0]), -1.0), 1.0), min(max(float(a[1]), -1.0), 1.0))
+                goals[i] = _waypoint(agent, actions[agent])
         reward = sim.advance(goals)
         done = sim.explored() >= self.config.mission.stop_coverage - 1e-12
         trunc = sim.n_steps >= self.config.episode_steps
