@@ -15,16 +15,20 @@ to 3 scans and one prediction per env step).  The rows:
 * ``steps/s prior prediction (2.5 s step)``: the default env.
 
 Where the time goes (cProfile and per-part timers of the target row, town 0, random
-waypoints; a shared machine at load ~8, so compare figures of one run): about 2.2 ms a step,
-of which the ``prior`` predictor's ``predict`` is ~1.4 ms (65 %): encoding the 200 x 200 map to
-the 128-pixel model input (two float64 area-resize matrix products, ~0.7 ms) and decoding
-(bilinear back to 200 x 200 and restoring the observed cells, ~0.4 ms), all to return "unknown
-is free, observed cells as observed".  The env's own work is ~0.7 ms: the info's predicted-map
-accuracy (``exploration_metrics``, ~0.2 ms), 3 lidar scans (~0.1 ms), planning the 3 waypoints
-(the straight line when clear, ~0.07 ms), the 3 crops (~0.07 ms), the signal update (~0.06 ms).
-The predictor alone is above 1 ms, so the 1,000 target needs a cheaper prior (its output is
-the observed map's occupied cells, 0 elsewhere, with no resampling): with such a fast path the
-same step measured ~1,500 steps/s.  The predictor is not the environment's to change.
+waypoints; a shared machine at load ~8, so compare figures of one run): before the ``prior``
+fast path, about 2.2 ms a step, of which the ``prior`` predictor's ``predict`` was ~1.4 ms
+(65 %): encoding the 200 x 200 map to the 128-pixel model input (two float64 area-resize matrix
+products, ~0.7 ms) and decoding (bilinear back to 200 x 200 and restoring the observed cells,
+~0.4 ms), all to return "unknown is free, observed cells as observed".  The env's own work is
+~0.7 ms: the info's predicted-map accuracy (``exploration_metrics``, ~0.2 ms), 3 lidar scans
+(~0.1 ms), planning the 3 waypoints (the straight line when clear, ~0.07 ms), the 3 crops
+(~0.07 ms), the signal update (~0.06 ms).  ``PriorPredictor.predict_many`` now returns that
+closed form directly (the observed map's occupied cells, 0 elsewhere, no resampling;
+bit-identical to the round trip, see ``predictors/prior.py``).  Measured on the 2-core shared
+machine at load 3.4-4.0, base and fast path alternated, three runs each: the target row went
+from 493 / 513 / 510 to 1,660 / 1,592 / 1,508 steps/s, the predictor share from 66 % to 4 %, and
+the 2.5 s-step prior row from 410 / 404 / 387 to 726 / 809 / 798 steps/s (the rows without
+prediction did not change: 1,017-1,182 and 4,051-4,617 steps/s in both).
 
 Times are CPU time of this process (``time.process_time``; the machine is shared).  Episodes
 are reset when they end; resets (town generation) are not counted.
@@ -101,7 +105,7 @@ def run() -> list[dict]:
                  "target": ">= 1000", "target_op": ">=", "target_value": 1000.0,
                  "note": "3 robots, 200x200, prediction_period_s=0.5, predictive signal, accuracy in info"})
     rows.append({"name": "predictor share, prior (0.5 s step)", "value": 100 * predict_share, "unit": "%",
-                 "note": "of the step's CPU time in the prior's predict (encode, inpaint, decode)"})
+                 "note": "of the step's CPU time in the prior's predict"})
     env = ExploreParallelEnv(predictor="prior", n_robots=3, town_seed=0)
     rate, _, _ = _rate(env, N_STEPS // 3)
     rows.append({"name": "steps/s prior prediction (2.5 s step)", "value": rate, "unit": "steps/s",

@@ -126,6 +126,26 @@ class MapPredictor(ABC):
         """
         from genexplore.predictors.encoding import decode, encode
 
+        cells = self._checked_cells(observed, n_samples, generator)
+        encoded = [encode(c, self.resolution) for c in cells]
+        images = np.stack([e.image for e in encoded]).astype(np.float32)
+        masks = np.stack([e.mask for e in encoded]).astype(np.float32)
+        probs = self._inpaint(images, masks, int(n_samples), generator)
+        expected = (len(cells), int(n_samples), self.resolution, self.resolution)
+        if probs.shape != expected:
+            raise RuntimeError(f"{self.name} returned shape {probs.shape}, expected {expected}")
+        if not np.isfinite(probs).all():
+            raise RuntimeError(f"{self.name} produced non-finite probabilities")
+        out = np.stack([decode(p, e, c) for p, e, c in zip(probs, encoded, cells)])
+        return out.astype(np.float32, copy=False)
+
+    def _checked_cells(
+        self, observed: Any, n_samples: int, generator: Any
+    ) -> list[np.ndarray]:
+        """The validation of :meth:`predict_many`, apart so that a family overriding it (the
+        ``prior``'s fast path) refuses the same inputs with the same messages: ``n_samples``,
+        the generator, an empty batch, bad grids, mixed shapes and maps above the size limit.
+        Returns the batch's ``uint8`` cell arrays (not copied)."""
         check_int("n_samples", n_samples, 1)
         check_generator(generator)
         if len(observed) == 0:
@@ -142,17 +162,7 @@ class MapPredictor(ABC):
                 f"handles ({limit} cells = {self.config.max_scale} x its {self.resolution}-pixel "
                 f"input); downsampling further would erase walls; crop or tile the map"
             )
-        encoded = [encode(c, self.resolution) for c in cells]
-        images = np.stack([e.image for e in encoded]).astype(np.float32)
-        masks = np.stack([e.mask for e in encoded]).astype(np.float32)
-        probs = self._inpaint(images, masks, int(n_samples), generator)
-        expected = (len(cells), int(n_samples), self.resolution, self.resolution)
-        if probs.shape != expected:
-            raise RuntimeError(f"{self.name} returned shape {probs.shape}, expected {expected}")
-        if not np.isfinite(probs).all():
-            raise RuntimeError(f"{self.name} produced non-finite probabilities")
-        out = np.stack([decode(p, e, c) for p, e, c in zip(probs, encoded, cells)])
-        return out.astype(np.float32, copy=False)
+        return cells
 
     @abstractmethod
     def _inpaint(
