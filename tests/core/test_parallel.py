@@ -36,7 +36,7 @@ def test_bad_options_are_refused_before_any_job():
         check_backend("dask", None)
     with pytest.raises(ValueError, match=r"workers must be an integer in \[1, inf\]"):
         run_jobs(pow, [(1,)], 2, workers=0)
-    with pytest.raises(ValueError, match="a Ray address needs --backend ray"):
+    with pytest.raises(ValueError, match="a Ray address needs the backend 'ray'"):
         run_jobs(pow, [(1,)], 2, address="auto")
 
 

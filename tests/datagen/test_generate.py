@@ -165,7 +165,7 @@ def test_rerun_with_another_config_is_refused(tmp_path):
 def test_bad_backend_options(tmp_path):
     with pytest.raises(ValueError, match="unknown backend 'dask'"):
         generate_dataset(tiny_config(), tmp_path / "x.zarr", backend="dask")
-    with pytest.raises(ValueError, match="a Ray address needs --backend ray"):
+    with pytest.raises(ValueError, match="a Ray address needs the backend 'ray'"):
         generate_dataset(tiny_config(), tmp_path / "x.zarr", ray_address="auto")
     with pytest.raises(ValueError, match=r"workers must be an integer in \[1, inf\]"):
         generate_dataset(tiny_config(), tmp_path / "x.zarr", workers=0)

@@ -178,7 +178,7 @@ def test_diverged_loss_stops_with_one_line_and_leaves_nothing(tiny_store, tmp_pa
     assert main(_train_argv(tiny_store, out, "--steps", "5", "--log-every", "1",
                             "--checkpoint-every", "3")) == 2
     err = _one_line_error(capsys)
-    assert "diverged" in err and "at step 2" in err and "--lr" in err
+    assert "diverged" in err and "at step 2" in err and "learning rate lr" in err
     assert not out.exists()  # the run created the folder and saved nothing: all gone
     existing = tmp_path / "existing"
     existing.mkdir()

@@ -55,7 +55,7 @@ def check_backend(backend: str, workers: Any, address: str | None = None) -> Non
     check_choice("backend", backend, BACKENDS)
     check_workers(workers)
     if address is not None and backend != "ray":
-        raise InputError("a Ray address needs --backend ray")
+        raise InputError(f"a Ray address needs the backend 'ray', got backend {backend!r}")
 
 
 def default_workers(n_jobs: int) -> int:
@@ -232,7 +232,7 @@ def _run_ray(fn: Callable[..., Any], tasks: list[tuple], shared: Any, workers: i
     try:
         import ray
     except ImportError:
-        raise InputError("--backend ray needs the ray package (pip install 'genexplore[ray]')") \
+        raise InputError("the backend 'ray' needs the ray package (pip install 'genexplore[ray]')") \
             from None
     started = False
     if not ray.is_initialized():

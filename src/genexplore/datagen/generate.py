@@ -364,7 +364,7 @@ def rollout_gif(
     town = generate_town(config.town, np.random.default_rng(town_ss), seed=int(seed))
     if not _robots_fit(town, config.bounce):
         raise InputError(f"seed {seed}: the robots cannot start in this town (no free edge "
-                         "cells with room for them); try another --seed")
+                         "cells with room for them); try another seed")
     rollout = run_rollout(town.grid, levels, np.random.default_rng(rollout_ss),
                           config=config.bounce, lidar=config.lidar, frame_every=frame_every)
     colours = (np.asarray(robot_colours(config.bounce.n_robots))[:, :3] * 255).astype(np.uint8)

@@ -43,21 +43,21 @@ def resolve_maps(spec: str | Path) -> list[Path]:
     import glob
 
     text = str(spec)
-    check_path_text(text, "--maps")  # a NUL byte or an over-long name: one line, no traceback
+    check_path_text(text, "map files")  # a NUL byte or an over-long name: one line, no traceback
     path = Path(text).expanduser()
     if path.is_dir():
         found = sorted(p for p in path.iterdir() if _is_map_file(p))
         if not found:
-            raise InputError(f"--maps folder {text} holds no map file ({', '.join(MAP_SUFFIXES)})")
+            raise InputError(f"map folder {text} holds no map file ({', '.join(MAP_SUFFIXES)})")
         return [p.resolve() for p in found]
     if path.is_file():
         return [path.resolve()]
     if not glob.has_magic(text):
-        raise InputError(f"--maps {text}: no such folder or map file (give a folder, a map file or a glob)")
+        raise InputError(f"map files {text}: no such folder or map file (give a folder, a map file or a glob)")
     matched = sorted(Path(m) for m in glob.glob(str(path), recursive=True))
     found = [p for p in matched if _is_map_file(p)]
     if not found:
-        raise InputError(f"--maps {text}: the glob matches no map file ({', '.join(MAP_SUFFIXES)})")
+        raise InputError(f"map files {text}: the glob matches no map file ({', '.join(MAP_SUFFIXES)})")
     return [p.resolve() for p in found]
 
 
@@ -99,7 +99,7 @@ def check_maps(config: ExperimentConfig, grids: list[Any] | None = None) -> None
     for i, (path, digest, grid) in enumerate(zip(config.maps, config.map_digests, grids)):
         if grid_digest(grid) != digest:
             raise InputError(f"map {path} changed since this experiment started (its digest differs); "
-                             f"use another --out")
+                             f"use another output folder")
         mission = map_mission(config, config.rewards[0], i, grid)
         try:
             choose_starts(grid, mission, np.random.default_rng(0))

@@ -123,14 +123,14 @@ def _check_or_write_config(out: Path, config: ExperimentConfig) -> None:
     if path.is_file():
         from genexplore.core.fileio import read_json_file
 
-        stored = read_json_file(path, "experiment config (remove it or use another --out)")
+        stored = read_json_file(path, "experiment config (remove it or use another output folder)")
         if stored != wanted:
             diffs = config_differences(stored.get("config", {}) if isinstance(stored, dict) else {}, wanted["config"])
             raise InputError(resume_refused(f"the experiment in {out}", diffs,
                                             "use another output folder or the same options"))
         return
     if (out / "trials").exists():
-        raise InputError(f"{out} has trials but no experiment.json; use another --out")
+        raise InputError(f"{out} has trials but no experiment.json; use another output folder")
     atomic_write_text(path, json.dumps(wanted, indent=2, sort_keys=True) + "\n")
 
 
@@ -154,7 +154,7 @@ def run_experiment(
     check_backend(backend, workers, address)
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise NotADirectoryError(f"--out {out} exists and is not a folder")
+        raise NotADirectoryError(f"output folder {out} exists and is not a folder")
     if config.maps:
         check_maps(config)
     preload_predictor(config.mission.predictor)  # fails early if missing

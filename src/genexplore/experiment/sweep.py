@@ -78,7 +78,7 @@ def run_sweep(config: ExperimentConfig, robots: Any, out: str | Path, **kwargs: 
     check_backend(kwargs.get("backend", "local"), kwargs.get("workers"), kwargs.get("address"))
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise NotADirectoryError(f"--out {out} exists and is not a folder")
+        raise NotADirectoryError(f"output folder {out} exists and is not a folder")
     if config.maps:  # every team size must fit every map before the first trial of any
         grids = load_maps(config.maps)
         for c in configs.values():
@@ -91,13 +91,13 @@ def run_sweep(config: ExperimentConfig, robots: Any, out: str | Path, **kwargs: 
         if path.is_file():
             from genexplore.core.fileio import read_json_file
 
-            stored = read_json_file(path, "sweep config (remove it or use another --out)")
+            stored = read_json_file(path, "sweep config (remove it or use another output folder)")
             if stored != wanted:
                 diffs = config_differences(stored if isinstance(stored, dict) else {}, wanted)
                 raise InputError(resume_refused(f"the team-size sweep in {out}", diffs,
                                                 "use another output folder or the same options"))
         elif any(p.name != ".lock" for p in out.iterdir()):
-            raise InputError(f"{out} is not empty and holds no sweep.json; use another --out")
+            raise InputError(f"{out} is not empty and holds no sweep.json; use another output folder")
         else:
             atomic_write_text(path, json.dumps(wanted, indent=2, sort_keys=True) + "\n")
         results = {n: run_experiment(c, sweep_dir(out, n), **kwargs) for n, c in configs.items()}

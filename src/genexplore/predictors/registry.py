@@ -188,8 +188,8 @@ def load_predictor(name_or_path: str | Path, **kwargs: Any):
         if ckpt is None:
             raise FileNotFoundError(
                 f"no shipped checkpoint for predictor {name!r} (expected "
-                f"{_CHECKPOINT_ROOT / name}/config.json); train one with "
-                f"'genexplore predictor train --model {name}' or pass a checkpoint folder"
+                f"{_CHECKPOINT_ROOT / name}/config.json); train one (`genexplore predictor train`) "
+                f"or pass a checkpoint folder"
             )
         return cls.from_pretrained(ckpt, **kwargs)
     path = Path(text)

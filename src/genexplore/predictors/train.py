@@ -285,7 +285,7 @@ def _refuse_legacy(out_dir: Path, action: str) -> None:
         raise DataError(
             f"cannot {action} {legacy}: a training checkpoint in the old pickle format, which "
             "genexplore no longer reads (loading a pickle can run code from the file); restart "
-            "the run with another --out (or delete the file to start over in this folder)"
+            "the run in another output folder (or delete the file to start over in this one)"
         )
 
 
@@ -324,7 +324,7 @@ def train(
     store = SnapshotStore.open(data_path)
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
-        raise NotADirectoryError(f"--out {out_dir} exists and is not a folder")
+        raise NotADirectoryError(f"output folder {out_dir} exists and is not a folder")
     created = not out_dir.exists()
     out_dir.mkdir(parents=True, exist_ok=True)
     run = _Run(model_name, store, out_dir, config, model_config, init_from, resume)
@@ -397,7 +397,7 @@ class _Run:
             raise FileExistsError(
                 f"{out_dir} already holds a training checkpoint "
                 f"({CHECKPOINT_NAME if self.ckpt_path.is_file() else LEGACY_CHECKPOINT_NAME}); "
-                "resume it (--resume) or choose another --out"
+                "resume it or choose another output folder"
             )
         _refuse_legacy(out_dir, "resume")
         tensors, meta = _read_checkpoint(self.ckpt_path)
@@ -405,7 +405,7 @@ class _Run:
         if meta["model_name"] != model_name:
             raise InputError(
                 f"{ckpt_path} is a checkpoint of {meta['model_name']!r}, not "
-                f"{model_name!r}; choose another --out"
+                f"{model_name!r}; choose another output folder"
             )
         stored_train = dict(meta["train_config"])
         wanted_train = to_dict(config)
@@ -554,7 +554,7 @@ class _Run:
         if not torch.isfinite(loss):
             raise TrainingDivergedError(
                 f"training diverged: the loss became {float(loss.detach())} at step {self.step + 1} "
-                f"(learning rate {lr:g}); lower --lr (peak {config.lr:g}) or check the "
+                f"(learning rate {lr:g}); lower the peak learning rate lr ({config.lr:g}) or check the "
                 f"data; {self._kept()}"
             )
         parts.optimizer.zero_grad(set_to_none=True)
@@ -582,8 +582,8 @@ class _Run:
             if bad is not None:
                 raise TrainingDivergedError(
                     f"training diverged: {group} weight {bad!r} became NaN or infinite by "
-                    f"step {step} (learning rate {config.lr_at(step - 1):g}); lower --lr "
-                    f"(peak {config.lr:g}) or check the data; {self._kept()}"
+                    f"step {step} (learning rate {config.lr_at(step - 1):g}); lower the peak learning "
+                    f"rate lr ({config.lr:g}) or check the data; {self._kept()}"
                 )
         opt_tensors, opt_part = split_optimizer_state(parts.optimizer.state_dict())
         rng = {"torch": torch.get_rng_state(), "loss": parts.loss_gen.get_state()}

@@ -191,7 +191,7 @@ def check_format(path: str | Path, attrs: Mapping[str, Any]) -> None:
     if fmt in OLD_FORMATS:
         raise DataError(
             f"dataset store {path} has the old format {fmt!r} (no checksums, so damage "
-            f"cannot be detected); regenerate it with `genexplore dataset generate --out NEW`"
+            f"cannot be detected); regenerate it into a new folder (`genexplore dataset generate`)"
         )
     if fmt != DATASET_FORMAT:
         raise InputError(
