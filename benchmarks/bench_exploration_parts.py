@@ -18,7 +18,7 @@ from genexplore.allocation.clusters import frontier_clusters
 from genexplore.allocation.rewards import make_reward
 from genexplore.allocation.tasks import TaskConfig, TaskPool
 from genexplore.robot.planner import GridPlanner
-from genexplore.uncertainty.signals import EntropyConfig, GenerativeEntropy
+from genexplore.uncertainty.signals import GenerativeEntropy, SignalConfig
 from genexplore.world.grid import FREE, OccupancyGrid
 
 RES = 0.5
@@ -69,7 +69,7 @@ def run() -> list[dict]:
     pred1 = (rng.random((200, 200)) < 0.15).astype(np.float32)
     pred8 = (rng.random((8, 200, 200)) < 0.15).astype(np.float32)
     prob1 = rng.random((200, 200)).astype(np.float32)
-    ent = GenerativeEntropy((200, 200), EntropyConfig())
+    ent = GenerativeEntropy((200, 200), SignalConfig())
     ent.update(pred1, observed)
     rows.append({"name": "entropy update K=1 (binary)",
                  "value": _best_ms(lambda: ent.update(pred1, observed), inner=20),
@@ -80,7 +80,7 @@ def run() -> list[dict]:
     rows.append({"name": "entropy update K=8, mean rule",
                  "value": _best_ms(lambda: ent.update(pred8, observed), inner=10),
                  "unit": "ms"})
-    each = GenerativeEntropy((200, 200), EntropyConfig(samples="each"))
+    each = GenerativeEntropy((200, 200), SignalConfig(samples="each"))
     rows.append({"name": "entropy update K=8, each rule",
                  "value": _best_ms(lambda: each.update(pred8, observed), inner=10),
                  "unit": "ms"})

@@ -20,7 +20,7 @@ import numpy as np
 
 def variants() -> dict:
     from genexplore.mission import MissionConfig
-    from genexplore.uncertainty.signals import EntropyConfig
+    from genexplore.uncertainty.signals import SignalConfig
 
     base = MissionConfig(predictor="lama")
     covering_1 = dataclasses.replace(base.tasks, min_uncertainty_cells=1)
@@ -30,17 +30,17 @@ def variants() -> dict:
 
     return {
         "visible": ("visible", base),
-        "stream": gen(entropy=EntropyConfig(signal="stream"), tasks=covering_1),
-        "predictive": gen(entropy=EntropyConfig(signal="predictive"), tasks=covering_1),
-        "stream_split": gen(entropy=EntropyConfig(signal="stream"),
+        "stream": gen(entropy=SignalConfig(signal="stream"), tasks=covering_1),
+        "predictive": gen(entropy=SignalConfig(signal="predictive"), tasks=covering_1),
+        "stream_split": gen(entropy=SignalConfig(signal="stream"),
                             tasks=dataclasses.replace(covering_1, uncertainty_split=True)),
-        "stream_thr03": gen(entropy=EntropyConfig(signal="stream"),
+        "stream_thr03": gen(entropy=SignalConfig(signal="stream"),
                             tasks=dataclasses.replace(covering_1, uncertainty_threshold_bits=0.3)),
-        "stream_tau2": gen(entropy=EntropyConfig(signal="stream", stream_tau_steps=2.0), tasks=covering_1),
-        "predictive_fb01": gen(entropy=EntropyConfig(signal="predictive"), tasks=covering_1,
+        "stream_tau2": gen(entropy=SignalConfig(signal="stream", stream_tau_steps=2.0), tasks=covering_1),
+        "predictive_fb01": gen(entropy=SignalConfig(signal="predictive"), tasks=covering_1,
                                reward_fallback_weight=0.01),
-        "predictive_min4": gen(entropy=EntropyConfig(signal="predictive")),  # the shipped default
-        "oracle": gen(entropy=EntropyConfig(signal="oracle"), tasks=covering_1),
+        "predictive_min4": gen(entropy=SignalConfig(signal="predictive")),  # the shipped default
+        "oracle": gen(entropy=SignalConfig(signal="oracle"), tasks=covering_1),
     }
 
 

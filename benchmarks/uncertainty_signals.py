@@ -68,18 +68,18 @@ def record_trial(i: int, predictor, levels=LEVELS):
 
 
 def make_signals(shape):
-    from genexplore.uncertainty.signals import EntropyConfig, make_signal
+    from genexplore.uncertainty.signals import SignalConfig, make_signal
 
     signals = {"paper": ("id", make_signal("paper", shape)),
                "predictive": ("id", make_signal("predictive", shape))}
     for tau in STREAM_TAUS:
         signals[f"stream tau={tau:g}"] = (
-            "id", make_signal("stream", shape, EntropyConfig(stream_tau_steps=tau)))
+            "id", make_signal("stream", shape, SignalConfig(stream_tau_steps=tau)))
     for part in ("total", "epistemic", "aleatoric"):
         signals[f"tta {part}"] = ("tta", make_signal("samples", shape,
-                                                     EntropyConfig(samples_part=part)))
+                                                     SignalConfig(samples_part=part)))
     signals["tta stream tau=4"] = ("tta", make_signal("stream", shape,
-                                                      EntropyConfig(stream_tau_steps=4.0)))
+                                                      SignalConfig(stream_tau_steps=4.0)))
     signals["oracle"] = ("id", make_signal("oracle", shape))
     return signals
 

@@ -6,7 +6,7 @@ import pytest
 from genexplore.allocation.rewards import (
     REWARDS,
     ConstantReward,
-    GenerativeEntropyReward,
+    UncertaintyBoxReward,
     VisibleEntropyReward,
     make_reward,
 )
@@ -46,7 +46,7 @@ def test_generative_box_sums_known_answer():
     ent[10, 10] = 1.0
     ent[10, 13] = 0.5
     ent[2, 2] = 0.25
-    reward = GenerativeEntropyReward(box_m=2.0)  # half-width 2 cells, 5 x 5 box
+    reward = UncertaintyBoxReward(box_m=2.0)  # half-width 2 cells, 5 x 5 box
     xy = np.array(
         [
             [10.0 + 10.5 * RES, 10.5 * RES],  # centred on (10, 10): sees (10,10) and not (10,13)
@@ -139,7 +139,7 @@ def _two_rooms():
 def test_fallback_gives_positive_rewards_where_unknown_cells_are_visible():
     obs, xy = _two_rooms()
     zero = np.zeros(obs.shape)  # a signal that is zero everywhere
-    bare = GenerativeEntropyReward()(obs, zero, xy)
+    bare = UncertaintyBoxReward()(obs, zero, xy)
     assert np.array_equal(bare, [0.0, 0.0, 0.0])  # ACBBA would bid on nothing
     reward = make_reward("generative", fallback_weight=1e-3, range_m=10.0, n_rays=360)
     r = reward(obs, zero, xy)
@@ -150,7 +150,7 @@ def test_fallback_gives_positive_rewards_where_unknown_cells_are_visible():
     ent = np.zeros(obs.shape)
     ent[:, 40:] = 0.5
     with_signal = reward(obs, ent, xy)
-    signal = GenerativeEntropyReward()(obs, ent, xy)
+    signal = UncertaintyBoxReward()(obs, ent, xy)
     assert np.all(np.abs(with_signal - signal) <= 1e-3 + 1e-12)
     assert np.all((with_signal >= 0) & (with_signal <= 1))
     assert np.argmax(with_signal) == np.argmax(signal) == 2
@@ -160,14 +160,14 @@ def test_fallback_off_by_default_and_validated():
     obs, xy = _two_rooms()
     rng = np.random.default_rng(1)
     ent = rng.random(obs.shape)
-    assert np.array_equal(GenerativeEntropyReward(fallback_weight=0.0)(obs, ent, xy),
-                          GenerativeEntropyReward()(obs, ent, xy))
+    assert np.array_equal(UncertaintyBoxReward(fallback_weight=0.0)(obs, ent, xy),
+                          UncertaintyBoxReward()(obs, ent, xy))
     for bad in (-1e-3, 2.0, float("nan"), True):
         with pytest.raises(ValueError, match="fallback_weight"):
-            GenerativeEntropyReward(fallback_weight=bad)
+            UncertaintyBoxReward(fallback_weight=bad)
     with pytest.raises(ValueError, match="n_rays"):
-        GenerativeEntropyReward(n_rays=0)
-    assert GenerativeEntropyReward(fallback_weight=np.float32(1e-3)).fallback_weight > 0  # numpy ok
+        UncertaintyBoxReward(n_rays=0)
+    assert UncertaintyBoxReward(fallback_weight=np.float32(1e-3)).fallback_weight > 0  # numpy ok
 
 
 # -- registry: rewards by name --------------------------------------------------------------------

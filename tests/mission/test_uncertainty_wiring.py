@@ -17,7 +17,7 @@ from genexplore.mission import (
     available_settings,
     run_trial,
 )
-from genexplore.uncertainty.signals import EntropyConfig
+from genexplore.uncertainty.signals import SignalConfig
 from genexplore.world.grid import FREE, OccupancyGrid
 
 from .conftest import mission_config as _config
@@ -25,7 +25,7 @@ from .conftest import mission_config as _config
 
 def test_entropy_may_be_given_as_a_signal_name():
     cfg = MissionConfig(predictor="prior", entropy="stream")
-    assert cfg.entropy == EntropyConfig(signal="stream")
+    assert cfg.entropy == SignalConfig(signal="stream")
     assert MissionConfig.from_dict(cfg.to_dict()) == cfg
     with pytest.raises(ValueError, match="signal"):
         MissionConfig(predictor="prior", entropy="bogus")

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from genexplore.uncertainty.signals import (
-    EntropyConfig,
     GenerativeEntropy,
+    SignalConfig,
     binary_entropy_bits,
     logodds_entropy_bits,
 )
@@ -25,13 +25,13 @@ def test_binary_entropy_known_values():
 
 
 def test_fresh_belief_is_the_prior():
-    g = GenerativeEntropy((3, 3), EntropyConfig(prior=0.3))
+    g = GenerativeEntropy((3, 3), SignalConfig(prior=0.3))
     assert np.allclose(g.belief, 0.3)
     assert np.allclose(g.entropy, binary_entropy_bits(np.array(0.3)))
 
 
 def test_one_binary_prediction_is_one_hit_or_miss():
-    cfg = EntropyConfig(p_hit=0.8, p_miss=0.35)
+    cfg = SignalConfig(p_hit=0.8, p_miss=0.35)
     g = GenerativeEntropy((1, 2), cfg)
     g.update(np.array([[1.0, 0.0]]), _unknown((1, 2)))
     # from prior 0.5 the posterior after one observation is the sensor probability itself
@@ -45,7 +45,7 @@ def test_one_binary_prediction_is_one_hit_or_miss():
 
 def test_bounds_hold_for_random_streams():
     rng = np.random.default_rng(0)
-    g = GenerativeEntropy((20, 20), EntropyConfig(saturation_logodds=2.0))
+    g = GenerativeEntropy((20, 20), SignalConfig(saturation_logodds=2.0))
     obs = _unknown((20, 20))
     for step in range(30):
         pred = rng.random((3, 20, 20)) if step % 2 else (rng.random((20, 20)) < 0.5)
@@ -59,7 +59,7 @@ def test_bounds_hold_for_random_streams():
 
 
 def test_saturation_caps_confidence():
-    cfg = EntropyConfig(p_hit=0.7, p_miss=0.3, saturation_logodds=3.5)
+    cfg = SignalConfig(p_hit=0.7, p_miss=0.3, saturation_logodds=3.5)
     g = GenerativeEntropy((1, 1), cfg)
     for _ in range(50):
         g.update(np.ones((1, 1)), _unknown((1, 1)))
@@ -108,7 +108,7 @@ def test_k_samples_mean_rule_is_one_observation_of_the_sample_mean():
     samples = np.zeros((4, 1, 2))
     samples[:, 0, 0] = 1.0  # all four samples agree: occupied
     samples[:2, 0, 1] = 1.0  # two of four predict occupied
-    mean_rule = GenerativeEntropy((1, 2), EntropyConfig(samples="mean"))
+    mean_rule = GenerativeEntropy((1, 2), SignalConfig(samples="mean"))
     mean_rule.update(samples, _unknown((1, 2)))
     single = GenerativeEntropy((1, 2))
     single.update(samples.mean(axis=0), _unknown((1, 2)))
@@ -119,7 +119,7 @@ def test_k_samples_mean_rule_is_one_observation_of_the_sample_mean():
 
 
 def test_k_samples_each_rule_counts_every_sample():
-    cfg = EntropyConfig(samples="each", saturation_logodds=10.0)
+    cfg = SignalConfig(samples="each", saturation_logodds=10.0)
     samples = np.zeros((3, 1, 2))
     samples[:, 0, 0] = 1.0
     samples[0, 0, 1] = 1.0  # 1 of 3 occupied
@@ -133,7 +133,7 @@ def test_k_samples_each_rule_counts_every_sample():
     assert np.isclose(np.log(each.belief[0, 0] / (1 - each.belief[0, 0])), 3 * hit)
     assert np.isclose(np.log(each.belief[0, 1] / (1 - each.belief[0, 1])), -hit)
     # the mean rule moves only one step's worth for the agreeing cell
-    mean = GenerativeEntropy((1, 2), EntropyConfig(saturation_logodds=10.0))
+    mean = GenerativeEntropy((1, 2), SignalConfig(saturation_logodds=10.0))
     mean.update(samples, _unknown((1, 2)))
     assert mean.belief[0, 0] < each.belief[0, 0]
 
@@ -142,8 +142,8 @@ def test_k_equal_one_matches_2d_input():
     rng = np.random.default_rng(3)
     pred = rng.random((5, 6))
     for rule in ("mean", "each"):
-        a = GenerativeEntropy((5, 6), EntropyConfig(samples=rule))
-        b = GenerativeEntropy((5, 6), EntropyConfig(samples=rule))
+        a = GenerativeEntropy((5, 6), SignalConfig(samples=rule))
+        b = GenerativeEntropy((5, 6), SignalConfig(samples=rule))
         a.update(pred, _unknown((5, 6)))
         b.update(pred[None], _unknown((5, 6)))
         assert np.array_equal(a.belief, b.belief)
@@ -178,7 +178,7 @@ def test_outputs_are_read_only():
 )
 def test_config_validation(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        EntropyConfig(**kwargs)
+        SignalConfig(**kwargs)
 
 
 def test_update_input_validation():
@@ -198,8 +198,8 @@ def test_update_input_validation():
 def test_config_json_round_trip():
     from genexplore.core.config import from_dict, to_dict
 
-    cfg = EntropyConfig(p_hit=0.8, samples="each")
-    assert from_dict(EntropyConfig, to_dict(cfg)) == cfg
+    cfg = SignalConfig(p_hit=0.8, samples="each")
+    assert from_dict(SignalConfig, to_dict(cfg)) == cfg
 
 
 # -- the signals registry: signals chosen by name ---------------------------------------
@@ -233,14 +233,14 @@ def test_register_signal_refuses_a_taken_name_and_make_signal_builds_a_plugin(mo
         register_signal("predictive", _Halved)
     assert type(make_signal("predictive", (2, 2))) is PredictiveEntropy
     with pytest.raises(InputError, match="unknown signal 'halved'"):
-        EntropyConfig(signal="halved")
+        SignalConfig(signal="halved")
     register_signal("halved", f"{__name__}:_Halved")  # a lazy target
     assert available_signals() == (*SIGNAL_NAMES, "halved")
     s = make_signal("halved", (1, 2))
     assert type(s) is _Halved and s.config.signal == "halved"
     s.update(np.array([[[0.5, 0.1]]]), _unknown((1, 2)))
     assert np.allclose(s.entropy, [[0.5, 0.5 * binary_entropy_bits(np.array(0.1))]])
-    cfg = MissionConfig(entropy=EntropyConfig(signal="halved"))  # the mission takes it too
+    cfg = MissionConfig(entropy=SignalConfig(signal="halved"))  # the mission takes it too
     assert type(make_signal(None, (2, 2), cfg.entropy)) is _Halved
     register_signal("predictive", _Halved, replace=True)
     assert type(make_signal("predictive", (2, 2))) is _Halved
@@ -260,7 +260,7 @@ def test_installed_signal_plugins_come_through_the_entry_point_group(monkeypatch
            importlib.metadata.EntryPoint("paper", f"{__name__}:_Halved", signals.ENTRY_POINT_GROUP)]
     monkeypatch.setattr(importlib.metadata, "entry_points",
                         lambda *, group: [ep for ep in eps if ep.group == group])
-    assert EntropyConfig(signal="halved").signal == "halved"  # found on first use
+    assert SignalConfig(signal="halved").signal == "halved"  # found on first use
     assert available_signals() == (*SIGNAL_NAMES, "halved")
     assert type(make_signal("halved", (2, 2))) is _Halved
     assert type(make_signal("paper", (2, 2))) is GenerativeEntropy  # built-in names win
@@ -268,30 +268,30 @@ def test_installed_signal_plugins_come_through_the_entry_point_group(monkeypatch
 
 def test_registry_lists_every_signal_and_paper_is_the_default():
     assert available_signals() == ("paper", "predictive", "stream", "samples", "oracle")
-    assert EntropyConfig().signal == "paper"
+    assert SignalConfig().signal == "paper"
     assert SIGNALS.get("paper") is GenerativeEntropy and SIGNALS.names() == SIGNAL_NAMES
     for name in available_signals():
         s = make_signal(name, (3, 4))
         assert isinstance(s, UncertaintySignal)
         assert s.config.signal == name
         assert s.entropy.shape == (3, 4)
-    assert type(make_signal(None, (2, 2), EntropyConfig(signal="stream"))).__name__ == "StreamEntropy"
+    assert type(make_signal(None, (2, 2), SignalConfig(signal="stream"))).__name__ == "StreamEntropy"
     with pytest.raises(InputError, match="signal"):
         make_signal("nope", (2, 2))
     with pytest.raises(InputError, match="signal"):
-        EntropyConfig(signal="nope")
+        SignalConfig(signal="nope")
     with pytest.raises(InputError, match="stream_tau_steps"):
-        EntropyConfig(stream_tau_steps=0)
+        SignalConfig(stream_tau_steps=0)
     with pytest.raises(InputError, match="stream_tau_steps"):
-        EntropyConfig(stream_tau_steps=True)
+        SignalConfig(stream_tau_steps=True)
     with pytest.raises(InputError, match="samples_part"):
-        EntropyConfig(samples_part="both")
+        SignalConfig(samples_part="both")
 
 
 def test_paper_signal_is_generative_entropy_exactly():
     rng = np.random.default_rng(3)
     a = GenerativeEntropy((6, 6))
-    b = make_signal("paper", (6, 6), EntropyConfig())
+    b = make_signal("paper", (6, 6), SignalConfig())
     obs = _unknown((6, 6))
     for _ in range(6):
         pred = rng.random((2, 6, 6))
@@ -312,7 +312,7 @@ def test_predictive_is_entropy_of_the_latest_mean():
 
 
 def test_stream_constant_probability_stays_at_its_entropy():
-    s = make_signal("stream", (2, 2), EntropyConfig(stream_tau_steps=4.0))
+    s = make_signal("stream", (2, 2), SignalConfig(stream_tau_steps=4.0))
     obs = _unknown((2, 2))
     for _ in range(50):
         s.update(np.full((2, 2), 0.3), obs)
@@ -326,13 +326,13 @@ def test_stream_constant_probability_stays_at_its_entropy():
 
 def test_stream_flipping_prediction_stays_uncertain_and_tau_sets_the_memory():
     obs = _unknown((1, 2))
-    s = make_signal("stream", (1, 2), EntropyConfig(stream_tau_steps=4.0))
+    s = make_signal("stream", (1, 2), SignalConfig(stream_tau_steps=4.0))
     for t in range(40):
         s.update(np.array([[float(t % 2), 0.0]]), obs)  # cell 0 flips, cell 1 is surely free
     assert s.entropy[0, 0] > 0.95 and s.entropy[0, 1] == 0.0
     # weighted mean with weights exp(-age / tau): after ones then one zero, m = 1 - a
     for tau in (1.0, 4.0, 16.0):
-        s = make_signal("stream", (1, 1), EntropyConfig(stream_tau_steps=tau))
+        s = make_signal("stream", (1, 1), SignalConfig(stream_tau_steps=tau))
         for _ in range(200):
             s.update(np.ones((1, 1)), _unknown((1, 1)))
         s.update(np.zeros((1, 1)), _unknown((1, 1)))
@@ -353,7 +353,7 @@ def test_samples_splits_total_into_aleatoric_and_epistemic():
     assert np.allclose(s.aleatoric, [[0.0, 1.0, (h(np.array(0.2)) + h(np.array(0.6))) / 2]])
     assert np.allclose(s.epistemic, s.total - s.aleatoric)
     assert np.array_equal(s.entropy, s.total)
-    e = make_signal("samples", (1, 3), EntropyConfig(samples_part="epistemic"))
+    e = make_signal("samples", (1, 3), SignalConfig(samples_part="epistemic"))
     e.update(pred, obs)
     assert np.array_equal(e.entropy, s.epistemic)
     one = make_signal("samples", (1, 3))
@@ -374,7 +374,7 @@ def test_oracle_is_the_error_of_the_latest_prediction():
         s.update(pred, obs)
     s.update(pred, obs, truth_cells=truth)
     assert np.array_equal(s.entropy, [[1.0, 1.0, 0.0, 1.0]])  # p >= 0.5 counts as occupied
-    a = make_signal("oracle", (1, 4), EntropyConfig(oracle_error="abs"))
+    a = make_signal("oracle", (1, 4), SignalConfig(oracle_error="abs"))
     a.update(pred, obs, truth_cells=truth)
     assert np.allclose(a.entropy, [[0.6, 0.7, 0.1, 0.5]])
 

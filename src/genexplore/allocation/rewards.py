@@ -193,8 +193,10 @@ def _visible_fraction(grid: OccupancyGrid, pos: np.ndarray, range_m: float, n_ra
 
 
 @dataclass(frozen=True)
-class GenerativeEntropyReward:
-    """Mean generative entropy (bits per cell) in a ``box_m`` square centred on the task.
+class UncertaintyBoxReward:
+    """The ``generative`` reward: the mean uncertainty (bits per cell) of the mission's signal
+    in a ``box_m`` square centred on the task (the paper's "total generative entropy in a box";
+    the signal is whichever the mission runs, the predictive entropy by default).
 
     ``fallback_weight > 0`` mixes in the visible entropy reward (``range_m``, ``n_rays``) so a
     signal that is zero everywhere still leads the robots to unknown space (module docstring).
@@ -250,7 +252,7 @@ ENTRY_POINT_GROUP = "genexplore.rewards"
 #: Reward name -> factory (called with the reward's options as keywords).  The one list of
 #: reward names: extend it with :func:`register_reward`, never by editing copies elsewhere.
 REWARDS: Registry[Callable[..., Any]] = Registry("reward", entry_point_group=ENTRY_POINT_GROUP)
-for _cls in (ConstantReward, VisibleEntropyReward, GenerativeEntropyReward):
+for _cls in (ConstantReward, VisibleEntropyReward, UncertaintyBoxReward):
     REWARDS.register(_cls.name, _cls)
 del _cls
 

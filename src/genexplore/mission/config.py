@@ -30,7 +30,7 @@ from genexplore.core.config import (
 )
 from genexplore.core.errors import InputError
 from genexplore.robot.lidar import LidarConfig
-from genexplore.uncertainty.signals import EntropyConfig
+from genexplore.uncertainty.signals import SignalConfig
 
 START_MODES = ("together", "scattered", "region")
 TRAVEL_MODES = ("geodesic", "straight")
@@ -114,8 +114,8 @@ def _default_tasks() -> TaskConfig:
                                min_uncertainty_cells=DEFAULT_MIN_UNCERTAINTY_CELLS)
 
 
-def _default_entropy() -> EntropyConfig:
-    return EntropyConfig(signal=DEFAULT_SIGNAL)
+def _default_entropy() -> SignalConfig:
+    return SignalConfig(signal=DEFAULT_SIGNAL)
 
 
 #: Upper bound on the robots' speed: far above any ground robot, low enough that one time step
@@ -187,7 +187,7 @@ class MissionConfig:
     scored_signals: tuple[str, ...] = SCORED_SIGNALS
     lidar: LidarConfig = field(default_factory=LidarConfig)
     tasks: TaskConfig = field(default_factory=_default_tasks)
-    entropy: EntropyConfig = field(default_factory=_default_entropy)
+    entropy: SignalConfig = field(default_factory=_default_entropy)
     acbba: ACBBAConfig = field(default_factory=ACBBAConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
 
@@ -233,7 +233,7 @@ class MissionConfig:
 
         check_choice("allocator", self.allocator, ALLOCATORS.names())
         if isinstance(self.entropy, str):
-            object.__setattr__(self, "entropy", EntropyConfig(signal=self.entropy))
+            object.__setattr__(self, "entropy", SignalConfig(signal=self.entropy))
         from genexplore.uncertainty.signals import available_signals
 
         if not isinstance(self.scored_signals, (tuple, list)):
@@ -241,7 +241,7 @@ class MissionConfig:
         for name in self.scored_signals:
             check_choice("scored_signals", name, available_signals())
         object.__setattr__(self, "scored_signals", tuple(self.scored_signals))
-        for name, cls in (("lidar", LidarConfig), ("tasks", TaskConfig), ("entropy", EntropyConfig),
+        for name, cls in (("lidar", LidarConfig), ("tasks", TaskConfig), ("entropy", SignalConfig),
                           ("acbba", ACBBAConfig), ("network", NetworkConfig)):
             value = getattr(self, name)
             if isinstance(value, dict):

@@ -47,7 +47,7 @@ collapses: most cells, wrong or right, sit at the saturation floor, and as a det
 to the nearest observed cell, while the predictor's own per-step entropy is far better.  So
 the belief is one of several **signals** with one interface (:class:`UncertaintySignal`:
 ``update(predictions, observed_cells, *, truth_cells=None)``, ``entropy`` in bits, 0 on
-observed cells, ``reset()``), chosen by name (``EntropyConfig.signal``,
+observed cells, ``reset()``), chosen by name (``SignalConfig.signal``,
 :func:`make_signal`, :func:`available_signals`) from :data:`SIGNALS`, a
 :class:`~genexplore.core.registry.Registry` like those of the predictors and the rewards:
 :func:`register_signal` adds one for this process (a taken name is refused unless
@@ -106,7 +106,7 @@ def _logit(p: float) -> float:
 
 
 @dataclass(frozen=True)
-class EntropyConfig:
+class SignalConfig:
     """Which uncertainty signal, and its parameters (see the module docstring).
 
     ``signal``: a registered signal name (:func:`available_signals`; default ``"paper"``,
@@ -242,9 +242,9 @@ class UncertaintySignal(ABC):
 
     name: ClassVar[str] = ""
 
-    def __init__(self, shape: tuple[int, int], config: EntropyConfig | None = None):
+    def __init__(self, shape: tuple[int, int], config: SignalConfig | None = None):
         self.shape = _check_shape(shape)
-        self.config = config if config is not None else EntropyConfig(signal=self.name)
+        self.config = config if config is not None else SignalConfig(signal=self.name)
         self.reset()
 
     def reset(self) -> None:
@@ -302,9 +302,9 @@ class GenerativeEntropy:
 
     name: ClassVar[str] = "paper"
 
-    def __init__(self, shape: tuple[int, int], config: EntropyConfig | None = None):
+    def __init__(self, shape: tuple[int, int], config: SignalConfig | None = None):
         self.shape = _check_shape(shape)
-        self.config = config if config is not None else EntropyConfig()
+        self.config = config if config is not None else SignalConfig()
         self._prior_logodds = _logit(self.config.prior)
         self._bound = float(self.config.saturation_logodds)
         self.reset()
@@ -528,6 +528,11 @@ def _check_signal_name(name: Any) -> None:
         check_choice("signal", name, SIGNALS.names())
 
 
+#: The name this config had while the paper's generative entropy was the only signal (older
+#: code and notebooks import it); a :class:`SignalConfig` configures any signal.
+EntropyConfig = SignalConfig
+
+
 def available_signals() -> tuple[str, ...]:
     """The signal names :func:`make_signal` accepts: the built-in ones (:data:`SIGNAL_NAMES`),
     then the registered plug-ins."""
@@ -535,13 +540,13 @@ def available_signals() -> tuple[str, ...]:
 
 
 def register_signal(name: str, factory: Callable[..., Any] | str, *, replace: bool = False) -> None:
-    """Register ``factory`` under ``name`` so :func:`make_signal`, ``EntropyConfig.signal``, the
+    """Register ``factory`` under ``name`` so :func:`make_signal`, ``SignalConfig.signal``, the
     mission and the CLI accept it.
 
     ``factory(shape, config)`` returns the signal (usually a subclass of
     :class:`UncertaintySignal` with ``name`` set to ``name``): an object with
     ``update(predictions, observed_cells, *, truth_cells=None)``, ``reset()`` and ``entropy``
-    (float64 ``[H, W]``, 0 on observed cells); ``config`` is the :class:`EntropyConfig` with
+    (float64 ``[H, W]``, 0 on observed cells); ``config`` is the :class:`SignalConfig` with
     ``signal == name``.  ``factory`` may also be a lazy ``"module:attr"`` target.  A taken name
     (a built-in signal, or an earlier registration of another factory) is refused unless
     ``replace=True``; registering the same factory again is a no-op.
@@ -551,16 +556,16 @@ def register_signal(name: str, factory: Callable[..., Any] | str, *, replace: bo
     SIGNALS.register(name, factory, replace=replace)
 
 
-def make_signal(name: str | None, shape: tuple[int, int], config: EntropyConfig | None = None):
+def make_signal(name: str | None, shape: tuple[int, int], config: SignalConfig | None = None):
     """The signal ``name`` (``None``: ``config.signal``) over a map of ``shape``.
 
-    ``config`` supplies the parameters (default ``EntropyConfig()``); its ``signal`` field is
+    ``config`` supplies the parameters (default ``SignalConfig()``); its ``signal`` field is
     set to ``name`` so that the signal's config says what it is.
     """
     import dataclasses
 
-    config = config if config is not None else EntropyConfig()
-    check_instance("config", config, EntropyConfig)
+    config = config if config is not None else SignalConfig()
+    check_instance("config", config, SignalConfig)
     name = config.signal if name is None else name
     _check_signal_name(name)
     if config.signal != name:
