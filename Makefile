@@ -38,10 +38,12 @@ bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(PY) benchmarks/run.py $(BENCH_ARGS)
 
 # The paper's experiment on 20 towns: the paper's three reward settings (its generative entropy
-# literally, as generative-paper) and this project's generative setting, with the default
-# predictor (resumable: rerun the same command after a kill). Results land in $(OUT)/reproduce.
+# literally, as generative-paper), this project's generative setting and the field's baselines
+# (nearest and coordinated frontier), with the default predictor (resumable: rerun the same
+# command after a kill). Results land in $(OUT)/reproduce.
 reproduce: $(STAMP)
-	$(VENV)/bin/genexplore experiment --rewards constant,visible,generative-paper,generative \
+	$(VENV)/bin/genexplore experiment \
+		--rewards constant,visible,generative-paper,generative,nearest-frontier,coordinated-frontier \
 		--trials 20 --predictor default --workers 2 --out $(OUT)/reproduce
 
 clean:
