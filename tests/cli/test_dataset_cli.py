@@ -175,3 +175,15 @@ def test_json_config_exponent_floats(tmp_path):
     path.write_text('{"seed": 3, "bounce": {"dt_s": 5e-1}}')
     cfg = resolve_config(config_file=path)
     assert cfg.bounce.dt_s == 0.5 and cfg.seed == 3
+
+
+def test_generate_help_states_the_true_defaults():
+    from genexplore.datagen.generate import DatasetConfig
+    from tests.helpers.cli import option_help
+
+    helps = option_help("dataset", "generate")
+    config = DatasetConfig()
+    for split in ("train", "test"):
+        assert f"(default {config.split(split).n_maps};" in helps[f"--{split}-maps"]
+        assert f"(default {config.split(split).n_rollouts};" in helps[f"--{split}-rollouts"]
+    assert f"(default {config.seed};" in helps["--seed"]

@@ -79,3 +79,24 @@ def test_list_shows_installed_plugins(monkeypatch, capsys):
     lines = capsys.readouterr().out.splitlines()
     assert any(line.startswith("myprior") and "no weights needed" in line for line in lines)
     assert not any(line.startswith("default") for line in lines)
+
+
+def test_train_help_states_the_true_defaults():
+    import dataclasses
+
+    from genexplore.predictors.registry import make_predictor, predictor_class
+    from genexplore.predictors.train import TrainConfig
+    from tests.helpers.cli import option_help
+    from tests.helpers.predictors import TINY_FAMILIES
+
+    helps = option_help("predictor", "train")
+    for name in ("lama", "repaint", "ldm", "sd"):
+        config = predictor_class(name).config_class
+        resolution = {f.name: f.default for f in dataclasses.fields(config)}["resolution"]
+        assert f"{name} {resolution}" in helps["--resolution"]
+    assert "Model input size ." not in helps["--resolution"]
+    assert TrainConfig().threads is None and "default: torch's own" in helps["--threads"]
+    assert TrainConfig().stage is None and "default: its first" in helps["--stage"]
+    # the stages named are those a built ldm model trains in (help asks the class)
+    ldm = make_predictor("ldm", **TINY_FAMILIES["ldm"])
+    assert f"ldm: {' then '.join(ldm.training_stages())}," in helps["--stage"]

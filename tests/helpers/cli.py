@@ -20,3 +20,16 @@ def one_line_error(err: str) -> str:
     lines = [line for line in err.splitlines() if line.strip()]
     assert len(lines) == 1, err
     return lines[0]
+
+
+def option_help(*command: str) -> dict[str, str]:
+    """Each option's help text of ``genexplore COMMAND...`` (e.g. ``"predictor", "train"``), as
+    ``--help`` prints it (unwrapped)."""
+    import typer
+
+    from genexplore.cli import app
+
+    cmd = typer.main.get_command(app)
+    for name in command:
+        cmd = cmd.commands[name]
+    return {opt: p.help for p in cmd.params for opt in p.opts if opt.startswith("--")}

@@ -19,6 +19,13 @@ from typing import Optional
 import typer
 
 from genexplore.core.errors import DataError, InputError
+from genexplore.datagen.defaults import (
+    DEFAULT_SEED,
+    DEFAULT_TEST_MAPS,
+    DEFAULT_TEST_ROLLOUTS,
+    DEFAULT_TRAIN_MAPS,
+    DEFAULT_TRAIN_ROLLOUTS,
+)
 
 app = typer.Typer(
     help="Generate and inspect the snapshot data set (maps + exploration snapshots).",
@@ -95,6 +102,11 @@ def resolve_config(
     return cfg
 
 
+# the sizes of the default data set (genexplore.datagen.defaults, which DatasetConfig uses too:
+# genexplore.datagen.generate itself loads numba); a --config file or --paper-scale brings its own
+_BASE_NOTE = "; --config and --paper-scale bring their own"
+
+
 @app.command("generate")
 def generate(
     out: Path = typer.Option(..., "--out", help="Zarr store to write (resumed if it exists)."),
@@ -103,13 +115,17 @@ def generate(
     paper_scale: bool = typer.Option(
         False, "--paper-scale",
         help="Paper preset: 2000 train maps x 10 rollouts x 9 levels, 2000 test x 3 x 5."),
-    train_maps: Optional[int] = typer.Option(None, "--train-maps", help="Training maps."),
-    test_maps: Optional[int] = typer.Option(None, "--test-maps", help="Test maps."),
+    train_maps: Optional[int] = typer.Option(
+        None, "--train-maps", help=f"Training maps (default {DEFAULT_TRAIN_MAPS}{_BASE_NOTE})."),
+    test_maps: Optional[int] = typer.Option(
+        None, "--test-maps", help=f"Test maps (default {DEFAULT_TEST_MAPS}{_BASE_NOTE})."),
     train_rollouts: Optional[int] = typer.Option(
-        None, "--train-rollouts", help="Rollouts per training map."),
+        None, "--train-rollouts",
+        help=f"Rollouts per training map (default {DEFAULT_TRAIN_ROLLOUTS}{_BASE_NOTE})."),
     test_rollouts: Optional[int] = typer.Option(
-        None, "--test-rollouts", help="Rollouts per test map."),
-    seed: Optional[int] = typer.Option(None, "--seed", help="Data set seed (default 0)."),
+        None, "--test-rollouts", help=f"Rollouts per test map (default {DEFAULT_TEST_ROLLOUTS}{_BASE_NOTE})."),
+    seed: Optional[int] = typer.Option(
+        None, "--seed", help=f"Data set seed (default {DEFAULT_SEED}; a --config file may set its own)."),
     workers: Optional[int] = typer.Option(
         None, "--workers", help="Local processes (default: all CPUs; 1 = in this process) "
         "or Ray tasks in flight."),

@@ -28,6 +28,62 @@ app = typer.Typer(help="Train, evaluate and list map predictors.", no_args_is_he
                   add_completion=False, pretty_exceptions_enable=False)
 
 
+#: The families ``train`` trains (``prior`` has no weights).
+TRAINABLE = ("lama", "repaint", "ldm", "sd")
+
+
+def _family_defaults() -> dict[str, tuple[int, tuple[str, ...]]]:
+    """Family name -> (its config class's default ``resolution``, its training stages in order),
+    for the help texts of ``train``; a family whose module cannot be imported (an optional
+    extra missing) is left out.  The family modules and :mod:`genexplore.predictors.train`
+    import torch only when a model is built, so reading their classes here keeps
+    ``genexplore --help`` free of torch (``tests/test_architecture.py``)."""
+    import dataclasses
+
+    from genexplore.predictors.registry import predictor_class
+
+    out = {}
+    for name in TRAINABLE:
+        try:
+            cls = predictor_class(name)
+        except ImportError:
+            continue
+        defaults = {f.name: f.default for f in dataclasses.fields(cls.config_class)}
+        # training_stages() names the stages of the class, the same for every instance (no
+        # family reads its config there), so it is asked without building a model
+        stages = tuple(cls.training_stages(None))
+        out[name] = (defaults.get("resolution"), stages)
+    return out
+
+
+def _train_defaults() -> dict:
+    """:class:`~genexplore.predictors.train.TrainConfig`'s field defaults."""
+    import dataclasses
+
+    from genexplore.predictors.train import TrainConfig
+
+    return {f.name: f.default for f in dataclasses.fields(TrainConfig)}
+
+
+def _train_help() -> dict[str, str]:
+    """The help texts of ``train --resolution``, ``--threads`` and ``--stage``, with the defaults
+    the config classes give (a field left at ``None`` means the family's or torch's own)."""
+    families = _family_defaults()
+    train = _train_defaults()
+    resolution = ("Model input size in pixels (default: the family's, "
+                  + ", ".join(f"{n} {res}" for n, (res, _) in families.items()) + ").")
+    threads = ("torch CPU threads (default: torch's own, OMP_NUM_THREADS or else the CPU cores)."
+               if train["threads"] is None else f"torch CPU threads (default {train['threads']}).")
+    staged = [f"{n}: {' then '.join(stages)}, one run each (--init-from the previous run's final/)"
+              for n, (_, stages) in families.items() if len(stages) > 1]
+    stage = ("Training stage of the family (default: its first; " + "; ".join(staged + ["others: one stage"])
+             + ")." if train["stage"] is None else f"Training stage of the family (default {train['stage']}).")
+    return {"resolution": resolution, "threads": threads, "stage": stage}
+
+
+TRAIN_HELP = _train_help()
+
+
 def _parse_options(items: list[str]) -> dict:
     """``KEY=VALUE`` pairs; values are parsed as JSON when they can be (numbers, booleans)."""
     out = {}
@@ -54,19 +110,19 @@ def train_cmd(
     warmup_steps: int = typer.Option(100, "--warmup-steps", help="Linear warm-up steps."),
     lr_schedule: str = typer.Option("constant", "--lr-schedule", help="constant or cosine."),
     bf16: bool = typer.Option(False, "--bf16/--no-bf16", help="bfloat16 autocast."),
-    resolution: Optional[int] = typer.Option(None, "--resolution", help="Model input size [px]."),
+    resolution: Optional[int] = typer.Option(None, "--resolution", help=TRAIN_HELP["resolution"]),
     seed: int = typer.Option(0, "--seed", help="Seed of initialisation, data order, noise."),
     resume: bool = typer.Option(True, "--resume/--no-resume",
                                 help="Continue from OUT/checkpoint.safetensors if it exists."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda[:n]."),
-    threads: Optional[int] = typer.Option(None, "--threads", help="torch CPU threads."),
+    threads: Optional[int] = typer.Option(None, "--threads", help=TRAIN_HELP["threads"]),
     checkpoint_every: int = typer.Option(200, "--checkpoint-every", help="Steps per checkpoint."),
     log_every: int = typer.Option(10, "--log-every", help="Steps per log.csv row."),
     ema_decay: float = typer.Option(0.0, "--ema-decay", help="EMA of the weights (0 = off)."),
     large_mask_prob: float = typer.Option(
         0.0, "--large-mask-prob", help="Fraction of samples with LaMa-style synthetic masks."),
     dihedral: bool = typer.Option(True, "--dihedral/--no-dihedral", help="Flip/rotate samples."),
-    stage: Optional[str] = typer.Option(None, "--stage", help="Training stage of the family."),
+    stage: Optional[str] = typer.Option(None, "--stage", help=TRAIN_HELP["stage"]),
     init_from: Optional[Path] = typer.Option(
         None, "--init-from", help="Start from this checkpoint folder (same family)."),
     model_option: list[str] = typer.Option(

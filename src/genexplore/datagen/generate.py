@@ -37,6 +37,13 @@ import numpy as np
 from genexplore.core.config import check_instance, check_int, check_number, check_positive, to_dict
 from genexplore.core.errors import InputError
 from genexplore.core.parallel import check_backend, run_jobs
+from genexplore.datagen.defaults import (
+    DEFAULT_SEED,
+    DEFAULT_TEST_MAPS,
+    DEFAULT_TEST_ROLLOUTS,
+    DEFAULT_TRAIN_MAPS,
+    DEFAULT_TRAIN_ROLLOUTS,
+)
 from genexplore.datagen.robots import BounceConfig, map_field, run_rollout, start_cells
 from genexplore.datagen.store import FLUSH_MAPS, MapBlock, SplitLayout, StoreWriter
 from genexplore.robot.lidar import LidarConfig
@@ -55,8 +62,8 @@ class SplitConfig:
     """One split of the data set: how many maps, rollouts per map and snapshot levels."""
 
     name: str = "train"
-    n_maps: int = 20
-    n_rollouts: int = 10
+    n_maps: int = DEFAULT_TRAIN_MAPS
+    n_rollouts: int = DEFAULT_TRAIN_ROLLOUTS
     levels: tuple[float, ...] = TRAIN_LEVELS
 
     def __post_init__(self) -> None:
@@ -88,8 +95,10 @@ class SplitConfig:
 
 def _default_splits() -> tuple[SplitConfig, ...]:
     return (
-        SplitConfig(name="train", n_maps=20, n_rollouts=10, levels=TRAIN_LEVELS),
-        SplitConfig(name="test", n_maps=5, n_rollouts=3, levels=TEST_LEVELS),
+        SplitConfig(name="train", n_maps=DEFAULT_TRAIN_MAPS, n_rollouts=DEFAULT_TRAIN_ROLLOUTS,
+                    levels=TRAIN_LEVELS),
+        SplitConfig(name="test", n_maps=DEFAULT_TEST_MAPS, n_rollouts=DEFAULT_TEST_ROLLOUTS,
+                    levels=TEST_LEVELS),
     )
 
 
@@ -97,11 +106,12 @@ def _default_splits() -> tuple[SplitConfig, ...]:
 class DatasetConfig:
     """The whole data set: seed, splits and the town, robot and lidar models that make it.
 
-    The defaults are a small set (20 + 5 maps) for demos; :meth:`paper_scale` is the paper's.
+    The defaults are a small set (20 + 5 maps, :mod:`genexplore.datagen.defaults`) for demos;
+    :meth:`paper_scale` is the paper's.
     The number of workers and the backend are not part of it: they do not change the data.
     """
 
-    seed: int = 0
+    seed: int = DEFAULT_SEED
     splits: tuple[SplitConfig, ...] = field(default_factory=_default_splits)
     town: TownConfig = field(default_factory=TownConfig)
     bounce: BounceConfig = field(default_factory=BounceConfig)
@@ -122,7 +132,7 @@ class DatasetConfig:
             check_instance(name, getattr(self, name), cls)
 
     @classmethod
-    def paper_scale(cls, seed: int = 0, **kwargs: Any) -> "DatasetConfig":
+    def paper_scale(cls, seed: int = DEFAULT_SEED, **kwargs: Any) -> "DatasetConfig":
         """2000 training maps x 10 rollouts x 9 levels and 2000 test maps x 3 x 5 (paper)."""
         splits = (
             SplitConfig(name="train", n_maps=PAPER_MAPS, n_rollouts=10, levels=TRAIN_LEVELS),
