@@ -2,21 +2,36 @@
 PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
+# Two installs into the one venv: `make demo` needs only genexplore's own dependencies (no
+# extra; tests/cli/test_demo_cli.py runs the demo with every other package hidden), while setup,
+# test, lint and bench need the `dev` extra (test tools plus ray, onnx, openvino, transformers,
+# playwright...: about 117 packages and 3 GB against 74 and 1.8 GB).  Each has its own stamp;
+# the dev install also satisfies the demo, so it touches both.
 STAMP := $(VENV)/.installed-stamp
+DEMO_STAMP := $(VENV)/.demo-stamp
 OUT ?= out
 
 .PHONY: setup demo test test-fast lint bench reproduce clean
 
-$(STAMP): pyproject.toml
+define new_venv
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (set PYTHON=...)"; exit 1; }
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
+endef
+
+$(STAMP): pyproject.toml
+	$(new_venv)
 	$(PY) -m pip install -q -e ".[dev]"
-	touch $(STAMP)
+	touch $(DEMO_STAMP) $(STAMP)
+
+$(DEMO_STAMP): pyproject.toml
+	$(new_venv)
+	$(PY) -m pip install -q -e .
+	touch $(DEMO_STAMP)
 
 setup: $(STAMP)
 
-demo: $(STAMP)
+demo: $(DEMO_STAMP)
 	$(VENV)/bin/genexplore demo --out $(OUT)/demo
 
 test: $(STAMP)

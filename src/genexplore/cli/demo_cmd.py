@@ -5,7 +5,13 @@
    plus an animated GIF of the rollout;
 3. run a short version of the paper's exploration experiment (every reward, a few trials)
    with the shipped default predictor, and write its figures and threshold table, and a
-   replay page (one HTML file) of its animated trial.
+   replay page (one HTML file) of its animated trial; print the paths and, last, the
+   threshold table's headline (the median time to each predicted-map accuracy threshold).
+
+It calls the ``map`` and ``dataset`` commands' functions directly, so every one of their
+options is passed here (a default left out would arrive as typer's ``OptionInfo``).  It needs
+genexplore's own dependencies only, none of the extras: ``make demo`` installs just those, and
+``tests/cli/test_demo_cli.py`` runs the demo with every other installed package hidden.
 """
 
 from __future__ import annotations
@@ -38,7 +44,7 @@ def demo(
     out.mkdir(parents=True, exist_ok=True)
     typer.echo(f"[1/3] town (seed {seed})")
     map_path = out / "town.yaml"
-    generate(seed=seed, out=map_path, size_m="100", resolution_m=0.5, image_format="pgm")
+    generate(seed=seed, out=map_path, kind="town", size_m="100", resolution_m=0.5, image_format="pgm")
     typer.echo("[2/3] data-generation rollout")
     show(path=map_path, out=out / "rollout.png", rollout_seed=seed, coverage=0.5, dpi=110)
     rollout_gif_cmd(seed=seed, out=out / "rollout.gif", config=None, frame_every=8, fps=10.0,
@@ -51,6 +57,10 @@ def demo(
     typer.echo(f"demo finished in {time.perf_counter() - t0:.0f} s; outputs:")
     for path in outputs:
         typer.echo(f"  {path}")
+    if not skip_experiment:
+        from genexplore.cli.experiment_cmd import echo_headline
+
+        echo_headline(out / "experiment", config)
 
 
 def _check_options(out: Path, seed: int, trials: int, time_cap_s: float, predictor: str,
