@@ -67,3 +67,58 @@ def test_team_size_rows_and_table(tmp_path):
     assert list(frame.columns) == list(tables.TEAM_SIZE_COLUMNS) and set(frame["robots"]) == {1, 3}
     text = md.read_text()
     assert "| 1 | visible | 90 % | 2/3 | 70.0 | 50.0 - not reached |" in text
+
+
+def _town_log(trial: int, t99_8: float):
+    """:func:`accuracy_log` with a truth: a free 10 x 10 map with one 2 x 2 building."""
+    from genexplore.world.grid import FREE, OCCUPIED
+
+    log = accuracy_log(trial, t99_8)
+    truth = np.full((10, 10), FREE, np.uint8)
+    truth[4:6, 4:6] = OCCUPIED
+    log.truth = truth
+    return log
+
+
+def test_first_scan_rows_get_a_note_that_says_why(tmp_path):
+    from genexplore.world.grid import FREE, observable_mask
+
+    # accuracy_log is 97 % accurate from t = 0: the 95 % thresholds are met at the first row
+    logs = {"visible": [_town_log(i, 100.0 + i) for i in range(3)],
+            "generative": [_town_log(i, 80.0 + i) for i in range(3)]}
+    rows = tables.threshold_rows(logs)
+    marks, notes = tables.first_scan_notes(logs, rows)
+    zero = {(r["reward"], r["quantity"], r["threshold_pct"]) for r in rows if r["median_s"] == 0.0}
+    assert zero and set(marks) == zero and len(notes) == len({(q, t) for _, q, t in zero})
+    truth = logs["visible"][0].truth
+    free_share = (truth[observable_mask(truth)] == FREE).mean()  # 96 of 100 cells are observable
+    assert tables.all_free_accuracy(logs["visible"][0], "pred_acc_observable") == free_share
+    note = notes[marks[("visible", "predicted-map accuracy", 95.0)] - 1]
+    assert "met at t = 0 s in 6 of 6 trials" in note and "97.0 % accurate" in note
+    assert f"{100 * free_share:.1f} % of the cells scored are free" in note and "all-unknown map" in note
+    # no truth to tell (hand-built 4 x 4 unknown maps): only what the log shows, no reason made up
+    bare = {"visible": [accuracy_log(i, 100.0) for i in range(2)]}
+    _, bare_notes = tables.first_scan_notes(bare, tables.threshold_rows(bare))
+    assert bare_notes and not any("cells scored are free" in n for n in bare_notes)
+
+    md = tables.threshold_table(logs, tmp_path / "t.csv", tmp_path / "t.md")[1].read_text()
+    mark = marks[("visible", "predicted-map accuracy", 95.0)]
+    assert f"| visible | predicted-map accuracy | 95 % | 3/3 | 0.0 [{mark}] |" in md
+    assert f"\n[{mark}] predicted-map accuracy, 95 %: met at t = 0 s" in md
+    assert "| visible | predicted-map accuracy | 99.8 % | 3/3 | 101.2 |" in md  # others unmarked
+    assert list(pd.read_csv(tmp_path / "t.csv").columns) == list(rows[0])  # the CSV keeps its columns
+
+
+def test_headline_lines_give_the_median_time_to_each_predicted_threshold():
+    logs = {"visible": [_town_log(i, 100.0 + 10 * i) for i in range(3)],
+            "generative": [_town_log(0, 60.0), _town_log(1, math.nan)]}
+    lines = tables.headline_lines(logs)
+    assert lines[0].startswith("time to predicted-map accuracy")
+    assert lines[1].split() == ["setting", "95", "%", "99", "%", "99.8", "%"]
+    visible = next(line for line in lines if line.split()[0] == "visible").split()
+    generative = next(line for line in lines if line.split()[0] == "generative").split()
+    assert visible == ["visible", "0.0", "*", "110.0", "110.0"]  # accuracy_log: 99 % with 99.8 %
+    assert generative == ["generative", "0.0", "*", "60.0", "(1/2)", "60.0", "(1/2)"]
+    assert lines[-1].strip().startswith("* met by the first scan's prediction")
+    never = {"constant": [_town_log(0, math.nan)]}
+    assert tables.headline_lines(never)[2].split()[-2:] == ["-", "(0/1)"]

@@ -17,6 +17,16 @@
 
 The quantities and their thresholds (:data:`PREDICTED`, :data:`PREDICTED_ALL`,
 :data:`OBSERVED`) are defined here and drawn by :mod:`genexplore.experiment.figures`.
+
+A threshold met at t = 0 s, by the first scan's prediction, is noted under the table
+(:func:`first_scan_notes`), so that a 0.0 s does not read as a result.  In the towns this is
+the 95 % predicted-map accuracy over the observable cells: 97-98 % of a town's observable cells
+are free, so a map predicted free wherever it is unseen (lama's and the prior's prediction of an
+all-unknown map; ldm and repaint predict some walls there) is already above 95 %.  The note
+states the first accuracy and that all-free accuracy, both computed from the trials' logs, and
+gives the reason only where the numbers show it.  :func:`headline_lines` is the short form the
+``experiment`` and ``demo`` commands print: the median time to each predicted-map threshold per
+setting.
 """
 
 from __future__ import annotations
@@ -74,6 +84,88 @@ def threshold_rows(logs: dict[str, list[TrialLog]]) -> list[dict]:
                 }
                 rows.append(row)
     return rows
+
+
+def _column(label: str) -> str:
+    return next(column for column, name, _ in (PREDICTED, PREDICTED_ALL, OBSERVED) if name == label)
+
+
+def all_free_accuracy(log: TrialLog, column: str) -> float:
+    """Accuracy of a map predicted free everywhere, over the cells ``column`` scores (the
+    observable cells for ``pred_acc_observable``, every cell for ``pred_acc_all``): the share of
+    those cells that are free in the trial's truth.  NaN when that cannot be told from the log:
+    another column, no such cells, or a map-file trial whose outside cells the log's truth
+    shows as walls (``meta["n_outside"]``)."""
+    from genexplore.world.grid import FREE, observable_mask
+
+    truth = np.asarray(log.truth)
+    if column not in (PREDICTED[0], PREDICTED_ALL[0]) or log.meta.get("n_outside"):
+        return math.nan
+    scored = observable_mask(truth) if column == PREDICTED[0] else np.ones(truth.shape, dtype=bool)
+    n = int(scored.sum())
+    return float((truth[scored] == FREE).sum() / n) if n else math.nan
+
+
+def first_scan_notes(logs: dict[str, list[TrialLog]], rows: list[dict]) -> tuple[dict[tuple, int], list[str]]:
+    """Notes on the rows of :func:`threshold_rows` whose median time is 0 s: the threshold was
+    met by the first logged row, the first scan's prediction, before any robot moved.  One note
+    per (quantity, threshold), over the trials of every setting where it happens.  Returns
+    ``{(reward, quantity, threshold_pct): note number}`` and the notes' texts (numbered from 1)."""
+    def span(values: list[float], scale: float = 100.0) -> str:
+        lo, hi = scale * min(values), scale * max(values)
+        return f"{lo:.1f}" if f"{lo:.1f}" == f"{hi:.1f}" else f"{lo:.1f}-{hi:.1f}"
+
+    groups: dict[tuple, list[str]] = {}
+    for r in rows:
+        if r["median_s"] == 0.0:
+            groups.setdefault((r["quantity"], r["threshold_pct"]), []).append(r["reward"])
+    marks: dict[tuple, int] = {}
+    notes: list[str] = []
+    for (label, pct), rewards in groups.items():
+        column = _column(label)
+        runs = [log for reward in rewards for log in logs[reward]]
+        at_zero = sum(log.time_to_reach(column, pct / 100) == 0.0 for log in runs)
+        first = [float(log.series[column].iloc[0]) for log in runs]
+        explored = [float(log.series["explored"].iloc[0]) for log in runs]
+        text = (f"{label}, {pct:g} %: met at t = 0 s in {at_zero} of {len(runs)} trials, by the prediction "
+                f"from the first scan ({span(explored)} % explored), which is already {span(first)} % "
+                "accurate.")
+        free = [all_free_accuracy(log, column) for log in runs]
+        if all(math.isfinite(v) for v in free) and min(free) >= pct / 100:
+            text += (f" {span(free)} % of the cells scored are free in these maps, so a map predicted free "
+                     "wherever it is unseen (what lama and the prior predict for an all-unknown map) is "
+                     "this accurate before the robots move: this threshold does not tell the settings apart.")
+        notes.append(text)
+        for reward in rewards:
+            marks[(reward, label, pct)] = len(notes)
+    return marks, notes
+
+
+def headline_lines(logs: dict[str, list[TrialLog]]) -> list[str]:
+    """The threshold table's headline as plain-text lines: for each setting, the median time
+    (s, over the trials that reached it) to each predicted-map accuracy threshold over the
+    observable cells (:data:`PREDICTED`), with reached / trials where some never reached it;
+    "-" where none did.  A time met at the first scan is marked and explained in one line."""
+    rows = [r for r in threshold_rows(logs) if r["quantity"] == PREDICTED[1]]
+    marks, _ = first_scan_notes(logs, rows)
+    thresholds = [round(100 * th, 3) for th in PREDICTED[2]]
+    width = max([len("setting")] + [len(r["reward"]) for r in rows])
+    lines = [f"time to {PREDICTED[1]} (s, median over the trials that reached it):",
+             "  " + "setting".ljust(width) + "".join(f"{f'{t:g} %':>16}" for t in thresholds)]
+    for reward in dict.fromkeys(r["reward"] for r in rows):
+        cells = []
+        for t in thresholds:
+            r = next(r for r in rows if r["reward"] == reward and r["threshold_pct"] == t)
+            text = "-" if not math.isfinite(r["median_s"]) else f"{r['median_s']:.1f}"
+            if (reward, r["quantity"], t) in marks:
+                text += " *"
+            if r["reached"] < r["trials"]:
+                text += f" ({r['reached']}/{r['trials']})"
+            cells.append(f"{text:>16}")
+        lines.append("  " + reward.ljust(width) + "".join(cells))
+    if marks:
+        lines.append("  * met by the first scan's prediction, before any robot moved (see thresholds.md)")
+    return lines
 
 
 PAIRED_COLUMNS = ("reward_a", "reward_b", "quantity", "threshold_pct", "towns", "n", "censored_a",
@@ -173,12 +265,17 @@ def threshold_table(logs: dict[str, list[TrialLog]], csv_path: str | Path,
         "| reward | quantity | threshold | reached | median | mean | IQR | paper | paper IQR |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
+    marks, notes = first_scan_notes(logs, rows)
     for r in rows:
         iqr = "-" if not math.isfinite(r["q25_s"]) else f"{r['q25_s']:.1f}-{r['q75_s']:.1f}"
+        mark = marks.get((r["reward"], r["quantity"], r["threshold_pct"]))
+        median = fmt(r["median_s"]) + (f" [{mark}]" if mark else "")
         lines.append(
             f"| {r['reward']} | {r['quantity']} | {r['threshold_pct']:g} % | {r['reached']}/{r['trials']} "
-            f"| {fmt(r['median_s'])} | {fmt(r['mean_s'])} | {iqr} | {fmt(r['paper_s'])} | {r['paper_iqr'] or '-'} |"
+            f"| {median} | {fmt(r['mean_s'])} | {iqr} | {fmt(r['paper_s'])} | {r['paper_iqr'] or '-'} |"
         )
+    if notes:
+        lines += [""] + [f"[{i}] {text}" for i, text in enumerate(notes, 1)]
     lines += [""] + paired_markdown(paired)
     atomic_write_text(md_path, "\n".join(lines) + "\n")
     return [Path(csv_path), Path(md_path), Path(paired_csv_path)]
