@@ -259,6 +259,18 @@ def experiment(
     typer.echo(f"outputs in {result.out}:")
     for path in result.outputs:
         typer.echo(f"  {path}")
+    echo_headline(result.out, config)
+
+
+def echo_headline(out: Path, config) -> None:
+    """Print the headline of the threshold table of the experiment ``config`` in ``out``
+    (:func:`genexplore.experiment.tables.headline_lines`): the median time to each
+    predicted-map accuracy threshold per setting."""
+    from genexplore.experiment.run import load_logs
+    from genexplore.experiment.tables import headline_lines
+
+    for line in headline_lines(load_logs(out, config)):
+        typer.echo(line)
 
 
 def _write_mcap(out: Path, names: tuple[str, ...], trials: int) -> None:
