@@ -184,7 +184,7 @@ def build_entropy_figure(log: TrialLog):
     shape = np.asarray(log.snapshots[keys[0]]["cells"]).shape
     panel_w, panel_h = entropy_panel_size(shape, len(keys))
     # room for the titles, the tick and axis labels and the colour bar
-    fig, axes = new_figure(2, len(keys), size_in=(panel_w * len(keys) + 1.2, 2 * panel_h + 1.0))
+    fig, axes = new_figure(2, len(keys), size_in=(panel_w * len(keys) + 1.2, 2 * panel_h + 0.85))
     axes = np.asarray(axes).reshape(2, len(keys))
     image = None
     for col, key in enumerate(keys):
