@@ -84,3 +84,18 @@ def test_the_added_counters_add_up_over_updates():
     unc[5:9, 40:44] = 0.9  # a second patch
     cov.update(_segments((10, 5, 25)), np.zeros((0, 2)), unc)
     assert (cov.n_frontier_added, cov.n_uncertainty_added) == (1, 2) and len(cov) == 3
+
+
+def test_a_task_a_robot_reaches_counts_as_reached_whatever_else_holds():
+    # three tasks, each reached by a robot and each also finished another way: on a known
+    # occupied cell, inside an enclosed unknown room, on a known cell far from any frontier
+    pool = _pool(frontier=False, done_radius_m=1.0)
+    pool.add(np.array([[5.25, 5.25], [15.25, 10.25], [25.25, 15.25]]))  # cells (10,10) (20,30) (30,50)
+    cells = np.full(SHAPE, F, dtype=np.uint8)
+    cells[10, 10] = O
+    cells[18:23, 28:33] = O
+    cells[19:22, 29:32] = U  # a walled room around task 1: enclosed
+    robots = pool.positions_m() + [0.5, 0.0]
+    _, removed = pool.update(cells, robots)
+    assert sorted(removed.tolist()) == [0, 1, 2]
+    assert pool.removal_counts == {"reached": 3, "occupied": 0, "enclosed": 0, "observed": 0}
