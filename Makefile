@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 OUT ?= out
 
-.PHONY: setup demo test test-fast lint bench reproduce clean
+.PHONY: setup demo test test-fast lint bench reproduce clean mutate
 
 $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (set PYTHON=...)"; exit 1; }
@@ -36,6 +36,16 @@ test-fast: $(STAMP)
 BENCH_ARGS ?=
 bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(PY) benchmarks/run.py $(BENCH_ARGS)
+
+# Mutation testing of the core modules with the fast tests that cover them (which ones:
+# [tool.mutmut] in pyproject.toml); not part of `make test` or CI: a full run takes a while on
+# two cores.  MUTATE_ARGS picks mutants by name pattern, e.g.
+# MUTATE_ARGS='genexplore.uncertainty.scores.*'; survivors are listed at the end
+# (`$(VENV)/bin/mutmut show NAME` shows one).
+MUTATE_ARGS ?=
+mutate: $(STAMP)
+	OMP_NUM_THREADS=1 $(VENV)/bin/mutmut run $(MUTATE_ARGS)
+	$(VENV)/bin/mutmut results
 
 # The paper's experiment on 20 towns: the paper's three reward settings (its generative entropy
 # literally, as generative-paper) and this project's generative setting, with the default
