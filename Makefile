@@ -11,7 +11,7 @@ STAMP := $(VENV)/.installed-stamp
 DEMO_STAMP := $(VENV)/.demo-stamp
 OUT ?= out
 
-.PHONY: setup demo test test-fast lint bench reproduce clean
+.PHONY: setup demo test test-fast lint bench reproduce clean mutate
 
 define new_venv
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (set PYTHON=...)"; exit 1; }
@@ -51,6 +51,16 @@ test-fast: $(STAMP)
 BENCH_ARGS ?=
 bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(PY) benchmarks/run.py $(BENCH_ARGS)
+
+# Mutation testing of the core modules with the fast tests that cover them (which ones:
+# [tool.mutmut] in pyproject.toml); not part of `make test` or CI: a full run takes a while on
+# two cores.  MUTATE_ARGS picks mutants by name pattern, e.g.
+# MUTATE_ARGS='genexplore.uncertainty.scores.*'; survivors are listed at the end
+# (`$(VENV)/bin/mutmut show NAME` shows one).
+MUTATE_ARGS ?=
+mutate: $(STAMP)
+	OMP_NUM_THREADS=1 $(VENV)/bin/mutmut run $(MUTATE_ARGS)
+	$(VENV)/bin/mutmut results
 
 # The paper's experiment on 20 towns: the paper's three reward settings (its generative entropy
 # literally, as generative-paper), this project's generative setting and the field's baselines
