@@ -1,7 +1,7 @@
 """Exploration metrics of a stack of predicted maps, found by mutation testing
 (``make mutate``): a ``[K, H, W]`` stack of samples is averaged over the samples (axis 0) before
 it is scored, as one ``[H, W]`` probability map would be; and a map with no observable cell
-counts as fully explored."""
+counts as fully explored, one with nothing known as not explored at all."""
 
 from __future__ import annotations
 
@@ -43,7 +43,10 @@ def test_a_stack_of_samples_is_scored_by_its_mean():
         exploration_metrics(obs, truth, observable, stack[:, :, :3])
 
 
-def test_no_observable_cell_counts_as_explored():
-    obs, truth, _ = _map()
+def test_no_observable_cell_counts_as_explored_and_none_known_as_unexplored():
+    obs, truth, observable = _map()
     m = exploration_metrics(obs, truth, np.zeros(truth.shape, bool))
     assert m["explored"] == 1.0 and np.isnan(m["obs_acc_observable"])
+    nothing = np.full(truth.shape, U, dtype=np.uint8)  # the start of a mission: nothing known yet
+    m = exploration_metrics(nothing, truth, observable)
+    assert m["explored"] == 0.0 and m["known_all"] == 0.0 and m["obs_acc_observable"] == 0.5
