@@ -178,7 +178,7 @@ def experiment(
     allocator: Optional[str] = typer.Option(None, "--allocator", help=ALLOCATOR_HELP),
     predictor: str = typer.Option("default", "--predictor",
                                   help="Predictor name (prior, lama, repaint, ldm, sd, default) or checkpoint folder."),
-    seed: int = typer.Option(0, "--seed", help="Base seed: trial i uses town seed (seed, i)."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Base seed: trial i uses town seed (seed, i)."),
     speed_mps: Optional[float] = typer.Option(None, "--speed-mps", help=SPEED_HELP),
     time_cap_s: Optional[float] = typer.Option(None, "--time-cap-s", help=TIME_CAP_HELP),
     dt_s: Optional[float] = typer.Option(None, "--dt-s", help=DT_HELP),

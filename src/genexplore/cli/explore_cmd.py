@@ -82,7 +82,7 @@ def explore(
     start: Optional[list[str]] = typer.Option(None, "--start",
                                               help="A robot's start X,Y in metres in the map frame; repeat it once "
                                                    "per robot (default: random cells of the largest free region)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the starts, the tasks, the network and the predictor."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the starts, the tasks, the network and the predictor."),
     speed_mps: Optional[float] = typer.Option(None, "--speed-mps", help=SPEED_HELP),
     robot_radius_m: Optional[float] = typer.Option(
         None, "--robot-radius-m",
@@ -128,6 +128,9 @@ def explore(
     check_int("--robots", robots, 1, MAX_ROBOTS)
     if starts and len(starts) != robots:
         raise InputError(f"--robots {robots} but {len(starts)} --start given; give one --start per robot")
+    from genexplore.core.fileio import check_path_text
+
+    check_path_text(out, "--out")
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} exists and is not a folder")
     check_predictor_name(predictor)

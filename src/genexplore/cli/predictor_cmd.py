@@ -162,9 +162,10 @@ def evaluate_cmd(
     max_per_level: Optional[int] = typer.Option(None, "--max-per-level",
                                                 help="At most this many snapshots per level."),
     threads: int = typer.Option(2, "--threads", help="torch CPU threads."),
-    samples: int = typer.Option(1, "--samples", help="Samples per prediction (averaged)."),
+    samples: int = typer.Option(1, "--samples", min=1, max=256,
+                                help="Samples per prediction (averaged; 1-256, default 1)."),
     split: str = typer.Option("test", "--split", help="Store split to evaluate on."),
-    seed: int = typer.Option(0, "--seed", help="Seed of subsets and sampling."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of subsets and sampling."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar."),
     fid: Optional[bool] = typer.Option(
         None, "--fid/--no-fid",

@@ -57,6 +57,11 @@ MAX_TOWN_ATTEMPTS = 20
 """Towns drawn for one map before giving up when the robots cannot start in any of them."""
 
 
+#: Bounds on a split: maps and rollouts per map (the paper's set: 2,000 maps, 90 snapshots each).
+MAX_SPLIT_MAPS = 1_000_000
+MAX_ROLLOUTS = 10_000
+
+
 @dataclass(frozen=True)
 class SplitConfig:
     """One split of the data set: how many maps, rollouts per map and snapshot levels."""
@@ -71,8 +76,9 @@ class SplitConfig:
             raise InputError(
                 f"split name must be a non-empty identifier (letters, digits, _), got {self.name!r}"
             )
-        check_int(f"split {self.name}: n_maps", self.n_maps, 1)
-        check_int(f"split {self.name}: n_rollouts", self.n_rollouts, 1)
+        # far above the paper's 2,000 maps x 90 rollouts, far below what would spin for ever
+        check_int(f"split {self.name}: n_maps", self.n_maps, 1, MAX_SPLIT_MAPS)
+        check_int(f"split {self.name}: n_rollouts", self.n_rollouts, 1, MAX_ROLLOUTS)
         if isinstance(self.levels, (str, bytes)) or not hasattr(self.levels, "__iter__"):
             raise InputError(f"split {self.name}: levels must be a list of coverage fractions, "
                              f"got {self.levels!r}")

@@ -118,6 +118,10 @@ def _default_entropy() -> SignalConfig:
     return SignalConfig(signal=DEFAULT_SIGNAL)
 
 
+#: The most simulation steps a trial may take (400 s at 0.5 s is 800; a million steps of a
+#: trial log would hold gigabytes of trajectory): bounds ``time_cap_s / dt_s``.
+MAX_STEPS = 1_000_000
+
 #: Upper bound on the robots' speed: far above any ground robot, low enough that one time step
 #: cannot jump across the map (and past every wall check) on a city-sized map.
 MAX_SPEED_MPS = 100.0
@@ -208,6 +212,11 @@ class MissionConfig:
         check_choice("start", self.start, START_MODES)
         check_choice("travel", self.travel, TRAVEL_MODES)
         check_int("acbba_max_messages", self.acbba_max_messages, 1, 10_000_000)
+        if self.time_cap_s / self.dt_s > MAX_STEPS:
+            raise InputError(
+                f"time_cap_s / dt_s = {self.time_cap_s:g} / {self.dt_s:g} gives more than {MAX_STEPS:,} steps; "
+                f"use dt_s >= {self.time_cap_s / MAX_STEPS:g} s or a shorter time_cap_s"
+            )
         ratio = self.prediction_period_s / self.dt_s
         if abs(ratio - round(ratio)) > 1e-6:
             raise InputError(

@@ -132,6 +132,10 @@ def select_rows(store: Any, split: str, level: float, max_per_level: int | None,
     return rows
 
 
+#: The most samples per prediction an evaluation draws (the mission's own limit).
+MAX_EVAL_SAMPLES = 256
+
+
 def evaluate(
     data_path: str | Path,
     models: Sequence[str | Path],
@@ -172,6 +176,10 @@ def evaluate(
     if max_per_level is not None:
         max_per_level = check_int("max_per_level", max_per_level, low=1)
     n_threads = check_int("n_threads", n_threads, low=1)
+    # as many samples as a mission may draw (MissionConfig.n_samples): 100,000 would hold
+    # gigabytes of [K, H, W] maps for one snapshot
+    n_samples = check_int("n_samples", n_samples, 1, MAX_EVAL_SAMPLES)
+    seed = check_int("seed", seed, 0)
     fid_batch_size = check_int("fid_batch_size", fid_batch_size, low=1)
     from genexplore.predictors import fid as fidlib
 

@@ -1,0 +1,63 @@
+"""Inputs no real run needs are refused with one line (exit 2) before any work: negative seeds,
+a time step that would take millions of steps, an impossible output name, absurd counts."""
+
+from __future__ import annotations
+
+import pytest
+
+from genexplore.cli import main
+from genexplore.core.errors import InputError
+from genexplore.mission import MissionConfig
+from tests.helpers.predictors import write_tiny_store
+
+
+@pytest.fixture(scope="module")
+def plan(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("map")
+    assert main(["map", "generate", "--seed", "1", "--size-m", "30", "--out", str(folder / "m.yaml")]) == 0
+    return folder / "m.yaml"
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    return write_tiny_store(tmp_path_factory.mktemp("store") / "tiny.zarr")
+
+
+def _one_line(capsys, argv, match):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert match in err and len(err.splitlines()) == 1, err
+
+
+def test_explore_refuses_a_negative_seed_a_tiny_step_and_an_impossible_out(plan, tmp_path, capsys):
+    base = ["explore", "--map", str(plan), "--no-progress", "--time-cap-s", "5"]
+    _one_line(capsys, [*base, "--out", str(tmp_path / "o"), "--seed", "-1"], "--seed")
+    _one_line(capsys, [*base, "--out", str(tmp_path / "o"), "--dt-s", "1e-7"], "more than 1,000,000 steps")
+    _one_line(capsys, [*base, "--out", str(tmp_path / ("a" * 300))], "--out")
+    assert not (tmp_path / "o").exists()
+
+
+def test_experiment_refuses_a_negative_seed(tmp_path, capsys):
+    _one_line(capsys, ["experiment", "--trials", "1", "--seed", "-3", "--out", str(tmp_path / "e")], "--seed")
+
+
+def test_evaluate_refuses_absurd_samples_and_a_negative_seed(store, tmp_path, capsys):
+    base = ["predictor", "evaluate", "--data", str(store), "--models", "prior", "--out", str(tmp_path / "e")]
+    _one_line(capsys, [*base, "--samples", "100000"], "--samples")
+    _one_line(capsys, [*base, "--seed", "-1"], "--seed")
+    assert not (tmp_path / "e").exists()
+
+
+def test_generate_refuses_a_split_larger_than_any_run_needs(tmp_path, capsys):
+    _one_line(capsys, ["dataset", "generate", "--train-maps", "100000000000000000000", "--out",
+                       str(tmp_path / "d.zarr")], "n_maps must be an integer in [1, 1000000]")
+    assert not (tmp_path / "d.zarr").exists()
+
+
+def test_the_library_bounds_the_steps_and_the_samples():
+    with pytest.raises(InputError, match="more than 1,000,000 steps"):
+        MissionConfig(dt_s=1e-4, prediction_period_s=1e-4 * 5, time_cap_s=1000.0)
+    MissionConfig(dt_s=0.5, time_cap_s=400.0)  # the default scale passes
+    from genexplore.predictors.evaluate import MAX_EVAL_SAMPLES
+
+    assert MAX_EVAL_SAMPLES == 256
