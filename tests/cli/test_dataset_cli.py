@@ -76,7 +76,7 @@ def test_errors_are_one_line_exit_2(tmp_path, config_file, capsys):
     assert "unknown DatasetConfig option(s) bogus" in capsys.readouterr().err
     assert main(["dataset", "generate", "--train-maps", "0", "--out",
                  str(tmp_path / "x.zarr")]) == 2
-    assert "n_maps must be an integer in [1, inf]" in capsys.readouterr().err
+    assert "n_maps must be an integer in [1, 1000000]" in capsys.readouterr().err
     assert not (tmp_path / "x.zarr").exists()
 
 

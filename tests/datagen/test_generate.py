@@ -54,8 +54,8 @@ def test_config_round_trips_through_a_dict():
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    (dict(n_maps=0), r"n_maps must be an integer in \[1, inf\]"),
-    (dict(n_rollouts=-1), r"n_rollouts must be an integer in \[1, inf\]"),
+    (dict(n_maps=0), r"n_maps must be an integer in \[1, 1000000\]"),
+    (dict(n_rollouts=-1), r"n_rollouts must be an integer in \[1, 10000\]"),
     (dict(levels=(0.5, 0.2)), "strictly increasing"),
     (dict(levels=(0.0, 0.5)), r"in \(0, 1\)"),
     (dict(levels=()), "must not be empty"),
