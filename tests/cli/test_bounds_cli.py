@@ -61,3 +61,36 @@ def test_the_library_bounds_the_steps_and_the_samples():
     from genexplore.predictors.evaluate import MAX_EVAL_SAMPLES
 
     assert MAX_EVAL_SAMPLES == 256
+
+
+def test_explore_locks_its_output_folder_and_cleans_a_killed_runs_temporaries(plan, tmp_path, capsys):
+    from genexplore.core.fileio import exclusive_lock
+
+    out = tmp_path / "run"
+    out.mkdir()
+    leftover = out / ".results.png.k2j3x9qa.png"  # what a kill -9 inside atomic_path leaves
+    leftover.write_bytes(b"half a png")
+    keep = out / ".notes.txt"
+    keep.write_text("a user's file")
+    argv = ["explore", "--map", str(plan), "--out", str(out), "--no-progress", "--time-cap-s", "3",
+            "--predictor", "prior"]
+    with exclusive_lock(out / ".lock", "test"):
+        _one_line(capsys, argv, "is being written by another process")
+    assert leftover.exists()
+    assert main(argv) == 0
+    assert not leftover.exists() and keep.exists() and (out / "results.png").is_file()
+
+
+def test_remove_atomic_leftovers_takes_only_atomic_temporaries(tmp_path):
+    from genexplore.core.fileio import atomic_path, remove_atomic_leftovers
+
+    with atomic_path(tmp_path / "a.png") as tmp:
+        tmp.write_bytes(b"x")
+        twin = tmp.with_name(tmp.name)  # the name atomic_path chose
+    (tmp_path / twin.name).write_bytes(b"left over")
+    for name in (".a.png", ".hidden", "a.png.tmp", ".b.csv.abcdefgh.png"):
+        (tmp_path / name).write_bytes(b"keep")
+    removed = remove_atomic_leftovers(tmp_path)
+    assert [p.name for p in removed] == [twin.name]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([".a.png", ".b.csv.abcdefgh.png", ".hidden",
+                                                                 "a.png", "a.png.tmp"])

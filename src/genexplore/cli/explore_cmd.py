@@ -104,7 +104,7 @@ def explore(
     import numpy as np
 
     from genexplore.core.config import check_choice, check_int
-    from genexplore.mission import MissionConfig, apply_setting, available_settings, run_trial
+    from genexplore.mission import MissionConfig, apply_setting, available_settings
     from genexplore.mission.trial import check_predictor_name, check_starts, choose_starts, scale_to_resolution
 
     # -- every option is checked here, before any work or any file --------------------------
@@ -181,13 +181,21 @@ def explore(
                    f"teammates within it, relayed through the team")
     typer.echo("starts: " + "; ".join(f"({x:.2f}, {y:.2f})" for x, y in starts_m))
 
-    # -- the mission ------------------------------------------------------------------------
-    log = run_trial(grid, config, rng, predictor=model, progress=progress, starts_m=starts_m)
-
-    # -- outputs ----------------------------------------------------------------------------
-    from genexplore.experiment import figures as figs
+    # -- the mission, with the output folder locked: a second explore on it is refused ------
+    from genexplore.core.fileio import exclusive_lock, remove_atomic_leftovers
 
     out.mkdir(parents=True, exist_ok=True)
+    with exclusive_lock(out / ".lock", f"output folder {out}"):
+        remove_atomic_leftovers(out)  # a figure half-written by a killed explore
+        _run_and_write(grid, config, rng, model, progress, starts_m, out, reward)
+
+
+def _run_and_write(grid, config, rng, model, progress, starts_m, out: Path, reward: str) -> None:
+    """The mission and every output of ``explore`` (called with ``out`` locked)."""
+    from genexplore.experiment import figures as figs
+    from genexplore.mission import run_trial
+
+    log = run_trial(grid, config, rng, predictor=model, progress=progress, starts_m=starts_m)
     written = [log.save(out / "trial")]
     written.append(figs.results_figure({reward: [log]}, out / "results.png"))
     written.append(final_map_figure(log, out / "final_map.png"))

@@ -145,6 +145,28 @@ def atomic_path(path: str | Path, *, suffix: str | None = None) -> Iterator[Path
         raise
 
 
+def remove_atomic_leftovers(folder: str | Path) -> list[Path]:
+    """Delete the temporaries :func:`atomic_path` leaves in ``folder`` (not below it) when its
+    process is killed between creating and renaming one: files named ``.<name>.<8 chars><suffix>``
+    whose ``<name>`` ends with the same suffix (``.results.png.k2j3x9qa.png``).  Call it only
+    while holding the folder's lock (:func:`exclusive_lock`), when none can be in use.  Returns
+    what it removed."""
+    import re
+
+    pattern = re.compile(r"^\.(?P<name>.+)\.[A-Za-z0-9_]{8}(?P<suffix>\.[A-Za-z0-9]+)?$")
+    removed = []
+    folder = Path(folder)
+    if not folder.is_dir():
+        return removed
+    for entry in folder.iterdir():
+        m = pattern.match(entry.name)
+        if m and entry.is_file() and not entry.is_symlink() and m.group("name").endswith(m.group("suffix") or ""):
+            with contextlib.suppress(FileNotFoundError):
+                entry.unlink()
+                removed.append(entry)
+    return removed
+
+
 def atomic_write_text(path: str | Path, text: str) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text(text)

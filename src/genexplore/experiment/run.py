@@ -37,7 +37,7 @@ import numpy as np
 
 from genexplore.core.config import config_differences, resume_refused
 from genexplore.core.errors import InputError
-from genexplore.core.fileio import atomic_write_text, exclusive_lock
+from genexplore.core.fileio import atomic_write_text, exclusive_lock, remove_atomic_leftovers
 from genexplore.core.parallel import check_backend, run_jobs
 from genexplore.experiment.config import EXPERIMENT_FORMAT, ExperimentConfig, Job
 from genexplore.experiment.maps import check_maps, run_map_trial
@@ -162,6 +162,7 @@ def run_experiment(
     with exclusive_lock(out / ".lock", f"experiment folder {out}"):
         _check_or_write_config(out, config)
         _remove_stale_trial_folders(out)
+        remove_atomic_leftovers(out)  # a figure or table half-written by a killed run
 
         jobs = config.jobs()
         todo = [j for j in jobs if not is_finished(out, *j)]
