@@ -4,9 +4,7 @@ reader allocate what the file cannot fill."""
 
 from __future__ import annotations
 
-import io
 import os
-import tracemalloc
 import zipfile
 
 import numpy as np
@@ -14,6 +12,7 @@ import pytest
 
 from genexplore.core.errors import DataError, InputError
 from genexplore.core.fileio import read_bounded, read_json_file
+from tests.helpers.files import npy_header, peak_bytes
 
 #: the nesting limit of core.fileio (MAX_JSON_DEPTH), spelled out so the tests also run where
 #: the name does not exist yet
@@ -83,22 +82,6 @@ def test_json_nested_up_to_the_limit_is_read():
 
 
 # -- .npz members ------------------------------------------------------------------------------
-def _npy_header(shape, dtype) -> bytes:
-    buf = io.BytesIO()
-    np.lib.format.write_array_header_1_0(
-        buf, {"descr": np.lib.format.dtype_to_descr(np.dtype(dtype)), "fortran_order": False,
-              "shape": shape})
-    return buf.getvalue()
-
-
-def _peak(fn) -> int:
-    tracemalloc.start()
-    try:
-        fn()
-    finally:
-        peak = tracemalloc.get_traced_memory()[1]
-        tracemalloc.stop()
-    return peak
 
 
 def test_read_npz_refuses_headers_beyond_the_member_before_allocating(tmp_path):
@@ -106,15 +89,15 @@ def test_read_npz_refuses_headers_beyond_the_member_before_allocating(tmp_path):
 
     path = tmp_path / "a.npz"
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr("ok.npy", _npy_header((3,), np.float64) + np.arange(3.0).tobytes())
-        zf.writestr("big.npy", _npy_header((5000, 5000), "V100000") + bytes(64))
+        zf.writestr("ok.npy", npy_header((3,), np.float64) + np.arange(3.0).tobytes())
+        zf.writestr("big.npy", npy_header((5000, 5000), "V100000") + bytes(64))
 
     def load():
         with pytest.raises(DataError, match=r"^trial arrays .*a.npz: array big is truncated or damaged: its "
                                             r"header declares shape \(5000, 5000\) of \|V100000"):
             read_npz(path, "trial arrays", error=DataError)
 
-    assert _peak(load) < 20_000_000
+    assert peak_bytes(load) < 20_000_000
     arrays, found = read_npz(path, "trial arrays", ("ok",))
     assert found == ["ok", "big"] and list(arrays) == ["ok"]
     np.testing.assert_array_equal(arrays["ok"], [0.0, 1.0, 2.0])
@@ -126,7 +109,7 @@ def test_read_npz_refuses_a_member_claiming_more_than_deflate_can_expand(tmp_pat
     # a float64 header of 400 MB with the zip's size field raised to match: np.load would
     # allocate it all before finding the data short
     path = tmp_path / "a.npz"
-    header = _npy_header((50_000_000,), np.float64)
+    header = npy_header((50_000_000,), np.float64)
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("x.npy", header + bytes(800))
     raw = bytearray(path.read_bytes())
@@ -138,14 +121,14 @@ def test_read_npz_refuses_a_member_claiming_more_than_deflate_can_expand(tmp_pat
         with pytest.raises(InputError, match=r"^arrays .*a.npz: array x claims \d+ bytes from \d+ stored \(damaged\)$"):
             read_npz(path, "arrays")
 
-    assert _peak(load) < 20_000_000
+    assert peak_bytes(load) < 20_000_000
 
 
 def test_read_npz_refuses_object_arrays_and_junk(tmp_path):
     from genexplore.core.fileio import read_npz
 
     with zipfile.ZipFile(tmp_path / "o.npz", "w") as zf:
-        zf.writestr("x.npy", _npy_header((2,), object) + bytes(16))
+        zf.writestr("x.npy", npy_header((2,), object) + bytes(16))
     with pytest.raises(InputError, match=r"o.npz: array x holds Python objects"):
         read_npz(tmp_path / "o.npz", "arrays")
     (tmp_path / "j.npz").write_bytes(b"not a zip")

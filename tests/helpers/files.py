@@ -42,3 +42,16 @@ def npy_header(shape: tuple[int, ...], dtype) -> bytes:
         buf, {"descr": np.lib.format.dtype_to_descr(np.dtype(dtype)), "fortran_order": False,
               "shape": shape})
     return buf.getvalue()
+
+
+def peak_bytes(fn) -> int:
+    """Peak memory traced while ``fn`` runs (numpy reports its array buffers to tracemalloc)."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        fn()
+    finally:
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+    return peak

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import io
 import os
-import tracemalloc
 import zipfile
 
 import numpy as np
@@ -14,27 +13,11 @@ import pytest
 from genexplore.core.errors import InputError
 from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from genexplore.world.mapio import load_map, load_map_bundle, save_map
+from tests.helpers.files import npy_header, peak_bytes
 
 YAML_KEYS = "resolution: 0.5\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
 
 
-def _npy_header(shape, dtype) -> bytes:
-    buf = io.BytesIO()
-    np.lib.format.write_array_header_1_0(
-        buf, {"descr": np.lib.format.dtype_to_descr(np.dtype(dtype)), "fortran_order": False,
-              "shape": shape})
-    return buf.getvalue()
-
-
-def _peak_bytes(fn) -> int:
-    """Peak memory traced while ``fn`` runs (numpy reports its array buffers to tracemalloc)."""
-    tracemalloc.start()
-    try:
-        fn()
-    finally:
-        peak = tracemalloc.get_traced_memory()[1]
-        tracemalloc.stop()
-    return peak
 
 
 def _refused(path, match):
@@ -49,44 +32,44 @@ def _refused(path, match):
 # -- 2. headers: dtype and bytes checked before anything is allocated --------------------------
 def test_a_wide_dtype_npy_header_in_a_sparse_file_is_refused_before_allocating(tmp_path):
     path = tmp_path / "wide.npy"
-    header = _npy_header((2000, 2000), "V120")  # 4 M cells (within the cell limit), 480 MB
+    header = npy_header((2000, 2000), "V120")  # 4 M cells (within the cell limit), 480 MB
     with open(path, "wb") as fh:
         fh.write(header)
         fh.truncate(len(header) + 2000 * 2000 * 120)  # sparse: the size the header implies
-    peak = _peak_bytes(_refused(path, r"map file .*wide.npy: cells must have dtype uint8.*got dtype \|V120"))
+    peak = peak_bytes(_refused(path, r"map file .*wide.npy: cells must have dtype uint8.*got dtype \|V120"))
     assert peak < 20_000_000
 
 
 @pytest.mark.parametrize("dtype", ["V100000", "float64"])
 def test_an_npy_header_beyond_the_file_is_refused_with_one_line(tmp_path, dtype):
     path = tmp_path / "big.npy"
-    path.write_bytes(_npy_header((5000, 5000), dtype) + bytes(64))  # a MemoryError once
-    peak = _peak_bytes(_refused(path, rf"big.npy: cells must have dtype uint8.*got dtype \|?{dtype[:1]}"))
+    path.write_bytes(npy_header((5000, 5000), dtype) + bytes(64))  # a MemoryError once
+    peak = peak_bytes(_refused(path, rf"big.npy: cells must have dtype uint8.*got dtype \|?{dtype[:1]}"))
     assert peak < 20_000_000
 
 
 def test_npz_members_have_dtype_and_bytes_checked_before_allocating(tmp_path):
-    cells = _npy_header((5000, 5000), "V100000") + bytes(64)
+    cells = npy_header((5000, 5000), "V100000") + bytes(64)
     with zipfile.ZipFile(tmp_path / "wide.npz", "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("cells.npy", cells)
-    peak = _peak_bytes(_refused(tmp_path / "wide.npz", r"wide.npz: array cells must have dtype uint8"))
+    peak = peak_bytes(_refused(tmp_path / "wide.npz", r"wide.npz: array cells must have dtype uint8"))
     assert peak < 20_000_000
     # uint8 cells declared beyond the member's bytes: refused as damaged, not read
     with zipfile.ZipFile(tmp_path / "short.npz", "w", zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr("cells.npy", _npy_header((5000, 5000), np.uint8) + bytes(64))
+        zf.writestr("cells.npy", npy_header((5000, 5000), np.uint8) + bytes(64))
     _refused(tmp_path / "short.npz", r"short.npz: array cells is truncated or damaged: its header "
                                      r"declares shape \(5000, 5000\) of uint8 \(25000000 bytes\)")()
     # labels of a wide dtype are refused by their header too
     with zipfile.ZipFile(tmp_path / "labels.npz", "w") as zf:
-        zf.writestr("cells.npy", _npy_header((2, 2), np.uint8) + bytes([1, 1, 1, 1]))
-        zf.writestr("labels.npy", _npy_header((2, 2), "V100000") + bytes(64))
+        zf.writestr("cells.npy", npy_header((2, 2), np.uint8) + bytes([1, 1, 1, 1]))
+        zf.writestr("labels.npy", npy_header((2, 2), "V100000") + bytes(64))
     _refused(tmp_path / "labels.npz", r"labels.npz: array labels must be non-negative integers.*V100000")()
 
 
 def test_a_zip_member_claiming_more_than_deflate_can_expand_is_refused(tmp_path):
     path = tmp_path / "m.npz"
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr("cells.npy", _npy_header((40, 40), np.uint8) + bytes([FREE]) * 1600)
+        zf.writestr("cells.npy", npy_header((40, 40), np.uint8) + bytes([FREE]) * 1600)
         stored = zf.getinfo("cells.npy").compress_size
     raw = bytearray(path.read_bytes())
     # raise the uncompressed size in the central directory record to 2 GB
@@ -162,14 +145,14 @@ def test_an_image_symlink_loop_is_one_line(tmp_path):
 def test_npz_metadata_nested_too_deep_is_one_line(tmp_path, depth):
     # 1e5 levels: a RecursionError in the parser once; 200: parsed, but too deep to walk safely
     with zipfile.ZipFile(tmp_path / "deep.npz", "w") as zf:
-        zf.writestr("cells.npy", _npy_header((2, 2), np.uint8) + bytes([1, 1, 1, 1]))
+        zf.writestr("cells.npy", npy_header((2, 2), np.uint8) + bytes([1, 1, 1, 1]))
         buf = io.BytesIO()
         np.save(buf, np.asarray('{"a": ' + "[" * depth + "]" * depth + "}"))
         zf.writestr("metadata.npy", buf.getvalue())
     _refused(tmp_path / "deep.npz", r"map file .*deep.npz: metadata is nested more than 64 levels deep")()
     # a nesting below the limit is read
     with zipfile.ZipFile(tmp_path / "ok.npz", "w") as zf:
-        zf.writestr("cells.npy", _npy_header((2, 2), np.uint8) + bytes([1, 1, 1, 1]))
+        zf.writestr("cells.npy", npy_header((2, 2), np.uint8) + bytes([1, 1, 1, 1]))
         buf = io.BytesIO()
         np.save(buf, np.asarray('{"a": ' + "[" * 60 + "]" * 60 + "}"))
         zf.writestr("metadata.npy", buf.getvalue())

@@ -216,3 +216,14 @@ def resume_refused(what: str, diffs: typing.Sequence[Difference], advice: str, *
     shown = "; ".join(str(d) for d in diffs[:limit]) or "its format differs"
     more = f"; and {len(diffs) - limit} more" if len(diffs) > limit else ""
     return f"cannot resume {what}: it was made with a different config ({shown}{more}); {advice}"
+
+
+def seeded_generator(seed: Any) -> tuple[int | tuple[int, ...], np.random.Generator]:
+    """``(seed, generator)`` for a world generator's seed: a non-negative int or a tuple of
+    them (``(base_seed, index)``), checked, and ``default_rng(SeedSequence(seed))``, so the towns
+    and the floor plans turn a seed into a map the same way."""
+    if isinstance(seed, (list, tuple)):
+        seed = tuple(check_int("seed", v, 0) for v in seed)
+    else:
+        seed = check_int("seed", seed, 0)
+    return seed, np.random.default_rng(np.random.SeedSequence(seed))

@@ -75,7 +75,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from genexplore.core.config import check_int, check_number, check_positive, check_range, to_dict
+from genexplore.core.config import check_int, check_number, check_positive, check_range, seeded_generator, to_dict
 from genexplore.core.errors import InputError
 from genexplore.world.grid import FREE, OCCUPIED, OccupancyGrid, check_cell_count
 
@@ -704,9 +704,5 @@ def floorplan_from_seed(seed: int | tuple[int, ...], config: FloorPlanConfig | N
     The generator is ``numpy.random.default_rng(numpy.random.SeedSequence(seed))``; the seed is
     recorded in the plan's metadata.
     """
-    if isinstance(seed, (list, tuple)):
-        seed = tuple(check_int("seed", v, 0) for v in seed)
-    else:
-        seed = check_int("seed", seed, 0)
-    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    seed, rng = seeded_generator(seed)
     return generate_floorplan(config if config is not None else FloorPlanConfig(), rng, seed=seed)

@@ -51,6 +51,7 @@ from genexplore.core.config import (
     check_number,
     check_positive,
     check_range,
+    seeded_generator,
     to_dict,
 )
 from genexplore.core.errors import InputError
@@ -406,9 +407,5 @@ def town_from_seed(seed: int | tuple[int, ...], config: TownConfig | None = None
     The generator is ``numpy.random.default_rng(numpy.random.SeedSequence(seed))``; the seed is
     recorded in the town's metadata.
     """
-    if isinstance(seed, (list, tuple)):
-        seed = tuple(check_int("seed", v, 0) for v in seed)
-    else:
-        seed = check_int("seed", seed, 0)
-    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    seed, rng = seeded_generator(seed)
     return generate_town(config if config is not None else TownConfig(), rng, seed=seed)
