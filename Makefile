@@ -46,11 +46,14 @@ test-fast: $(STAMP)
 	$(PY) -m pytest -q -m "not slow"
 
 # every benchmark: a table with each target and whether it is met, and a JSON file of the rows
-# (date, git commit, machine) in benchmarks/results/; BENCH_ARGS="mission --compare OLD.json"
-# runs a part and compares, BENCH_ARGS="--profile mission --setting prior" profiles one trial
+# (date, git commit, machine) in benchmarks/results/, then each row beside the newest earlier
+# results file there that has it (old, new, ratio, worse/better), so a slowdown shows the day
+# it lands; BENCH_ARGS="mission --compare OLD.json" runs a part and compares with that file,
+# BENCH_ARGS="--profile mission --setting prior" profiles one trial, BENCH_ARGS=limits the
+# limit table of docs/speed.md (benchmarks/limits.py)
 BENCH_ARGS ?=
 bench: $(STAMP)
-	OMP_NUM_THREADS=1 $(PY) benchmarks/run.py $(BENCH_ARGS)
+	OMP_NUM_THREADS=1 $(PY) benchmarks/run.py --compare-last $(BENCH_ARGS)
 
 # Mutation testing of the core modules with the fast tests that cover them (which ones:
 # [tool.mutmut] in pyproject.toml); not part of `make test` or CI: a full run takes a while on

@@ -12,7 +12,11 @@ Each benchmark module defines ``run() -> list[dict]`` whose rows have the keys `
 
 Every run writes its rows with the date, the git commit and the machine (CPU count, load
 average) to ``benchmarks/results/<UTC timestamp>.json`` (or ``--json PATH``; ``--no-json``
-writes none), so later runs can be compared with ``--compare OLD.json``.  Speed figures on a
+writes none), so later runs can be compared with ``--compare OLD.json``, or with
+``--compare-last`` (what ``make bench`` passes) against the newest file there that has the
+rows just measured (``baseline.json`` counts as the oldest): each row's old and new value,
+their ratio and whether it moved by more than :data:`CHANGE_FACTOR` the bad way ("worse") or
+the good way ("better"), so a slowdown shows the day it lands.  Speed figures on a
 shared machine are noisy: compare runs made at a similar load average.
 
 ``--profile mission`` runs one trial of the mission benchmark (:mod:`bench_mission`) under
@@ -118,16 +122,116 @@ def write_json(rows: list[dict], path: Path, started: dt.datetime, load_before: 
     return path
 
 
-def compare(rows: list[dict], old_path: Path) -> None:
-    """Print each row beside the same row of an earlier JSON file."""
-    old = {(r["bench"], r["name"]): r for r in json.loads(old_path.read_text())["rows"]}
-    print(f"\ncompared with {old_path}:")
-    for r in rows:
-        o = old.get((r["bench"], r["name"]))
-        if o is None or not isinstance(o.get("value"), (int, float)) or not isinstance(r["value"], (int, float)):
+#: Duration units: a row in one of these (alone or per something, ``ms/scan``) improves downwards.
+_TIME_UNITS = ("ns", "us", "ms", "s", "min", "h")
+#: A change by more than this factor is called better or worse (the machine's noise is tens of
+#: percent between sessions, so smaller changes are not called).
+CHANGE_FACTOR = 1.15
+
+
+def better_direction(row: dict) -> str | None:
+    """``"higher"`` or ``"lower"``: which way the row improves; None when it cannot be told.
+
+    From the target's operator when the row has one (``>=``: higher, ``<=``: lower), else from
+    the unit: a rate (``/s``, ``x`` real time) improves upwards, a duration (``ms``, ``s``,
+    ``ms/scan``...) downwards."""
+    op = row.get("target_op")
+    if op == ">=":
+        return "higher"
+    if op == "<=":
+        return "lower"
+    unit = str(row.get("unit", "")).strip()
+    if unit.endswith("/s") or unit == "x" or unit.startswith("x "):
+        return "higher"
+    if unit.split("/")[0].strip() in _TIME_UNITS:
+        return "lower"
+    return None
+
+
+def compare_rows(old_rows: list[dict], new_rows: list[dict], factor: float = CHANGE_FACTOR) -> list[dict]:
+    """Each new row beside the same row (same ``bench`` and ``name``) of an earlier run.
+
+    Returns one dict per new row with a number: ``bench``, ``name``, ``unit``, ``old`` (None
+    when the earlier run lacks the row or its value is not a number), ``new``, ``ratio``
+    (new / old; None without an old value, nan when the old value is 0) and ``change``:
+    ``"worse"`` or ``"better"`` when the value moved by more than ``factor`` in the row's bad
+    or good direction (:func:`better_direction`), ``"changed"`` when it moved that much but
+    the direction is unknown, ``"new"`` without an old value, else ``""``."""
+    if factor < 1.0:
+        raise ValueError(f"factor must be >= 1, got {factor}")
+    old = {(r.get("bench"), r.get("name")): r for r in old_rows}
+    out = []
+    for r in new_rows:
+        value = r.get("value")
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
             continue
-        ratio = r["value"] / o["value"] if o["value"] else float("nan")
-        print(f"  {r['bench']}: {r['name']}: {o['value']:.4g} -> {r['value']:.4g} {r.get('unit', '')} (x{ratio:.2f})")
+        o = old.get((r.get("bench"), r.get("name")))
+        o_value = None if o is None else o.get("value")
+        if not isinstance(o_value, (int, float)) or isinstance(o_value, bool):
+            out.append({"bench": r.get("bench"), "name": r.get("name"), "unit": r.get("unit", ""), "old": None,
+                        "new": float(value), "ratio": None, "change": "new"})
+            continue
+        ratio = float(value) / float(o_value) if o_value else float("nan")
+        change = ""
+        if ratio == ratio and (ratio > factor or ratio < 1.0 / factor):
+            direction = better_direction(r)
+            if direction is None:
+                change = "changed"
+            else:
+                up = ratio > 1.0
+                change = "better" if up == (direction == "higher") else "worse"
+        out.append({"bench": r.get("bench"), "name": r.get("name"), "unit": r.get("unit", ""),
+                    "old": float(o_value), "new": float(value), "ratio": ratio, "change": change})
+    return out
+
+
+def _result_files(folder: Path) -> list[Path]:
+    """The results files of ``folder``, oldest first: the timestamped ones by name (UTC
+    ``YYYYmmddTHHMMSSZ.json`` sorts by time), after ``baseline.json`` if there is one."""
+    stamped = sorted(p for p in folder.glob("*.json")
+                     if len(p.stem) == 16 and p.stem[8] == "T" and p.stem.endswith("Z"))
+    baseline = folder / "baseline.json"
+    return ([baseline] if baseline.is_file() else []) + stamped
+
+
+def latest_results(folder: Path, rows: list[dict], exclude: Path | None = None) -> Path | None:
+    """The newest results file in ``folder`` (not ``exclude``) that has at least one of the
+    rows (same ``bench`` and ``name``), so that a run of one benchmark compares with the last
+    run that included it; None when there is none.  Unreadable files are skipped."""
+    keys = {(r.get("bench"), r.get("name")) for r in rows}
+    for path in reversed(_result_files(folder)):
+        if exclude is not None and path.resolve() == exclude.resolve():
+            continue
+        try:
+            old = json.loads(path.read_text())["rows"]
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        if any((r.get("bench"), r.get("name")) in keys for r in old if isinstance(r, dict)):
+            return path
+    return None
+
+
+def compare(rows: list[dict], old_path: Path) -> None:
+    """Print each row beside the same row of an earlier JSON file: old, new, ratio, change."""
+    doc = json.loads(old_path.read_text())
+    info = doc.get("machine", {})
+    load = info.get("load_avg_before") or info.get("load_avg")
+    load_text = f", load {load[0]:.1f}" if load else ""
+    print(f"\ncompared with {old_path} ({doc.get('date')}, commit {doc.get('git_commit')}{load_text}):")
+    table = [("bench", "name", "old", "new", "unit", "new/old", "change")]
+    for c in compare_rows(doc["rows"], rows):
+        table.append((str(c["bench"]), str(c["name"]), "-" if c["old"] is None else f"{c['old']:.4g}",
+                      f"{c['new']:.4g}", str(c["unit"]), "-" if c["ratio"] is None else f"{c['ratio']:.2f}",
+                      c["change"]))
+    widths = [max(len(t[i]) for t in table) for i in range(len(table[0]))]
+    for i, t in enumerate(table):
+        print("| " + " | ".join(x.ljust(w) for x, w in zip(t, widths)) + " |")
+        if i == 0:
+            print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
+    worse = [c for c in compare_rows(doc["rows"], rows) if c["change"] == "worse"]
+    if worse:
+        print(f"{len(worse)} row(s) worse by more than {CHANGE_FACTOR:g}x: "
+              + "; ".join(f"{c['bench']}: {c['name']}" for c in worse))
 
 
 def run_benchmarks(words: list[str]) -> list[dict]:
@@ -180,6 +284,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--json", type=Path, default=None, help="where to write the JSON (default benchmarks/results/)")
     ap.add_argument("--no-json", action="store_true", help="write no JSON file")
     ap.add_argument("--compare", type=Path, default=None, help="an earlier JSON file to compare with")
+    ap.add_argument("--compare-last", action="store_true",
+                    help="compare with the newest results file of benchmarks/results/ that has these rows")
     ap.add_argument("--profile", choices=("mission",), default=None, help="profile one trial instead")
     ap.add_argument("--setting", default="prior", help="the trial to profile: prior, lama, default, floor")
     ap.add_argument("--time-cap-s", type=float, default=400.0, help="simulated seconds of the profiled trial")
@@ -197,11 +303,18 @@ def main(argv: list[str]) -> int:
         print("no benchmarks found")
         return 1
     print_table(rows)
+    written = None
     if not args.no_json:
         path = args.json or HERE / "results" / f"{started.strftime('%Y%m%dT%H%M%SZ')}.json"
-        print(f"\nwrote {write_json(rows, path, started, load_before)}")
-    if args.compare is not None:
-        compare(rows, args.compare)
+        written = write_json(rows, path, started, load_before)
+        print(f"\nwrote {written}")
+    old_path = args.compare
+    if old_path is None and args.compare_last:
+        old_path = latest_results(HERE / "results", rows, exclude=written)
+        if old_path is None:
+            print("\nno earlier results file in benchmarks/results/ has these rows: nothing to compare")
+    if old_path is not None:
+        compare(rows, old_path)
     return 0
 
 
