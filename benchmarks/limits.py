@@ -11,8 +11,10 @@ is shared and a minimum is the figure least disturbed by the other jobs:
 
 * **Peak of this core.**  A 2048 x 2048 float32 matrix product (``torch.mm``; 2 n^3 FLOPs)
   and a 3x3 convolution with 128 channels in and out on a 4 x 128 x 64 x 64 batch (the
-  oneDNN path torch uses for every convolution here; 2 C_in C_out k^2 H W B FLOPs).  The
-  convolution figure is the "convolution throughput" the targets refer to.
+  oneDNN path torch uses for the larger convolutions; 2 C_in C_out k^2 H W B FLOPs).  The
+  convolution figure is the "convolution throughput" the targets refer to; each predictor's
+  fraction is taken against this convolution timed in turn with the predictor (the machine's
+  speed drifts, so a peak from other minutes would skew the ratio).
 * **Predictors**, on one 200 x 200 map half seen (the map of ``bench_predictors``): the
   shipped ``lama`` per map (through ``predict``, so the 200 -> 128 encoding and decoding are
   in the time, as in a mission), ``ldm`` per sampler step (one latent-UNet call, batch K = 4,
@@ -26,9 +28,11 @@ is shared and a minimum is the figure least disturbed by the other jobs:
   transform of N = H x W points (half the usual 5 N log2 N of a complex radix-2 FFT), forward
   and inverse alike.  Element-wise work (GroupNorm, ReLU, padding, the sampler's updates) is
   not counted: the fraction of peak is that of the arithmetic that could run at peak.
-* **Where ``lama``'s time goes**: ``torch.profiler`` over one eager forward, self CPU time
-  grouped by ATen operator, and each convolution layer timed alone on its own input shape
-  (its GFLOP/s shows which layers are too small to run at the core's rate).
+* **Where ``lama``'s time goes**: each layer timed alone on its own input shape (CPU time:
+  the profiler's clock times are useless on a loaded machine): every convolution (with its
+  GFLOP/s and the kernel torch picks, oneDNN or its generic im2col path, found from the
+  profiler's operator names), the GroupNorms, and the Fourier units' FFTs; the rest of the
+  network's time is the element-wise work and the dispatch between.
 * **Lidar** (``robot.lidar.scan_kernel``, 360 rays of 10 m on a 200 x 200 town, 2,000 scans
   from random free cells on an empty observed map): cells visited per second, the visits
   counted by a copy of the kernel's ray walk that only counts (built from the kernel's own
@@ -74,6 +78,22 @@ def best_cpu_s(fn, repeats: int) -> float:
         fn()
         best = min(best, time.process_time() - t0)
     return best
+
+
+def best_cpu_pair(fn, ref, repeats: int) -> tuple[float, float]:
+    """Minimum CPU times (s) of ``fn`` and ``ref``, called in turn: both minima then come from
+    the same minutes (this machine's speed drifts by tens of percent within an hour)."""
+    fn()
+    ref()
+    best_fn = best_ref = math.inf
+    for _ in range(repeats):
+        t0 = time.process_time()
+        fn()
+        best_fn = min(best_fn, time.process_time() - t0)
+        t0 = time.process_time()
+        ref()
+        best_ref = min(best_ref, time.process_time() - t0)
+    return best_fn, best_ref
 
 
 def fraction(achieved: float, bound: float) -> float:
@@ -144,14 +164,23 @@ def peak_matmul_gflops(n: int = 2048, repeats: int = 5) -> float:
     return 2.0 * n**3 / s / 1e9
 
 
-def peak_conv_gflops(repeats: int = 5) -> float:
+def conv_probe():
+    """(call, FLOPs) of the convolution microbenchmark: 3x3, 128 -> 128 channels, 4 x 64 x 64."""
     import torch
 
     conv = torch.nn.Conv2d(128, 128, 3, padding=1, bias=False).eval()
     x = torch.randn(4, 128, 64, 64)
-    with torch.inference_mode():
-        s = best_cpu_s(lambda: conv(x), repeats)
-    return conv_flops(128, 128, 3, 64, 64, 4) / s / 1e9
+
+    def call():
+        with torch.inference_mode():
+            conv(x)
+
+    return call, conv_flops(128, 128, 3, 64, 64, 4)
+
+
+def peak_conv_gflops(repeats: int = 5) -> float:
+    call, flops = conv_probe()
+    return flops / best_cpu_s(call, repeats) / 1e9
 
 
 # ------------------------------------------------------------------------------------------
@@ -183,33 +212,18 @@ def lama_figures(repeats: int) -> dict:
     p = load_predictor("lama")
     rng = np.random.default_rng(0)
     flops, per_op = count_flops(lambda: p.predict(cells, n_samples=1, generator=rng))
-    s = best_cpu_s(lambda: p.predict(cells, n_samples=1, generator=rng), repeats)
+    probe, probe_flops = conv_probe()
+    s, probe_s = best_cpu_pair(lambda: p.predict(cells, n_samples=1, generator=rng), probe, repeats)
 
     size = p.resolution
-    x = torch.zeros(1, 1, size, size)
+    x = (torch.rand(1, 1, size, size, generator=torch.Generator().manual_seed(1)) < 0.2).float()
     m = (torch.rand(1, 1, size, size, generator=torch.Generator().manual_seed(0)) < 0.5).float()
     model = p.model.eval()
-    net_s = best_cpu_s(lambda: p.run_traced("network", model, x, m), repeats)
+    _, net_s = best_cpu_pair(lambda: p.predict(cells, n_samples=1, generator=rng),
+                             lambda: p.run_traced("network", model, x, m), repeats)
 
-    # self CPU time per ATen operator of one eager forward (the trace runs the same kernels)
-    from torch.profiler import ProfilerActivity, profile
-
-    # (the profiler times by the clock: the minimum per operator over several forwards is the
-    # figure least inflated by other jobs on the core)
-    by_op: dict[str, float] = {}
-    with torch.inference_mode():
-        model(x, m)
-        for _ in range(max(3, repeats)):
-            with profile(activities=[ProfilerActivity.CPU]) as prof:
-                model(x, m)
-            once: dict[str, float] = {}
-            for ev in prof.key_averages():
-                once[ev.key] = once.get(ev.key, 0.0) + ev.self_cpu_time_total / 1e6
-            for k, v in once.items():
-                by_op[k] = min(by_op.get(k, math.inf), v)
-    eager_s = sum(by_op.values())
-
-    # each convolution layer alone on its input shape
+    # each layer alone on its input shape: convolutions (and which kernel torch picks for them),
+    # GroupNorms, and the Fourier units' two FFTs
     shapes: dict[str, tuple] = {}
 
     def keep_shape(name: str):
@@ -217,22 +231,49 @@ def lama_figures(repeats: int) -> dict:
             shapes.setdefault(name, (tuple(inp[0].shape), mod))
         return hook
 
+    kinds = (torch.nn.Conv2d, torch.nn.ConvTranspose2d, torch.nn.GroupNorm)
     hooks = [mod.register_forward_hook(keep_shape(name)) for name, mod in model.named_modules()
-             if isinstance(mod, (torch.nn.Conv2d, torch.nn.ConvTranspose2d))]
+             if isinstance(mod, kinds) or type(mod).__name__ == "FourierUnit"]
     with torch.inference_mode():
         model(x, m)
     for h in hooks:
         h.remove()
     layers = []
+    other = {"groupnorm_s": 0.0, "fft_s": 0.0}
     with torch.inference_mode():
         for name, (shape, mod) in shapes.items():
             inp = torch.randn(shape)
-            f, _ = count_flops(lambda mod=mod, inp=inp: mod(inp))
+            if type(mod).__name__ == "FourierUnit":
+                def ffts(inp=inp):
+                    torch.fft.irfft2(torch.fft.rfft2(inp, norm="ortho"), s=inp.shape[-2:], norm="ortho")
+                other["fft_s"] += best_cpu_s(ffts, repeats)
+                continue
             t = best_cpu_s(lambda mod=mod, inp=inp: mod(inp), repeats)
+            if isinstance(mod, torch.nn.GroupNorm):
+                other["groupnorm_s"] += t
+                continue
+            f, _ = count_flops(lambda mod=mod, inp=inp: mod(inp))
             layers.append({"layer": name, "input": list(shape), "kernel": list(mod.kernel_size),
-                           "out_channels": mod.out_channels, "flops": f, "s": t})
-    return {"flops": flops, "flops_by_op": per_op, "s": s, "network_s": net_s, "eager_s_by_op": by_op,
-            "eager_s": eager_s, "layers": layers, "resolution": size}
+                           "out_channels": mod.out_channels, "flops": f, "s": t,
+                           "kernel_path": conv_path(lambda mod=mod, inp=inp: mod(inp))})
+    return {"flops": flops, "flops_by_op": per_op, "s": s, "network_s": net_s, "layers": layers,
+            "resolution": size, "conv_peak_paired_gflops": probe_flops / probe_s / 1e9, **other}
+
+
+def conv_path(fn) -> str:
+    """Which convolution kernel torch runs for ``fn``: ``onednn``, ``im2col`` (the generic
+    unfold-and-multiply path torch takes for small inputs) or ``inside _convolution`` (no
+    operator below it is recorded: the transposed convolutions), from the profiler's names."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        fn()
+    names = {ev.key for ev in prof.key_averages()}
+    if any("mkldnn" in n for n in names):
+        return "onednn"
+    if any("slow_conv" in n or "thnn" in n for n in names):
+        return "im2col"
+    return "inside _convolution"
 
 
 def ldm_figures(repeats: int) -> dict:
@@ -245,7 +286,9 @@ def ldm_figures(repeats: int) -> dict:
     p = load_predictor("ldm")
     rng = np.random.default_rng(0)
     flops, _ = count_flops(lambda: p.predict(cells, n_samples=LDM_K, generator=rng))
-    s = best_cpu_s(lambda: p.predict(cells, n_samples=LDM_K, generator=rng), max(1, repeats // 2))
+    probe, probe_flops = conv_probe()
+    s, probe_s = best_cpu_pair(lambda: p.predict(cells, n_samples=LDM_K, generator=rng), probe,
+                               max(1, repeats // 2))
     cfg = p.config
     unet = p.model["unet"]
     in_ch = unet.config.in_channels
@@ -255,7 +298,7 @@ def ldm_figures(repeats: int) -> dict:
         step_flops, _ = count_flops(lambda: unet(inp, t))
         step_s = best_cpu_s(lambda: p.run_traced("unet", _unet_sample(unet), inp, t), repeats)
     return {"flops": flops, "s": s, "step_flops": step_flops, "step_s": step_s,
-            "steps": cfg.num_inference_steps}
+            "steps": cfg.num_inference_steps, "conv_peak_paired_gflops": probe_flops / probe_s / 1e9}
 
 
 def repaint_figures(repeats: int) -> dict:
@@ -270,10 +313,11 @@ def repaint_figures(repeats: int) -> dict:
     t = 500
     with torch.inference_mode():
         step_flops, _ = count_flops(lambda: model(x, t).sample)
-        step_s = best_cpu_s(lambda: model(x, t).sample, repeats)
+        probe, probe_flops = conv_probe()
+        step_s, probe_s = best_cpu_pair(lambda: model(x, t).sample, probe, repeats)
     n = p.n_unet_evaluations()
     return {"step_flops": step_flops, "step_s": step_s, "evaluations": n, "flops": n * step_flops,
-            "s": n * step_s}
+            "s": n * step_s, "conv_peak_paired_gflops": probe_flops / probe_s / 1e9}
 
 
 # ------------------------------------------------------------------------------------------
@@ -457,41 +501,51 @@ def measure(repeats: int = 5) -> dict:
 
 def rows_from(f: dict) -> list[dict]:
     """The table's rows (the keys of ``benchmarks/run.py``: name, value, unit, note)."""
-    conv = f["peak_conv_gflops"]
     rows = [
         {"name": "peak: float32 matmul 2048^3, 1 thread", "value": f["peak_matmul_gflops"], "unit": "GFLOP/s"},
-        {"name": "peak: conv 3x3 128->128, 4x64x64, 1 thread", "value": conv, "unit": "GFLOP/s"},
+        {"name": "peak: conv 3x3 128->128, 4x64x64, 1 thread", "value": f["peak_conv_gflops"], "unit": "GFLOP/s"},
     ]
 
-    def predictor_row(name: str, flops: float, s: float, note: str) -> list[dict]:
+    def predictor_row(name: str, flops: float, s: float, note: str, paired: float) -> list[dict]:
         rate = flops / s / 1e9
         return [
             {"name": f"{name}: FLOPs", "value": flops / 1e9, "unit": "GFLOP", "note": note},
             {"name": f"{name}: time", "value": s * 1e3, "unit": "ms", "note": "CPU time, 1 thread"},
             {"name": f"{name}: achieved", "value": rate, "unit": "GFLOP/s",
-             "note": f"{100 * fraction(rate, conv):.1f} % of the conv peak, "
-                     f"{100 * fraction(rate, f['peak_matmul_gflops']):.1f} % of the matmul peak"},
+             "note": f"{100 * fraction(rate, paired):.0f} % of the conv peak measured in turn with it "
+                     f"({paired:.0f} GFLOP/s)"},
         ]
 
     lama = f["lama"]
     fft = sum(v for k, v in lama["flops_by_op"].items() if "fft" in k)
     rows += predictor_row("lama per map", lama["flops"], lama["s"],
                           f"{fft / 1e6:.1f} MFLOP of it FFTs (counted by hand); network at "
-                          f"{lama['resolution']}^2")
+                          f"{lama['resolution']}^2", lama["conv_peak_paired_gflops"])
     rows.append({"name": "lama network only (trace)", "value": lama["network_s"] * 1e3, "unit": "ms",
                  "note": f"{lama['flops'] / lama['network_s'] / 1e9:.1f} GFLOP/s"})
-    conv_layers_s = sum(layer["s"] for layer in lama["layers"])
-    conv_layer_flops = sum(layer["flops"] for layer in lama["layers"])
-    rows.append({"name": "lama conv layers, each alone", "value": conv_layers_s * 1e3, "unit": "ms",
-                 "note": f"{conv_layer_flops / conv_layers_s / 1e9:.1f} GFLOP/s over {len(lama['layers'])} layers"})
+    layers = lama["layers"]
+    conv_s = sum(layer["s"] for layer in layers)
+    conv_flops_all = sum(layer["flops"] for layer in layers)
+    head = [layer for layer in layers if layer["layer"] == "head"]
+    rows.append({"name": "lama conv layers, each alone", "value": conv_s * 1e3, "unit": "ms",
+                 "note": f"{conv_flops_all / conv_s / 1e9:.1f} GFLOP/s over {len(layers)} layers"})
+    if head:
+        h = head[0]
+        rows.append({"name": "lama head conv (7x7, 18 -> 1) alone", "value": h["s"] * 1e3, "unit": "ms",
+                     "note": f"{h['flops'] / h['s'] / 1e9:.1f} GFLOP/s, {h['kernel_path']}, "
+                             f"{100 * h['flops'] / lama['flops']:.1f} % of the FLOPs"})
+    rows.append({"name": "lama GroupNorms alone", "value": lama["groupnorm_s"] * 1e3, "unit": "ms"})
+    rows.append({"name": "lama FFTs alone", "value": lama["fft_s"] * 1e3, "unit": "ms"})
     ldm = f["ldm"]
-    rows += predictor_row("ldm per sampler step (UNet, K=4)", ldm["step_flops"], ldm["step_s"], "latent 16x16")
+    rows += predictor_row("ldm per sampler step (UNet, K=4)", ldm["step_flops"], ldm["step_s"], "latent 16x16",
+                          ldm["conv_peak_paired_gflops"])
     rows += predictor_row(f"ldm per prediction (K={LDM_K}, {ldm['steps']} steps)", ldm["flops"], ldm["s"],
-                          "VAE encode + steps + decode")
+                          "VAE encode + steps + decode", ldm["conv_peak_paired_gflops"])
     rp = f["repaint"]
-    rows += predictor_row("repaint per sampler step (UNet, K=1)", rp["step_flops"], rp["step_s"], "pixels 64x64")
+    rows += predictor_row("repaint per sampler step (UNet, K=1)", rp["step_flops"], rp["step_s"], "pixels 64x64",
+                          rp["conv_peak_paired_gflops"])
     rows += predictor_row(f"repaint per prediction ({rp['evaluations']} UNet calls)", rp["flops"], rp["s"],
-                          "time = calls x step time (not run whole)")
+                          "time = calls x step time (not run whole)", rp["conv_peak_paired_gflops"])
     for key, label in (("stream_dram", "256 MB arrays"), ("stream_cache", "32 KB arrays, in cache")):
         rows.append({"name": f"bandwidth copy, {label}", "value": f[key]["copy"], "unit": "GB/s",
                      "note": "numpy, 16 B/element"})
@@ -519,20 +573,25 @@ def rows_from(f: dict) -> list[dict]:
     return rows
 
 
-def lama_breakdown(f: dict, top: int = 8) -> list[str]:
-    """Lines on where ``lama``'s eager forward spends its time, and its convolution layers."""
+def lama_breakdown(f: dict) -> list[str]:
+    """Lines on where ``lama``'s network spends its time: its layers, each timed alone."""
     lama = f["lama"]
-    total = lama["eager_s"]
-    lines = [f"lama eager forward: {total * 1e3:.1f} ms of self CPU time by operator (profiler)"]
-    for k, v in sorted(lama["eager_s_by_op"].items(), key=lambda kv: -kv[1])[:top]:
-        lines.append(f"  {k:<40} {v * 1e3:7.2f} ms  {100 * v / total:5.1f} %")
-    lines.append("lama convolution layers, each alone (GFLOP/s; conv peak "
-                 f"{f['peak_conv_gflops']:.0f}):")
+    net = lama["network_s"]
+    conv = sum(layer["s"] for layer in lama["layers"])
+    rest = net - conv - lama["groupnorm_s"] - lama["fft_s"]
+    lines = [f"lama network (trace) {net * 1e3:.2f} ms CPU; its parts, each timed alone:",
+             f"  convolutions   {conv * 1e3:6.2f} ms  ({100 * conv / net:.0f} %)",
+             f"  GroupNorms     {lama['groupnorm_s'] * 1e3:6.2f} ms  ({100 * lama['groupnorm_s'] / net:.0f} %)",
+             f"  FFTs (r + c2r) {lama['fft_s'] * 1e3:6.2f} ms  ({100 * lama['fft_s'] / net:.0f} %)",
+             f"  the rest       {rest * 1e3:6.2f} ms  ({100 * rest / net:.0f} %: ReLU, adds, concatenations, "
+             "slices, dispatch)",
+             f"  predict - network: {(lama['s'] - net) * 1e3:.2f} ms (200 -> 128 encoding, decoding)",
+             f"convolution layers (GFLOP/s; conv peak {f['peak_conv_gflops']:.0f}):"]
     for layer in lama["layers"]:
         rate = layer["flops"] / layer["s"] / 1e9
-        lines.append(f"  {layer['layer']:<24} in {str(layer['input']):<20} k{layer['kernel'][0]} "
-                     f"-> {layer['out_channels']:<4} {layer['flops'] / 1e6:8.1f} MFLOP "
-                     f"{layer['s'] * 1e3:6.2f} ms {rate:6.1f} GFLOP/s")
+        lines.append(f"  {layer['layer']:<26} in {str(layer['input']):<18} k{layer['kernel'][0]} "
+                     f"-> {layer['out_channels']:<4} {layer['flops'] / 1e6:6.1f} MFLOP "
+                     f"{layer['s'] * 1e3:6.2f} ms {rate:6.1f} GFLOP/s  {layer['kernel_path']}")
     return lines
 
 
