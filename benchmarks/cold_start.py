@@ -28,7 +28,8 @@ on a shared machine the CPU figures are the ones to compare.
 
 Two numba cache states are compared, each with ``NUMBA_CACHE_DIR`` set to a folder of its own:
 *cold* (an empty folder: every kernel is compiled) and *warm* (the same folder again: every
-kernel is loaded).  Without ``NUMBA_CACHE_DIR`` numba keeps its cache in ``__pycache__`` beside
+kernel is loaded); a last run, *default*, leaves ``NUMBA_CACHE_DIR`` unset (as a user's
+``genexplore explore`` does).  Without ``NUMBA_CACHE_DIR`` numba keeps its cache in ``__pycache__`` beside
 each source file when that folder is writable, else in the user's cache folder
 (``~/.cache/numba``); ``--readonly-check`` shows what happens with a copy of the package that
 its user cannot write to: as the user ``nobody`` (so it needs root and ``setpriv``), once with a
@@ -180,6 +181,7 @@ def main(argv: list[str]) -> int:
         runs = {"cold": [one_run(town, cache, work / "out")]}
         n_files = cache_files(cache)
         runs["warm"] = [one_run(town, cache, work / "out") for _ in range(args.warm_runs)]
+        runs["default"] = [one_run(town, None, work / "out")]  # numba's own choice: __pycache__ here
     keys = ["python", "numba", "torch", "setup", "first_sense", "first_replan", "first_step"]
     print(f"200 x 200 town seed {args.seed}, genexplore explore defaults; {n_files} numba cache files after "
           "the cold run; each mark: wall s from the process start / CPU s of the process")
