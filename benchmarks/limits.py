@@ -585,7 +585,8 @@ def lama_breakdown(f: dict) -> list[str]:
              f"  FFTs (r + c2r) {lama['fft_s'] * 1e3:6.2f} ms  ({100 * lama['fft_s'] / net:.0f} %)",
              f"  the rest       {rest * 1e3:6.2f} ms  ({100 * rest / net:.0f} %: ReLU, adds, concatenations, "
              "slices, dispatch)",
-             f"  predict - network: {(lama['s'] - net) * 1e3:.2f} ms (200 -> 128 encoding, decoding)",
+             f"  predict - network: {(lama['s'] - net) * 1e3:.2f} ms (200 -> 128 encoding, decoding; "
+             "a negative figure: within the noise of the two timings)",
              f"convolution layers (GFLOP/s; conv peak {f['peak_conv_gflops']:.0f}):"]
     for layer in lama["layers"]:
         rate = layer["flops"] / layer["s"] / 1e9
