@@ -202,3 +202,89 @@ def test_rollout_gif(tmp_path):
     with pytest.raises(ValueError, match="end in .gif"):
         rollout_gif(tiny_config(), 4, tmp_path / "roll.png")
     assert not (tmp_path / "roll.png").exists()
+
+
+# -- floor plans --------------------------------------------------------------------------------
+def _plans_config(fraction=1.0, **fields):
+    from tests.helpers.datasets import tiny_floorplan_config
+
+    return tiny_config(floorplan_fraction=fraction, floorplan=tiny_floorplan_config(), **fields)
+
+
+def test_towns_only_data_is_unchanged_by_the_floorplan_fields():
+    from genexplore.datagen.generate import is_floorplan_map, store_attrs
+
+    towns = tiny_config()
+    assert not any(is_floorplan_map(towns, "train", i) for i in range(3))
+    # a zero share draws nothing, so the block is the same whatever the plan config says
+    other = dataclasses.replace(towns, floorplan=_plans_config().floorplan)
+    a, b = generate_map_block(towns, "train", 0), generate_map_block(other, "train", 0)
+    np.testing.assert_array_equal(a.snapshots, b.snapshots)
+    attrs = store_attrs(towns)
+    assert "floorplan_version" not in attrs and "floorplan" not in attrs["config"]
+    assert store_attrs(_plans_config())["floorplan_version"] == "floorplan-v1"
+
+
+def test_floorplan_block_sits_on_the_canvas_with_known_free_padding():
+    cfg = _plans_config()
+    block = generate_map_block(cfg, "train", 0)
+    truth = block.truth
+    assert truth.shape == cfg.town.shape
+    occ_rows = np.flatnonzero((truth == OCCUPIED).any(axis=1))
+    occ_cols = np.flatnonzero((truth == OCCUPIED).any(axis=0))
+    h, w = occ_rows.max() + 1, occ_cols.max() + 1
+    assert occ_rows.min() == 0 and occ_cols.min() == 0  # the plan starts in the first row/column
+    assert h < truth.shape[0] or w < truth.shape[1]
+    pad = np.ones(truth.shape, dtype=bool)
+    pad[:h, :w] = False
+    assert (truth[pad] == FREE).all() and (block.snapshots[:, :, pad] == FREE).all()
+    # the plan's outer wall is closed: its first and last rows and columns are wall
+    assert (truth[0, :w] == OCCUPIED).all() and (truth[:h, w - 1] == OCCUPIED).all()
+    # every requested level is reached by the waypoint walk, and coverage grows
+    assert block.valid.all()
+    assert (np.diff(block.coverage, axis=1) >= 0).all()
+    # a snapshot never knows a cell wrongly
+    for snap in block.snapshots.reshape(-1, *truth.shape):
+        known = (snap != UNKNOWN) & ~pad
+        np.testing.assert_array_equal(snap[known], truth[known])
+
+
+def test_floorplan_share_mixes_kinds_per_map_deterministically():
+    from genexplore.datagen.generate import is_floorplan_map
+
+    cfg = _plans_config(0.5, seed=3)
+    kinds = [is_floorplan_map(cfg, "train", i) for i in range(40)]
+    assert 10 <= sum(kinds) <= 30
+    assert kinds == [is_floorplan_map(cfg, "train", i) for i in range(40)]
+    i_plan, i_town = kinds.index(True), kinds.index(False)
+    plan_block = generate_map_block(cfg, "train", i_plan)
+    town_block = generate_map_block(cfg, "train", i_town)
+    # a plan's pad is known free in every snapshot; a town has unknown cells on its edge
+    assert (plan_block.snapshots[..., -1, :] == FREE).all()
+    assert (town_block.snapshots[0, 0, -1, :] == UNKNOWN).any()
+    np.testing.assert_array_equal(generate_map_block(cfg, "train", i_plan).snapshots, plan_block.snapshots)
+
+
+def test_floorplan_config_must_fit_the_canvas():
+    from genexplore.core.errors import InputError
+    from genexplore.world.floorplan import FloorPlanConfig
+
+    with pytest.raises(InputError, match="must fit the store's canvas of 20 x 20 m"):
+        tiny_config(floorplan_fraction=0.5, floorplan=FloorPlanConfig())
+    with pytest.raises(InputError, match="floorplan_fraction"):
+        tiny_config(floorplan_fraction=1.5)
+    with pytest.raises(InputError, match="by a whole factor"):
+        tiny_config(floorplan_fraction=1.0,
+                    floorplan=FloorPlanConfig(width_m=(12.0, 19.0), height_m=(8.0, 14.0), resolution_m=0.15))
+    # a towns-only config does not care whether a plan would fit
+    assert tiny_config(floorplan=FloorPlanConfig()).floorplan_fraction == 0.0
+
+
+def test_floorplan_store_round_trips_and_resumes(tmp_path):
+    cfg = _plans_config(0.5)
+    out = tmp_path / "mix.zarr"
+    generate_dataset(cfg, out, workers=1, progress=False)
+    store = SnapshotStore.open(out)
+    assert from_dict(DatasetConfig, store.attrs["config"]) == cfg
+    again = generate_dataset(cfg, out, workers=1, progress=False)
+    assert again.maps_written == 0

@@ -264,3 +264,40 @@ def test_a_given_field_is_the_default_one():
     with pytest.raises(ValueError, match="field must be the MapField"):
         run_rollout(OccupancyGrid(np.full((30, 30), FREE, np.uint8), RES), (0.3,),
                     np.random.default_rng(2), field=field)
+
+
+# -- the waypoint walk for buildings --------------------------------------------------------------
+def test_waypoint_walk_goes_through_doors_and_never_sees_a_wrong_cell():
+    from genexplore.datagen.robots import map_field, run_waypoint_rollout
+    from genexplore.world.floorplan import FloorPlanConfig, floorplan_from_seed
+    from genexplore.world.grid import observable_mask
+
+    plan = floorplan_from_seed(4, FloorPlanConfig(width_m=(30.0, 30.0), height_m=(16.0, 16.0)))
+    grid = plan.grid
+    bounce = BounceConfig(robot_radius_m=0.3, max_time_s=600.0)
+    lidar = LidarConfig(range_m=4.0, n_rays=180)
+    observable = observable_mask(grid)
+    field = map_field(grid, bounce, observable, starts="inside")
+    levels = (0.2, 0.5, 0.9)
+    a = run_waypoint_rollout(grid, levels, np.random.default_rng(1), config=bounce, field=field,
+                             observable=observable, lidar=lidar)
+    b = run_waypoint_rollout(grid, levels, np.random.default_rng(1), config=bounce, field=field,
+                             observable=observable, lidar=lidar)
+    assert [s.level for s in a.snapshots] == list(levels)  # a bounce walk stays in its first room
+    assert a.snapshots[0].step < a.snapshots[-1].step
+    assert [s.step for s in a.snapshots] == [s.step for s in b.snapshots]
+    last = a.snapshots[-1].cells
+    known = last != UNKNOWN
+    np.testing.assert_array_equal(last[known], grid.cells[known])
+    # the robots stand only on cells with room for them, and move at most one step's length
+    rows = (a.paths_m[..., 1] / grid.resolution_m).astype(int)
+    cols = (a.paths_m[..., 0] / grid.resolution_m).astype(int)
+    ok = np.zeros(grid.shape, dtype=bool)
+    ok[field.start_cells[:, 0], field.start_cells[:, 1]] = True
+    assert ok[rows, cols].all()
+    step_m = np.hypot(*np.diff(a.paths_m, axis=1).transpose(2, 0, 1))
+    assert step_m.max() <= bounce.speed_mps * bounce.dt_s + 1e-4
+    from genexplore.core.errors import InputError
+
+    with pytest.raises(InputError, match="starts must be"):
+        map_field(grid, bounce, observable, starts="centre")

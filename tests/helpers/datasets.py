@@ -23,3 +23,10 @@ def tiny_dataset_config(seed: int = 1, n_train: int = 3, n_test: int = 2, **fiel
         splits=(SplitConfig("train", n_train, 2, (0.2, 0.5, 0.8)),
                 SplitConfig("test", n_test, 1, (0.35, 0.65))),
         town=TINY_DATA_TOWN, lidar=LidarConfig(range_m=5.0, n_rays=90), **fields)
+
+
+def tiny_floorplan_config():
+    """A floor plan of 12-19 m x 8-14 m (0.1 m cells), small enough for the 20 m tiny canvas."""
+    from genexplore.world.floorplan import FloorPlanConfig
+
+    return FloorPlanConfig(width_m=(12.0, 19.0), height_m=(8.0, 14.0))

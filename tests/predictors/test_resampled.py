@@ -58,10 +58,30 @@ def test_fine_large_map_is_tiled_at_training_resolution_and_observed_cells_resto
     assert out.shape == (2, 300, 1300) and out.dtype == np.float32
     assert len(inner.calls) == 1  # every tile in one batch
     tiles = inner.calls[0]
-    assert {t.shape for t in tiles} == {(60, 200)}  # 0.5 m tiles of the training town's side
-    assert len(tiles) == 2  # coarse width 260: tiles at 0 and 60
+    assert {t.shape for t in tiles} == {(200, 200)}  # 0.5 m tiles of the training town's side
+    assert len(tiles) == 2  # coarse 60 x 260, padded to 200 rows: tiles at columns 0 and 60
+    assert (tiles[0][60:] == FREE).all()  # the padding is known free
     assert (out[:, cells == OCCUPIED] == 1.0).all() and (out[:, cells == FREE] == 0.0).all()
     assert np.allclose(out[:, cells == UNKNOWN], 0.3)
+    unpadded = Recording()
+    ResampledPredictor(unpadded, 0.1, pad_small=False).predict(cells)
+    assert {t.shape for t in unpadded.calls[0]} == {(60, 200)}
+
+
+def test_small_fine_map_is_padded_to_a_tile_with_known_free_and_cropped_back():
+    cells = np.full((400, 300), UNKNOWN, dtype=np.uint8)  # 80 x 60 coarse cells
+    cells[:200, :150] = FREE
+    cells[100, :150] = OCCUPIED
+    inner = Recording()
+    out = ResampledPredictor(inner, 0.1).predict(cells)
+    (tile,) = inner.calls[0]
+    assert tile.shape == (200, 200)
+    assert (tile[80:] == FREE).all() and (tile[:, 60:] == FREE).all()
+    assert (tile[:40, :30] != UNKNOWN).all() and (tile[40:80, 30:60] == UNKNOWN).all()
+    assert out.shape == (1, 400, 300)
+    assert np.allclose(out[0, cells == UNKNOWN], 0.3) and (out[0, cells == OCCUPIED] == 1.0).all()
+    with pytest.raises(InputError, match="pad_small"):
+        ResampledPredictor(inner, 0.1, pad_small="yes")
 
 
 def test_map_at_training_resolution_goes_through_unchanged():

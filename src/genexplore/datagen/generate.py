@@ -44,10 +44,11 @@ from genexplore.datagen.defaults import (
     DEFAULT_TRAIN_MAPS,
     DEFAULT_TRAIN_ROLLOUTS,
 )
-from genexplore.datagen.robots import BounceConfig, map_field, run_rollout, start_cells
+from genexplore.datagen.robots import BounceConfig, map_field, run_rollout, run_waypoint_rollout, start_cells
 from genexplore.datagen.store import FLUSH_MAPS, MapBlock, SplitLayout, StoreWriter
 from genexplore.robot.lidar import LidarConfig
-from genexplore.world.grid import observable_mask
+from genexplore.world.floorplan import FLOORPLAN_VERSION, FloorPlanConfig, generate_floorplan
+from genexplore.world.grid import FREE, OCCUPIED, OccupancyGrid, observable_mask
 from genexplore.world.town import TOWN_VERSION, TownConfig, generate_town
 
 TRAIN_LEVELS: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
@@ -122,6 +123,14 @@ class DatasetConfig:
     town: TownConfig = field(default_factory=TownConfig)
     bounce: BounceConfig = field(default_factory=BounceConfig)
     lidar: LidarConfig = field(default_factory=LidarConfig)
+    floorplan_fraction: float = 0.0
+    """Share of maps that are floor plans instead of towns (0: towns only, the paper's data;
+    1: floor plans only).  See :func:`generate_map_block` for how a plan is drawn and stored."""
+    floorplan: FloorPlanConfig = field(default_factory=FloorPlanConfig)
+    floorplan_bounce: BounceConfig = field(default_factory=lambda: BounceConfig(robot_radius_m=0.2))
+    """The bounce walk in floor plans: as in towns, but a robot of 0.2 m radius, which passes a
+    door of one 0.5 m cell (the narrowest a 1.1 m door becomes at 0.5 m; a 0.5 m robot would
+    stay in the room it started in)."""
 
     def __post_init__(self) -> None:
         check_int("seed", self.seed, 0, 2**63 - 1)
@@ -134,8 +143,17 @@ class DatasetConfig:
         if len(set(names)) != len(names):
             raise InputError(f"split names must be unique, got {names}")
         object.__setattr__(self, "splits", splits)
-        for name, cls in (("town", TownConfig), ("bounce", BounceConfig), ("lidar", LidarConfig)):
+        for name, cls in (("town", TownConfig), ("bounce", BounceConfig), ("lidar", LidarConfig),
+                          ("floorplan", FloorPlanConfig), ("floorplan_bounce", BounceConfig)):
             check_instance(name, getattr(self, name), cls)
+        check_number("floorplan_fraction", self.floorplan_fraction, low=0.0, high=1.0)
+        if self.floorplan_fraction > 0:
+            _check_floorplan_fits(self.floorplan, self.town)
+
+    @property
+    def floorplan_factor(self) -> int:
+        """Fine floor-plan cells per store cell along a side (0.5 m / 0.1 m = 5)."""
+        return int(round(self.town.resolution_m / self.floorplan.resolution_m))
 
     @classmethod
     def paper_scale(cls, seed: int = DEFAULT_SEED, **kwargs: Any) -> "DatasetConfig":
@@ -163,6 +181,26 @@ class DatasetConfig:
         return sum(s.n_snapshots for s in self.splits)
 
 
+def _check_floorplan_fits(plan: FloorPlanConfig, town: TownConfig) -> None:
+    """A floor plan is stored on the towns' canvas (``town.shape`` at ``town.resolution_m``):
+    its cell size must divide the canvas's by a whole factor and its largest extent must fit."""
+    ratio = town.resolution_m / plan.resolution_m
+    if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+        raise InputError(
+            f"floorplan.resolution_m {plan.resolution_m:g} must divide town.resolution_m "
+            f"{town.resolution_m:g} (the store's cell size) by a whole factor"
+        )
+    rows, cols = town.shape
+    need_r = math.ceil(plan.height_m[1] / town.resolution_m - 1e-9)
+    need_c = math.ceil(plan.width_m[1] / town.resolution_m - 1e-9)
+    if need_r > rows or need_c > cols:
+        raise InputError(
+            f"floorplan width_m / height_m max {plan.width_m[1]:g} / {plan.height_m[1]:g} m must fit "
+            f"the store's canvas of {town.size_m[0]:g} x {town.size_m[1]:g} m (town.size_m); a plan "
+            "is not cut"
+        )
+
+
 def split_key(name: str) -> int:
     """The integer that seeds a split's maps: CRC-32 of its name (stable across runs)."""
     return zlib.crc32(name.encode("utf-8"))
@@ -182,37 +220,98 @@ def _robots_fit(town, bounce: BounceConfig) -> bool:
     return True
 
 
-def _map_field_or_none(town, bounce: BounceConfig, observable: np.ndarray):
-    """The town's :class:`~genexplore.datagen.robots.MapField`, or None when robots cannot start."""
+def _map_field_or_none(grid: OccupancyGrid, bounce: BounceConfig, observable: np.ndarray,
+                       starts: str = "edge"):
+    """The map's :class:`~genexplore.datagen.robots.MapField`, or None when robots cannot start."""
     try:
-        return map_field(town.grid, bounce, observable)
+        return map_field(grid, bounce, observable, starts=starts)
     except ValueError:
         return None
+
+
+def _floorplan_on_canvas(config: DatasetConfig, rng: np.random.Generator):
+    """One floor plan drawn at its own resolution, brought to the store's cell size and placed
+    on the store's canvas: ``(truth, labels, pad)`` with ``pad`` the canvas cells outside the plan.
+
+    A coarse cell is occupied when any of its fine cells is (a wall one fine cell thick must
+    survive, as when the mission brings a fine map to the predictor's resolution).  The plan
+    sits in the canvas's first rows and columns and the rest is solid while the robots walk
+    (no free cell outside the outer wall to count towards coverage); the caller then makes it
+    known free, which is how the predictor's input encoding pads a map that is smaller than
+    its input, so a floor plan looks to a model in training as it does in a mission.  Labels
+    (the plan's room ids) are those of each coarse cell's first fine cell.
+    """
+    plan = generate_floorplan(config.floorplan, rng)
+    k = config.floorplan_factor
+    fine = plan.grid.cells
+    fh, fw = fine.shape
+    h, w = -(-fh // k), -(-fw // k)
+    padded = np.full((h * k, w * k), FREE, dtype=np.uint8)
+    padded[:fh, :fw] = fine
+    occupied = (padded.reshape(h, k, w, k) == OCCUPIED).any(axis=(1, 3))
+    rows, cols = config.town.shape
+    cells = np.full((rows, cols), OCCUPIED, dtype=np.uint8)
+    cells[:h, :w] = np.where(occupied, OCCUPIED, FREE)
+    labels = np.zeros((rows, cols), dtype=np.int32)
+    labels[:h, :w] = plan.labels[::k, ::k][:h, :w]
+    pad = np.ones((rows, cols), dtype=bool)
+    pad[:h, :w] = False
+    grid = OccupancyGrid(cells, config.town.resolution_m, (0.0, 0.0))
+    return grid, labels, pad
+
+
+def _draw_world(config: DatasetConfig, split: str, map_index: int, world_rng: np.random.Generator,
+                floorplan: bool):
+    """``(truth, labels, pad or None, observable, field, bounce)`` of one map: a town (robots
+    start on its edge) or a floor plan (robots start inside), redrawn from the same stream
+    while the robots cannot start, at most :data:`MAX_TOWN_ATTEMPTS` times."""
+    bounce = config.floorplan_bounce if floorplan else config.bounce
+    for _ in range(MAX_TOWN_ATTEMPTS):
+        if floorplan:
+            grid, labels, pad = _floorplan_on_canvas(config, world_rng)
+        else:
+            town = generate_town(config.town, world_rng)
+            grid, labels, pad = town.grid, town.labels, None
+        observable = observable_mask(grid)
+        field = _map_field_or_none(grid, bounce, observable, "inside" if floorplan else "edge")
+        if field is not None:
+            return grid, labels, pad, observable, field, bounce
+    where = "free region cells" if floorplan else "free edge cells"
+    raise InputError(
+        f"map {split}/{map_index}: in {MAX_TOWN_ATTEMPTS} {'floor plans' if floorplan else 'towns'} "
+        f"in a row the robots found no {where} to start from; check the "
+        f"{'floorplan' if floorplan else 'town'} and bounce configs"
+    )
+
+
+def is_floorplan_map(config: DatasetConfig, split: str, map_index: int) -> bool:
+    """Whether map ``map_index`` of ``split`` is a floor plan (drawn from the map's own stream,
+    so it does not depend on other maps; always False at ``floorplan_fraction`` 0)."""
+    f = config.floorplan_fraction
+    if f <= 0.0:
+        return False
+    if f >= 1.0:
+        return True
+    kind_ss = np.random.SeedSequence(map_seed(config.seed, split, map_index)).spawn(3)[2]
+    return bool(np.random.default_rng(kind_ss).random() < f)
 
 
 def generate_map_block(config: DatasetConfig, split: str, map_index: int) -> MapBlock:
     """Draw map ``map_index`` of ``split`` and run its rollouts (pure: same input, same block).
 
-    A town where the robots cannot start (no free edge cell with room for them,
-    :func:`~genexplore.datagen.robots.start_cells`) is replaced by the next town from the same
-    town stream, at most :data:`MAX_TOWN_ATTEMPTS` times.
+    The map is a town, or (with the share ``floorplan_fraction``) a floor plan on the towns'
+    canvas (:func:`_floorplan_on_canvas`).  A map where the robots cannot start (a town with no
+    free edge cell with room for them, :func:`~genexplore.datagen.robots.start_cells`) is
+    replaced by the next one from the same stream, at most :data:`MAX_TOWN_ATTEMPTS` times.
+    The map's seed sequence spawns the world's stream, the rollouts' and (third) the draw of
+    the map's kind, so a towns-only data set is the same as before floor plans existed.
     """
     scfg = config.split(split)
     ss = np.random.SeedSequence(map_seed(config.seed, split, map_index))
     town_ss, rollout_ss = ss.spawn(2)
-    town_rng = np.random.default_rng(town_ss)
-    for _ in range(MAX_TOWN_ATTEMPTS):
-        town = generate_town(config.town, town_rng)
-        observable = observable_mask(town.grid)
-        field = _map_field_or_none(town, config.bounce, observable)
-        if field is not None:
-            break
-    else:
-        raise InputError(
-            f"map {split}/{map_index}: in {MAX_TOWN_ATTEMPTS} towns in a row the robots found no "
-            "free edge cells to start from; check the town and bounce configs"
-        )
-    truth = town.grid
+    floorplan = is_floorplan_map(config, split, map_index)
+    truth, labels, pad, observable, field, bounce = _draw_world(
+        config, split, map_index, np.random.default_rng(town_ss), floorplan)
     levels = scfg.levels
     n_r, n_l = scfg.n_rollouts, len(levels)
     h, w = truth.shape
@@ -222,19 +321,24 @@ def generate_map_block(config: DatasetConfig, split: str, map_index: int) -> Map
     valid = np.zeros((n_r, n_l), dtype=bool)
     level_arr = np.asarray(levels)
     for r, child in enumerate(rollout_ss.spawn(n_r)):
-        rollout = run_rollout(truth, levels, np.random.default_rng(child),
-                              config=config.bounce, lidar=config.lidar, observable=observable,
-                              field=field)
+        walk = run_waypoint_rollout if floorplan else run_rollout
+        rollout = walk(truth, levels, np.random.default_rng(child),
+                       config=bounce, lidar=config.lidar, observable=observable, field=field)
         for snap in rollout.snapshots:
             j = int(np.argmin(np.abs(level_arr - float(snap.level))))
             snaps[r, j] = snap.cells
             cov[r, j] = float(snap.coverage)
             time_s[r, j] = float(snap.time_s)
             valid[r, j] = True
+    truth_cells = truth.cells.astype(np.uint8, copy=False)
+    if pad is not None:  # outside the plan: known free, as the model's input encoding pads
+        truth_cells = truth_cells.copy()
+        truth_cells[pad] = FREE
+        snaps[:, :, pad] = FREE
     return MapBlock(
         map_index=int(map_index),
-        truth=truth.cells.astype(np.uint8, copy=False),
-        labels=np.asarray(town.labels, dtype=np.int32),
+        truth=truth_cells,
+        labels=np.asarray(labels, dtype=np.int32),
         snapshots=snaps,
         coverage=cov,
         time_s=time_s,
@@ -259,12 +363,15 @@ def store_attrs(config: DatasetConfig) -> dict[str, Any]:
     """Root attributes of a store made from ``config``."""
     from genexplore import __version__
 
-    return {
-        "town_version": str(TOWN_VERSION),
-        "config": to_dict(config),
-        "seed": int(config.seed),
-        "created_by": f"genexplore {__version__}",
-    }
+    cfg = to_dict(config)
+    attrs = {"town_version": str(TOWN_VERSION)}
+    if config.floorplan_fraction > 0:
+        attrs["floorplan_version"] = str(FLOORPLAN_VERSION)
+    else:  # a towns-only store keeps the attributes it had before floor plans existed
+        for key in ("floorplan_fraction", "floorplan", "floorplan_bounce"):
+            cfg.pop(key)
+    attrs.update({"config": cfg, "seed": int(config.seed), "created_by": f"genexplore {__version__}"})
+    return attrs
 
 
 # -- backends ---------------------------------------------------------------------------------

@@ -61,7 +61,7 @@ from genexplore.robot.lidar import (
     scan_pending_kernel,
 )
 from genexplore.world.grid import OCCUPIED, OccupancyGrid, dilate_cross, observable_mask
-from genexplore.world.starts import clearance_cells, edge_start_cells, obstacle_distance
+from genexplore.world.starts import clearance_cells, edge_start_cells, obstacle_distance, region_start_cells
 
 TRAIN_LEVELS: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 TEST_LEVELS: tuple[float, ...] = (0.2, 0.35, 0.5, 0.65, 0.8)
@@ -332,8 +332,12 @@ class MapField:
 
 
 def map_field(truth: OccupancyGrid, config: BounceConfig = BounceConfig(),
-              observable: np.ndarray | None = None) -> MapField:
+              observable: np.ndarray | None = None, *, starts: str = "edge") -> MapField:
     """The :class:`MapField` of ``truth`` (raises like :func:`start_cells` when robots cannot start).
+
+    ``starts``: ``"edge"`` (the paper's towns: free cells on the map's edge) or ``"inside"``
+    (a building walled all round has no free edge cell: the cells of its largest free region,
+    :func:`genexplore.world.starts.region_start_cells`).
 
     When ``observable`` holds every cell a ray can enter (:func:`_enterable`; the default mask
     does), the scans track only those enterable cells (``scan_mask``): every cell a scan
@@ -342,6 +346,8 @@ def map_field(truth: OccupancyGrid, config: BounceConfig = BounceConfig(),
     (:func:`~genexplore.robot.lidar.scan_pending_kernel`).  Otherwise they track ``observable`` and
     cast every ray.
     """
+    if starts not in ("edge", "inside"):
+        raise InputError(f"starts must be 'edge' or 'inside', got {starts!r}")
     if observable is None:
         observable = observable_mask(truth)
     dist = obstacle_distance(truth)
@@ -351,7 +357,8 @@ def map_field(truth: OccupancyGrid, config: BounceConfig = BounceConfig(),
     scan_mask = enterable if pending_only else observable
     return MapField(
         dist=dist, grad_r=grad_r, grad_c=grad_c,
-        start_cells=edge_start_cells(truth, config.n_robots, config.robot_radius_m, dist),
+        start_cells=(edge_start_cells(truth, config.n_robots, config.robot_radius_m, dist)
+                     if starts == "edge" else region_start_cells(truth, config.n_robots, config.robot_radius_m)),
         scan_mask=scan_mask,
         block_counts=_block_counts(scan_mask, _BLOCK_SHIFT),
         pending_only=pending_only,
@@ -480,3 +487,104 @@ def run_rollout(
         time_s=step * config.dt_s,
         frames=tuple(frames),
     )
+
+
+def run_waypoint_rollout(
+    truth: OccupancyGrid,
+    levels: Sequence[float],
+    rng: np.random.Generator,
+    *,
+    config: BounceConfig = BounceConfig(),
+    lidar: LidarConfig = LidarConfig(),
+    observable: np.ndarray | None = None,
+    field: MapField | None = None,
+) -> Rollout:
+    """Explore ``truth`` with a random-waypoint walk; snapshot the team map at each level.
+
+    The walk for buildings.  In a floor plan the bounce walk rarely finds a door: from most
+    starts it stays in its first room or corridor and never reaches half the building.  Here
+    each robot starts on a random cell of ``field.start_cells`` (the map's largest free region
+    with room for it; pass ``map_field(..., starts="inside")``), picks a random cell of the
+    same set as its goal, drives there along the shortest path through cells with room for it
+    (8-connected, on the true map: like the bounce walk, a data generator and not a
+    navigation stack), ``config.speed_mps`` per ``config.dt_s``, scanning after every step, and
+    picks the next goal on arrival.  Snapshots, fusion, coverage and stopping are as in
+    :func:`run_rollout` (the team map is shared, robots do not collide); the potential-field
+    and heading parameters of ``config`` are not used.
+    """
+    from skimage.graph import MCP_Geometric
+
+    if not isinstance(truth, OccupancyGrid):
+        raise InputError(f"truth must be an OccupancyGrid, got {type(truth).__name__}")
+    if observable is None:
+        observable = observable_mask(truth)
+    if field is None:
+        field = map_field(truth, config, observable, starts="inside")
+    n_observable = int(observable.sum())
+    levels_arr, level_need = _level_counts(levels, n_observable)
+    stop_need = int(np.ceil(config.stop_coverage * n_observable - 1e-9))
+    if config.stop_at_last_level and levels_arr.size:
+        stop_need = min(stop_need, int(level_need[-1]))
+    stop_need = max(stop_need, 1)
+    res = truth.resolution_m
+    candidates = field.start_cells
+    n = config.n_robots
+    cells = np.ascontiguousarray(truth.cells)
+    passable = np.zeros(truth.shape, dtype=bool)
+    passable[candidates[:, 0], candidates[:, 1]] = True
+    mcp = MCP_Geometric(np.where(passable, 1.0, np.inf))
+    cos_a, sin_a = ray_directions(lidar.n_rays)
+    range_cells = lidar.range_m / res
+    speed_cells = config.speed_mps * config.dt_s / res
+    observed = np.zeros(truth.shape, dtype=np.uint8)
+    no_blocks = np.zeros((1, 1), dtype=np.int64)
+    scan_mask = observable
+
+    def new_path(start: np.ndarray) -> np.ndarray:
+        goal = candidates[int(rng.integers(len(candidates)))]
+        mcp.find_costs([tuple(int(v) for v in start)], [tuple(int(v) for v in goal)])
+        return np.asarray(mcp.traceback(tuple(int(v) for v in goal)), dtype=np.float64)
+
+    chosen = candidates[rng.choice(len(candidates), size=n, replace=False)]
+    pos = chosen.astype(np.float64) + 0.5
+    paths = [new_path(c) for c in chosen]
+    along = [0.0] * n  # distance travelled along each robot's current path, in cells
+    max_steps = config.max_steps
+    track = np.empty((n, max_steps + 1, 2), dtype=np.float64)
+    track[:, 0] = pos
+    known = 0
+    for i in range(n):
+        known += scan_kernel(cells, pos[i, 0], pos[i, 1], range_cells, cos_a, sin_a,
+                             observed, scan_mask, True, no_blocks, -1)
+    snapshots: list[Snapshot] = []
+    next_level = 0
+    step = 0
+    while True:
+        while next_level < levels_arr.size and known >= level_need[next_level]:
+            snapshots.append(Snapshot(level=float(levels_arr[next_level]), coverage=known / n_observable,
+                                      time_s=step * config.dt_s, step=step, cells=observed.copy()))
+            next_level += 1
+        if known >= stop_need or step >= max_steps:
+            break
+        step += 1
+        for i in range(n):
+            path = paths[i]
+            seg = np.hypot(*np.diff(path, axis=0).T) if len(path) > 1 else np.zeros(0)
+            total = float(seg.sum())
+            along[i] += speed_cells
+            if along[i] >= total:  # arrived: stand on the goal, choose the next one
+                pos[i] = path[-1] + 0.5
+                paths[i], along[i] = new_path(path[-1].astype(np.int64)), 0.0
+            else:
+                cum = np.concatenate([[0.0], np.cumsum(seg)])
+                j = int(np.searchsorted(cum, along[i], side="right")) - 1
+                t = (along[i] - cum[j]) / max(seg[j], 1e-12)
+                pos[i] = path[j] + t * (path[j + 1] - path[j]) + 0.5
+            known += scan_kernel(cells, pos[i, 0], pos[i, 1], range_cells, cos_a, sin_a,
+                                 observed, scan_mask, True, no_blocks, -1)
+        track[:, step] = pos
+    xy = np.empty((n, step + 1, 2), dtype=np.float32)
+    xy[..., 0] = truth.origin_m[0] + track[:, : step + 1, 1] * res
+    xy[..., 1] = truth.origin_m[1] + track[:, : step + 1, 0] * res
+    return Rollout(snapshots=tuple(snapshots), paths_m=xy, final_coverage=known / n_observable,
+                   time_s=step * config.dt_s, frames=())

@@ -16,6 +16,11 @@ than anything they saw, and a map longer than the model's input limit is refused
    held-out 200 m and 300 m towns it was the more accurate (docs/predictors.md, "Maps larger
    than the model's input"), since a downscaled town's streets and walls are thinner than
    anything the model saw in training;
+   A coarse map smaller than a tile along a side (a 78 m building is 157 cells long at 0.5 m)
+   is first padded to the tile's side with known free cells (``pad_small``, the default), so
+   the model sees it at the scale it was trained at: its input encoding would otherwise
+   stretch the map's longer side over the whole input, a quarter larger than a training
+   town's streets or a training floor plan's rooms;
 3. brings the probabilities back to the fine grid (each coarse value over its fine cells) and
    restores every observed cell exactly (occupied 1.0, free 0.0).
 
@@ -29,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from genexplore.core.config import check_choice, check_int, check_number
+from genexplore.core.config import check_bool, check_choice, check_int, check_number
 from genexplore.core.errors import InputError
 from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
@@ -78,6 +83,16 @@ def _tent(n: int) -> np.ndarray:
     return np.minimum(i + 1.0, n - i) / ((n + 1) / 2.0) + 1e-3
 
 
+def _pad_known_free(cells: np.ndarray, side: int) -> np.ndarray:
+    """``cells`` in the first rows and columns of a grid at least ``side`` cells a side, the
+    rest known free (how the model's input encoding pads a map, and how the data engine stores
+    a floor plan smaller than its canvas)."""
+    h, w = cells.shape
+    out = np.full((max(h, side), max(w, side)), FREE, dtype=np.uint8)
+    out[:h, :w] = cells
+    return out
+
+
 class ResampledPredictor:
     """``inner`` (a :class:`~genexplore.predictors.base.MapPredictor`) at its training
     resolution on a map of cells of ``resolution_m``, tiled (``large="tile"``) or downscaled
@@ -85,7 +100,8 @@ class ResampledPredictor:
 
     def __init__(self, inner: Any, resolution_m: float, *,
                  training_resolution_m: float = TRAINING_RESOLUTION_M,
-                 tile_cells: int = TRAINING_TILE_CELLS, large: str = "tile") -> None:
+                 tile_cells: int = TRAINING_TILE_CELLS, large: str = "tile",
+                 pad_small: bool = True) -> None:
         if not hasattr(inner, "predict_many"):
             raise InputError(f"ResampledPredictor needs a map predictor, got {type(inner).__name__}")
         self.inner = inner
@@ -95,6 +111,7 @@ class ResampledPredictor:
         self.tile_cells = check_int("tile_cells", tile_cells, 8, 100_000)
         check_choice("large", large, LARGE_MODES)
         self.large = large
+        self.pad_small = check_bool("pad_small", pad_small)
         self.name = getattr(inner, "name", type(inner).__name__)
         self.stochastic = getattr(inner, "stochastic", False)
 
@@ -128,8 +145,11 @@ class ResampledPredictor:
             return self._predict_downscaled(cells, coarse, n_samples, generator)
         ch, cw = coarse[0].shape
         tile = min(self.tile_cells, self._limit())
-        th, tw = min(tile, ch), min(tile, cw)
-        windows = [(r, c) for r in tile_starts(ch, th) for c in tile_starts(cw, tw)]
+        if self.pad_small and (ch < tile or cw < tile):
+            coarse = [_pad_known_free(m, tile) for m in coarse]
+        ph, pw = coarse[0].shape
+        th, tw = min(tile, ph), min(tile, pw)
+        windows = [(r, c) for r in tile_starts(ph, th) for c in tile_starts(pw, tw)]
         batch = [m[r:r + th, c:c + tw] for m in coarse for (r, c) in windows]
         probs = np.asarray(self.inner.predict_many(batch, n_samples=n_samples, generator=generator),
                            dtype=np.float32).reshape(len(coarse), len(windows), n_samples, th, tw)
@@ -137,12 +157,12 @@ class ResampledPredictor:
         weight = np.outer(_tent(th), _tent(tw)).astype(np.float32)
         out = np.empty((len(cells), n_samples, h, w), dtype=np.float32)
         for b, fine in enumerate(cells):
-            total = np.zeros((n_samples, ch, cw), dtype=np.float32)
-            count = np.zeros((ch, cw), dtype=np.float32)
+            total = np.zeros((n_samples, ph, pw), dtype=np.float32)
+            count = np.zeros((ph, pw), dtype=np.float32)
             for k, (r, c) in enumerate(windows):
                 total[:, r:r + th, c:c + tw] += probs[b, k] * weight
                 count[r:r + th, c:c + tw] += weight
-            out[b] = self._back_to_fine(total / count, fine, self.factor)
+            out[b] = self._back_to_fine((total / count)[:, :ch, :cw], fine, self.factor)
         return out
 
     def _predict_downscaled(self, cells: list, coarse: list, n_samples: int, generator: Any) -> np.ndarray:
