@@ -187,3 +187,13 @@ def test_generate_help_states_the_true_defaults():
         assert f"(default {config.split(split).n_maps};" in helps[f"--{split}-maps"]
         assert f"(default {config.split(split).n_rollouts};" in helps[f"--{split}-rollouts"]
     assert f"(default {config.seed};" in helps["--seed"]
+
+
+def test_floorplan_fraction_option():
+    from genexplore.cli.dataset_cmd import resolve_config
+    from genexplore.core.errors import InputError
+
+    assert resolve_config(floorplan_fraction=0.5).floorplan_fraction == 0.5
+    assert resolve_config().floorplan_fraction == 0.0
+    with pytest.raises(InputError, match="--floorplan-fraction: floorplan_fraction"):
+        resolve_config(floorplan_fraction=2.0)

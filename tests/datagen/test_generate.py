@@ -125,7 +125,9 @@ def test_generate_writes_every_split_and_resumes_after_a_crash(tmp_path):
     ds = SnapshotStore.open(full)
     assert ds.done("train").all() and ds.done("test").all()
     assert len(ds.index("train")) == 3 * 2 * 3 and len(ds.index("test")) == 2 * 1 * 2
-    assert ds.attrs["config"] == to_dict(cfg) and ds.attrs["seed"] == 1
+    # a towns-only store records its config without the floor-plan fields, as before they existed
+    assert from_dict(DatasetConfig, ds.attrs["config"]) == cfg and ds.attrs["seed"] == 1
+    assert ds.attrs["config"] == {k: v for k, v in to_dict(cfg).items() if not k.startswith("floorplan")}
     assert ds.map_seeds("test")[1] == map_seed(1, "test", 1)
 
     crashed = tmp_path / "crashed.zarr"

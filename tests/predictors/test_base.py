@@ -21,7 +21,22 @@ FAMILIES = ("prior", "lama", "repaint", "ldm", "sd")
 
 
 def test_every_built_in_family_is_covered():
-    assert set(FAMILIES) == set(TINY_FAMILIES) == set(available_predictors()) - {"default"}
+    from genexplore.predictors.registry import SHIPPED_VARIANTS
+
+    assert set(FAMILIES) == set(TINY_FAMILIES) == set(available_predictors()) - {"default"} - set(SHIPPED_VARIANTS)
+
+
+def test_a_shipped_variant_is_a_name_for_a_checkpoint_of_its_family():
+    from genexplore.predictors import register_predictor
+    from genexplore.predictors.lama import LamaPredictor
+    from genexplore.predictors.registry import SHIPPED_VARIANTS, is_predictor_name, shipped_checkpoint
+
+    assert SHIPPED_VARIANTS["lama-indoor"] == "lama"
+    assert is_predictor_name("lama-indoor") and "lama-indoor" in available_predictors()
+    assert predictor_class("lama-indoor") is LamaPredictor
+    assert shipped_checkpoint("lama-indoor").name == "lama-indoor"
+    with pytest.raises(ValueError, match="name of a shipped 'lama' checkpoint"):
+        register_predictor("lama-indoor", "x.y:Z")
 
 
 @pytest.fixture(params=FAMILIES)
@@ -176,3 +191,18 @@ def test_mismatched_weights_and_broken_checkpoints(tmp_path):
 def test_prior_and_lama_classes_registered():
     assert isinstance(make_predictor("prior"), PriorPredictor)
     assert isinstance(make_predictor("lama", **TINY_LAMA), LamaPredictor)
+
+
+def test_auto_chooses_the_indoor_checkpoint_only_for_buildings():
+    from genexplore.predictors.registry import INDOOR_PREDICTOR, predictor_for_maps
+    from genexplore.world.floorplan import FloorPlanConfig, floorplan_from_seed
+    from genexplore.world.town import TownConfig, town_from_seed
+
+    plan = floorplan_from_seed(1, FloorPlanConfig(width_m=(12.0, 19.0), height_m=(8.0, 14.0))).grid
+    town = town_from_seed(1, TownConfig(size_m=(30.0, 30.0), n_buildings=(2, 3))).grid
+    assert predictor_for_maps([plan]) == INDOOR_PREDICTOR == "lama-indoor"
+    assert predictor_for_maps([town]) == "default"
+    assert predictor_for_maps([plan, town]) == "default"  # a mix gets the towns' default
+    opened = plan.cells.copy()
+    opened[0, 5] = 1  # one free cell on the edge: not walled all round
+    assert predictor_for_maps([opened]) == "default" and predictor_for_maps([]) == "default"

@@ -72,6 +72,7 @@ def resolve_config(
     test_maps: int | None = None,
     train_rollouts: int | None = None,
     test_rollouts: int | None = None,
+    floorplan_fraction: float | None = None,
 ):
     """The DatasetConfig the options describe: a base (file, paper preset or default) plus
     the options given explicitly."""
@@ -89,6 +90,11 @@ def resolve_config(
         cfg = DatasetConfig()
     if seed is not None:
         cfg = replace(cfg, seed=seed)
+    if floorplan_fraction is not None:
+        try:
+            cfg = replace(cfg, floorplan_fraction=floorplan_fraction)
+        except InputError as exc:
+            raise InputError(f"--floorplan-fraction: {exc}") from None
     for split, field, value in (("train", "n_maps", train_maps), ("test", "n_maps", test_maps),
                                 ("train", "n_rollouts", train_rollouts),
                                 ("test", "n_rollouts", test_rollouts)):
@@ -126,6 +132,10 @@ def generate(
         None, "--test-rollouts", help=f"Rollouts per test map (default {DEFAULT_TEST_ROLLOUTS}{_BASE_NOTE})."),
     seed: Optional[int] = typer.Option(
         None, "--seed", help=f"Data set seed (default {DEFAULT_SEED}; a --config file may set its own)."),
+    floorplan_fraction: Optional[float] = typer.Option(
+        None, "--floorplan-fraction",
+        help="Share of maps that are procedural floor plans instead of towns, 0-1 (default 0: "
+        "towns only, the paper's data; 1: floor plans only)."),
     workers: Optional[int] = typer.Option(
         None, "--workers", help="Local processes (default: all CPUs; 1 = in this process) "
         "or Ray tasks in flight."),
@@ -140,7 +150,8 @@ def generate(
 
     cfg = resolve_config(config_file=config, paper_scale=paper_scale, seed=seed,
                          train_maps=train_maps, test_maps=test_maps,
-                         train_rollouts=train_rollouts, test_rollouts=test_rollouts)
+                         train_rollouts=train_rollouts, test_rollouts=test_rollouts,
+                         floorplan_fraction=floorplan_fraction)
     result = generate_dataset(cfg, out, workers=workers, backend=backend,
                               ray_address=ray_address, progress=progress)
     for line in result.repaired:

@@ -140,6 +140,8 @@ COMM_RANGE_HELP = ("Robots exchange task-allocation (ACBBA) messages only within
                    "relayed through teammates in range (default: everyone hears everyone).")
 
 
+PREDICTOR_HELP = ("Predictor name (prior, lama, lama-indoor, repaint, ldm, sd, default), a checkpoint folder, "
+                  "or auto (default): lama-indoor on maps walled all round (buildings), else default (lama).")
 LARGE_MAPS_HELP = ("How the predictor handles a map larger than its input: tile (overlapping tiles of "
                    "the training town's size; the more accurate, docs/predictors.md) or downscale (the "
                    "whole map brought down to the input; faster).")
@@ -176,8 +178,7 @@ def experiment(
                                        help="With --maps: trials per map, each from its own seeded start "
                                             "(default 1)."),
     allocator: Optional[str] = typer.Option(None, "--allocator", help=ALLOCATOR_HELP),
-    predictor: str = typer.Option("default", "--predictor",
-                                  help="Predictor name (prior, lama, repaint, ldm, sd, default) or checkpoint folder."),
+    predictor: str = typer.Option("auto", "--predictor", help=PREDICTOR_HELP),
     seed: int = typer.Option(0, "--seed", min=0, help="Base seed: trial i uses town seed (seed, i)."),
     speed_mps: Optional[float] = typer.Option(None, "--speed-mps", help=SPEED_HELP),
     time_cap_s: Optional[float] = typer.Option(None, "--time-cap-s", help=TIME_CAP_HELP),
@@ -248,6 +249,12 @@ def experiment(
         overrides["start"] = "region"  # a floor plan walled all round has no free edge cell
     if allocator is not None:
         overrides["allocator"] = allocator
+    from genexplore.predictors.registry import AUTO_PREDICTOR, predictor_for_maps
+
+    if predictor == AUTO_PREDICTOR:
+        predictor = predictor_for_maps(load_maps(map_paths)) if map_paths else "default"
+        typer.echo(f"predictor {predictor} (auto: "
+                   f"{'every map is walled all round' if predictor != 'default' else 'towns or open maps'})")
     base = MissionConfig(predictor=predictor)
     if comm_range_m is not None:
         overrides["network"] = comm_network(base.network, comm_range_m)

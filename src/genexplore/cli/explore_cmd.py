@@ -21,6 +21,7 @@ from genexplore.cli.experiment_cmd import (
     DT_HELP,
     LARGE_MAPS_HELP,
     N_SAMPLES_HELP,
+    PREDICTOR_HELP,
     SIGNALS_HELP,
     SPEED_HELP,
     default_text,
@@ -74,8 +75,7 @@ def explore(
                                help="Reward setting: constant, visible, generative (this project's method), "
                                     "generative-paper, or any registered reward."),
     entropy: Optional[str] = typer.Option(None, "--entropy", help=SIGNALS_HELP),
-    predictor: str = typer.Option("default", "--predictor",
-                                  help="Predictor name (prior, lama, repaint, ldm, sd, default) or checkpoint folder."),
+    predictor: str = typer.Option("auto", "--predictor", help=PREDICTOR_HELP),
     robots: Optional[int] = typer.Option(None, "--robots",
                                          help=f"Team size, 1-{MAX_ROBOTS} (default: the number of --start, "
                                               f"else {mission_default('n_robots')})."),
@@ -108,6 +108,7 @@ def explore(
     from genexplore.mission.trial import check_predictor_name, check_starts, choose_starts, scale_to_resolution
 
     # -- every option is checked here, before any work or any file --------------------------
+    from genexplore.predictors.registry import AUTO_PREDICTOR, INDOOR_PREDICTOR, predictor_for_maps
     from genexplore.predictors.resampled import LARGE_MODES
     from genexplore.world.grid import UNKNOWN
     from genexplore.world.mapio import load_map
@@ -133,8 +134,13 @@ def explore(
     check_path_text(out, "--out")
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} exists and is not a folder")
-    check_predictor_name(predictor)
+    if predictor != AUTO_PREDICTOR:
+        check_predictor_name(predictor)
     grid = load_map(map_path)
+    chosen = predictor_for_maps([grid]) if predictor == AUTO_PREDICTOR else predictor
+    why = f" (auto: {'the map is walled all round' if chosen == INDOOR_PREDICTOR else 'not a building'})" \
+        if predictor == AUTO_PREDICTOR else ""
+    predictor = chosen
     overrides = {k: v for k, v in (("speed_mps", speed_mps), ("time_cap_s", time_cap_s), ("dt_s", dt_s),
                                    ("n_samples", n_samples), ("robot_radius_m", robot_radius_m))
                  if v is not None}
@@ -171,10 +177,10 @@ def explore(
     if not model.passthrough(grid.shape):
         how = (f"on tiles of {model.tile_cells} cells where the map is larger" if large_maps == "tile"
                else "downscaled whole where the map is larger than its input")
-        typer.echo(f"predictor {model.name}: run at its training resolution {TRAINING_RESOLUTION_M:g} m "
+        typer.echo(f"predictor {predictor}{why}: run at its training resolution {TRAINING_RESOLUTION_M:g} m "
                    f"(x{model.factor} by area), {how}")
     else:
-        typer.echo(f"predictor {model.name}")
+        typer.echo(f"predictor {predictor}{why}")
     typer.echo(f"setting {reward}: reward {config.reward}, allocator {config.allocator}")
     if config.network.range_m is not None:
         typer.echo(f"communication range {config.network.range_m:g} m: task-allocation messages reach only "

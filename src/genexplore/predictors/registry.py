@@ -53,6 +53,43 @@ del _name, _target
 #: The predictor that ``"default"`` resolves to (see the model cards in checkpoints/).
 DEFAULT_PREDICTOR = "lama"
 
+#: Second shipped checkpoints of a family, by name: ``lama-indoor`` is ``lama`` trained further
+#: on floor plans as well as towns (its model card in checkpoints/lama-indoor says on what and
+#: how it scores).  A variant is a name for a checkpoint, not a family: it cannot be registered,
+#: and its folder's ``config.json`` names the family.
+SHIPPED_VARIANTS: dict[str, str] = {"lama-indoor": "lama"}
+
+#: The predictor ``auto`` (the command line's default) chooses for a building.
+INDOOR_PREDICTOR = "lama-indoor"
+#: The command line's default predictor name: chosen per map by :func:`predictor_for_maps`.
+AUTO_PREDICTOR = "auto"
+
+
+def predictor_for_maps(grids: Any) -> str:
+    """The predictor ``auto`` stands for on these maps (``OccupancyGrid`` or cell arrays):
+    :data:`INDOOR_PREDICTOR` when every map is walled all round (no free cell on its edge, as
+    a floor plan is and a town is not), else ``"default"``.
+
+    Measured on five real floor plans and 60 held-out towns (the model card of
+    ``checkpoints/lama-indoor``): the towns' checkpoint is 7-13 points below predicting
+    everything free on a building's unknown cells, the indoor one 1-3 points above it; on
+    towns the indoor one finds almost no building.  A mix of buildings and open maps gets the
+    towns' default, which is the safer of the two outdoors.
+    """
+    import numpy as np
+
+    from genexplore.world.grid import OCCUPIED
+
+    grids = list(grids)
+    if not grids:
+        return "default"
+    for grid in grids:
+        cells = np.asarray(getattr(grid, "cells", grid))
+        edge = np.concatenate([cells[0], cells[-1], cells[:, 0], cells[:, -1]])
+        if (edge != OCCUPIED).any():
+            return "default"
+    return INDOOR_PREDICTOR
+
 _CHECKPOINT_ROOT = Path(__file__).resolve().parent.parent / "checkpoints"
 
 
@@ -66,6 +103,9 @@ def register_predictor(name: str, target: str | type, *, replace: bool = False) 
     target again is a no-op.  ``default`` is the alias of :data:`DEFAULT_PREDICTOR` and cannot
     be registered.
     """
+    if name in SHIPPED_VARIANTS:
+        raise InputError(f"{name!r} is the name of a shipped {SHIPPED_VARIANTS[name]!r} checkpoint; "
+                         "register a family under another name")
     if name == "default":
         raise InputError(f"'default' is the alias of the {DEFAULT_PREDICTOR!r} predictor; "
                          "register the family under another name")
@@ -75,14 +115,17 @@ def register_predictor(name: str, target: str | type, *, replace: bool = False) 
 
 
 def available_predictors() -> list[str]:
-    """The registered family names (installed plug-ins included), sorted, then ``default``."""
-    return sorted(PREDICTORS.names()) + ["default"]
+    """The registered family names (installed plug-ins included) and the shipped variants,
+    sorted, then ``default``."""
+    return sorted([*PREDICTORS.names(), *SHIPPED_VARIANTS]) + ["default"]
 
 
 def _resolve_name(name: str) -> str:
     """The family ``name`` stands for (``default`` resolved), or one :class:`InputError` line."""
     if name == "default":
         return DEFAULT_PREDICTOR
+    if isinstance(name, str) and name in SHIPPED_VARIANTS:
+        return name
     if not isinstance(name, str) or name not in PREDICTORS:  # reads the entry points once
         raise InputError(
             f"unknown predictor {name!r}; allowed: {', '.join(available_predictors())}"
@@ -93,6 +136,7 @@ def _resolve_name(name: str) -> str:
 def predictor_class(name: str):
     """The class registered under ``name`` (imports its module; ``ImportError`` if it cannot)."""
     resolved = _resolve_name(name)
+    resolved = SHIPPED_VARIANTS.get(resolved, resolved)
     target = PREDICTORS.target(resolved)
     if not isinstance(target, str):
         return target
@@ -111,7 +155,7 @@ def shipped_checkpoint(name: str) -> Path | None:
 
 def is_predictor_name(text: Any) -> bool:
     """True when ``text`` names a registered family (installed plug-ins included) or ``default``."""
-    return isinstance(text, str) and (text == "default" or text in PREDICTORS)
+    return isinstance(text, str) and (text == "default" or text in SHIPPED_VARIANTS or text in PREDICTORS)
 
 
 def read_checkpoint_config(folder: str | Path) -> dict[str, Any]:
@@ -151,7 +195,8 @@ def checkpoint_class(folder: str | Path, *, expect: str | None = None):
     """
     payload = read_checkpoint_config(folder)
     family = payload.get("predictor")
-    if not isinstance(family, str) or family == "default" or not is_predictor_name(family):
+    if (not isinstance(family, str) or family == "default" or family in SHIPPED_VARIANTS
+            or not is_predictor_name(family)):
         raise InputError(
             f"checkpoint {folder} names unknown predictor {family!r}; known: "
             f"{', '.join(n for n in available_predictors() if n != 'default')} (a plug-in's "
