@@ -206,3 +206,8 @@ def test_auto_chooses_the_indoor_checkpoint_only_for_buildings():
     opened = plan.cells.copy()
     opened[0, 5] = 1  # one free cell on the edge: not walled all round
     assert predictor_for_maps([opened]) == "default" and predictor_for_maps([]) == "default"
+    # but a map of fine cells is a building whatever its edge (real plans can have free space around)
+    from genexplore.world.grid import OccupancyGrid
+
+    assert predictor_for_maps([OccupancyGrid(opened, 0.1)]) == INDOOR_PREDICTOR
+    assert predictor_for_maps([OccupancyGrid(opened, 0.5)]) == "default"

@@ -65,10 +65,30 @@ INDOOR_PREDICTOR = "lama-indoor"
 AUTO_PREDICTOR = "auto"
 
 
+#: A map with cells finer than this (m) counts as a building for ``auto``: indoor maps from a
+#: SLAM stack or a floor plan come at 0.025-0.1 m, the towns at 0.5 m.
+INDOOR_RESOLUTION_M = 0.25
+
+
+def _is_building(grid: Any) -> bool:
+    import numpy as np
+
+    from genexplore.world.grid import OCCUPIED
+
+    resolution_m = getattr(grid, "resolution_m", None)
+    if resolution_m is not None and resolution_m < INDOOR_RESOLUTION_M:
+        return True
+    cells = np.asarray(getattr(grid, "cells", grid))
+    edge = np.concatenate([cells[0], cells[-1], cells[:, 0], cells[:, -1]])
+    return not bool((edge != OCCUPIED).any())
+
+
 def predictor_for_maps(grids: Any) -> str:
     """The predictor ``auto`` stands for on these maps (``OccupancyGrid`` or cell arrays):
-    :data:`INDOOR_PREDICTOR` when every map is walled all round (no free cell on its edge, as
-    a floor plan is and a town is not), else ``"default"``.
+    :data:`INDOOR_PREDICTOR` when every map is a building, else ``"default"``.  A map is a
+    building when its cells are finer than :data:`INDOOR_RESOLUTION_M` or it is walled all
+    round (no free cell on its edge, as a floor plan at any cell size is and a town is not;
+    some real plans have free space around the building, so the cell size decides for them).
 
     Measured on five real floor plans and 60 held-out towns (the model card of
     ``checkpoints/lama-indoor``): the towns' checkpoint is 7-13 points below predicting
@@ -76,18 +96,9 @@ def predictor_for_maps(grids: Any) -> str:
     towns the indoor one finds almost no building.  A mix of buildings and open maps gets the
     towns' default, which is the safer of the two outdoors.
     """
-    import numpy as np
-
-    from genexplore.world.grid import OCCUPIED
-
     grids = list(grids)
-    if not grids:
+    if not grids or not all(_is_building(g) for g in grids):
         return "default"
-    for grid in grids:
-        cells = np.asarray(getattr(grid, "cells", grid))
-        edge = np.concatenate([cells[0], cells[-1], cells[:, 0], cells[:, -1]])
-        if (edge != OCCUPIED).any():
-            return "default"
     return INDOOR_PREDICTOR
 
 _CHECKPOINT_ROOT = Path(__file__).resolve().parent.parent / "checkpoints"
