@@ -141,7 +141,8 @@ COMM_RANGE_HELP = ("Robots exchange task-allocation (ACBBA) messages only within
 
 
 PREDICTOR_HELP = ("Predictor name (prior, lama, lama-indoor, repaint, ldm, sd, default), a checkpoint folder, "
-                  "or auto (default): lama-indoor on buildings (maps walled all round or with cells finer than 0.25 m), else default (lama).")
+                  "or auto (default): lama-indoor on buildings (maps walled all round or with cells finer "
+                  "than 0.25 m), else default (lama).")
 LARGE_MAPS_HELP = ("How the predictor handles a map larger than its input: tile (overlapping tiles of "
                    "the training town's size; the more accurate, docs/predictors.md) or downscale (the "
                    "whole map brought down to the input; faster).")
@@ -253,8 +254,9 @@ def experiment(
 
     if predictor == AUTO_PREDICTOR:
         predictor = predictor_for_maps(load_maps(map_paths)) if map_paths else "default"
-        typer.echo(f"predictor {predictor} (auto: "
-                   f"{'every map is a building: walled all round or cells finer than 0.25 m' if predictor != 'default' else 'towns or open maps'})")
+        why = ("every map is a building: walled all round or cells finer than 0.25 m"
+               if predictor != "default" else "towns or open maps")
+        typer.echo(f"predictor {predictor} (auto: {why})")
     base = MissionConfig(predictor=predictor)
     if comm_range_m is not None:
         overrides["network"] = comm_network(base.network, comm_range_m)

@@ -138,8 +138,10 @@ def explore(
         check_predictor_name(predictor)
     grid = load_map(map_path)
     chosen = predictor_for_maps([grid]) if predictor == AUTO_PREDICTOR else predictor
-    why = f" (auto: {'a building: walled all round or cells finer than 0.25 m' if chosen == INDOOR_PREDICTOR else 'not a building'})" \
-        if predictor == AUTO_PREDICTOR else ""
+    why = ""
+    if predictor == AUTO_PREDICTOR:
+        why = " (auto: " + ("a building: walled all round or cells finer than 0.25 m"
+                            if chosen == INDOOR_PREDICTOR else "not a building") + ")"
     predictor = chosen
     overrides = {k: v for k, v in (("speed_mps", speed_mps), ("time_cap_s", time_cap_s), ("dt_s", dt_s),
                                    ("n_samples", n_samples), ("robot_radius_m", robot_radius_m))
