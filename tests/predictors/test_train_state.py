@@ -304,3 +304,33 @@ def test_a_gpu_run_exports_on_a_cpu_machine(tiny_store, tmp_path):
     dest = export_checkpoint(run, tmp_path / "exp")
     card = json.loads((dest / "config.json").read_text())["training"]
     assert card["hardware"]["gpu"] == "NVIDIA H100" and card["steps"] == 1
+
+
+@pytest.mark.parametrize("step", [-5, 10**30, 3])
+def test_a_checkpoint_step_outside_the_runs_steps_is_refused(tiny_store, tmp_path, capsys, step):
+    run = tmp_path / "run"
+    train("lama", tiny_store, run, TrainConfig(steps=2, **FAST), model_config=TINY_LAMA)
+    tensors, meta = load_state(run / CHECKPOINT_NAME)
+    meta["step"] = step
+    save_state(run / CHECKPOINT_NAME, tensors, meta)
+    assert main(["predictor", "export", "--run", str(run), "--out", str(tmp_path / "exp")]) == 2
+    err = _one_line_error(capsys)
+    assert str(run / CHECKPOINT_NAME) in err and "'step' is" in err and "outside 0..2" in err
+    assert not (tmp_path / "exp").exists()
+    with pytest.raises(DataError, match=r"'step' is .* outside 0\.\.2"):  # and so is a resume
+        train("lama", tiny_store, run, TrainConfig(steps=2, **FAST), model_config=TINY_LAMA)
+
+
+def test_a_checkpoint_state_nested_too_deep_is_one_line(tiny_store, tmp_path, capsys):
+    from safetensors.torch import save_file
+
+    run = tmp_path / "run"
+    train("lama", tiny_store, run, TrainConfig(steps=1, **FAST), model_config=TINY_LAMA)
+    tensors, meta = load_state(run / CHECKPOINT_NAME)
+    flat = {f"{g}/{k}": t for g, named in tensors.items() for k, t in named.items()}
+    deep = '{"a": ' + "[" * 100_000 + "]" * 100_000 + "}"
+    save_file(flat, str(run / CHECKPOINT_NAME),
+              metadata={"format": "genexplore-trainer-state-v1", "state": deep})
+    assert main(["predictor", "export", "--run", str(run), "--out", str(tmp_path / "exp")]) == 2
+    err = _one_line_error(capsys)
+    assert str(run / CHECKPOINT_NAME) in err and "nested more than 64 levels" in err

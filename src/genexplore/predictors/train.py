@@ -269,6 +269,16 @@ def _read_checkpoint(ckpt_path: Path) -> tuple[dict[str, dict[str, Any]], dict[s
         if not isinstance(meta[key], kind) or isinstance(meta[key], bool):
             raise DataError(f"training checkpoint {ckpt_path}: {key!r} is malformed "
                             f"({type(meta[key]).__name__})")
+    # the step drives the learning-rate schedule and the loop's end: a negative one would train
+    # with negative rates, a huge one would export at once; no run goes past its own steps
+    steps = meta["train_config"].get("steps")
+    if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
+        raise DataError(f"training checkpoint {ckpt_path}: 'train_config.steps' is malformed "
+                        f"({steps!r})")
+    if not 0 <= meta["step"] <= steps:
+        shown = meta["step"] if abs(meta["step"]) < 10**12 else f"{meta['step']:.3g}"
+        raise DataError(f"training checkpoint {ckpt_path}: 'step' is {shown}, outside 0..{steps} "
+                        "(the run's steps); the file is damaged")
     if not tensors["model"]:
         raise DataError(f"training checkpoint {ckpt_path} holds no model weights")
     for group in ("model", "ema"):
