@@ -16,12 +16,26 @@ a writer is at work.  The small per-map arrays of a split are read and checked o
 first use, so a ``SnapshotStore`` does not see maps written after that; open a new one.
 :meth:`SnapshotStore.read` reads map by map: one chunk per snapshot, or the map's whole shard
 when at least a quarter of its snapshots are asked for.
+
+Opening checks the store's metadata first (:func:`.files.read_metadata`: every ``zarr.json``
+bounded, checked against the schema and against the metadata checksums), and zarr then reads
+the store through :func:`.files.checked_store`, which refuses a chunk file that is not a
+regular file or is larger than its chunk may be; such a chunk is damage of its map like any
+other.  A store without metadata checksums (an older genexplore) is read with a
+:class:`~.files.StoreWarning`.
+
+Unfinished maps (those without ``done``) are never read; :meth:`SnapshotStore.warn_unfinished`
+(called by evaluation and training) warns, one line, how many maps of the split are left out,
+rather than refusing: a store being generated can be tried while its writer runs, and the
+tables say how many snapshots each level had.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import stat
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -30,11 +44,17 @@ import numpy as np
 
 from genexplore.core.config import check_int
 from genexplore.core.errors import DataError, InputError
+from genexplore.datagen.store.files import (
+    ChunkFileError,
+    StoreMeta,
+    StoreWarning,
+    checked_store,
+    read_metadata,
+)
 from genexplore.datagen.store.schema import (
     CHECKSUM_COLUMNS,
     FILL_VALUES,
     SMALL_ARRAYS,
-    check_format,
     checksum,
     record_checksum,
 )
@@ -93,13 +113,12 @@ class SnapshotStore:
     ``SnapshotStore`` to see maps written since.
     """
 
-    def __init__(self, path: Path, group) -> None:
+    def __init__(self, path: Path, group, meta: StoreMeta) -> None:
         self.path = path
         self._root = group
-        self.attrs: dict[str, Any] = dict(group.attrs)
-        self.splits: list[str] = sorted(
-            name for name in group.group_keys() if "snapshots" in group[name]
-        )
+        self._meta = meta
+        self.attrs: dict[str, Any] = dict(meta.root_attrs)
+        self.splits: list[str] = sorted(meta.layouts)
         self._small_cache: dict[str, _Small] = {}
         self._groups: dict[str, Any] = {}
         self._arrays: dict[tuple[str, str], Any] = {}
@@ -114,12 +133,16 @@ class SnapshotStore:
             raise FileNotFoundError(f"dataset store {path} does not exist")
         if not path.is_dir() or not (path / "zarr.json").is_file():
             raise InputError(f"{path} is not a genexplore dataset store (no zarr.json)")
+        meta = read_metadata(path)  # every zarr.json checked before zarr reads one
         try:
-            group = zarr.open_group(str(path), mode="r")
+            group = zarr.open_group(store=checked_store(path, meta.bounds, read_only=True), mode="r")
         except Exception as exc:  # zarr raises several types for a bad store
-            raise InputError(f"{path} is not a readable zarr group: {exc}") from None
-        check_format(path, group.attrs)
-        return cls(path, group)
+            raise InputError(f"{path} is not a readable zarr group: {_one_line(exc)}") from None
+        if not meta.checksummed:
+            warnings.warn(f"dataset store {path} has no metadata checksums (written by an older "
+                          "genexplore), so edits of its attributes cannot be found; generate it "
+                          "again to have them checked", StoreWarning, stacklevel=2)
+        return cls(path, group, meta)
 
     # -- metadata ---------------------------------------------------------------------------
     def _group(self, split: str):
@@ -149,21 +172,35 @@ class SnapshotStore:
     def town_version(self) -> str:
         return str(self.attrs.get("town_version"))
 
+    def _layout(self, split: str):
+        self._group(split)  # the split's KeyError
+        return self._meta.layouts[split]
+
     def levels(self, split: str) -> np.ndarray:
-        return np.asarray(self._group(split).attrs["levels"], dtype=float)
+        return np.asarray(self._layout(split).levels, dtype=float)
 
     def n_maps(self, split: str) -> int:
-        return int(self._group(split).attrs["n_maps"])
+        return self._layout(split).n_maps
 
     def n_rollouts(self, split: str) -> int:
-        return int(self._group(split).attrs["n_rollouts"])
+        return self._layout(split).n_rollouts
 
     def shape(self, split: str) -> tuple[int, int]:
-        h, w = self._group(split).attrs["shape"]
-        return int(h), int(w)
+        return self._layout(split).shape
 
     def resolution_m(self, split: str) -> float:
-        return float(self._group(split).attrs["resolution_m"])
+        return self._layout(split).resolution_m
+
+    def warn_unfinished(self, split: str) -> int:
+        """Warn (a :class:`~.files.StoreWarning`, one line) when maps of ``split`` are not
+        finished; returns how many are not."""
+        done = self.done(split)
+        left = int((~done).sum())
+        if left:
+            warnings.warn(f"dataset store {self.path}: {left} of {done.size} map(s) of split "
+                          f"{split!r} are unfinished (an interrupted `dataset generate`) and left "
+                          "out; rerun it to finish the store", StoreWarning, stacklevel=2)
+        return left
 
     def done(self, split: str) -> np.ndarray:
         return self._small_checked(split)["done"].copy()
@@ -203,12 +240,12 @@ class SnapshotStore:
             for lo in range(0, n, step):
                 hi = min(lo + step, n)
                 key = arr.metadata.encode_chunk_key((lo // step,) + (0,) * (arr.ndim - 1))
-                problem = None
-                if not (self.path / split / name / key).is_file():
-                    problem = f"chunk {key} is missing"
-                else:
+                problem = _chunk_file_problem(self.path / split / name / key, key)
+                if problem is None:
                     try:
                         out[lo:hi] = arr[lo:hi]
+                    except ChunkFileError as exc:
+                        problem = f"chunk {key}: {exc}"
                     except _DECODE_ERRORS as exc:
                         problem = f"chunk {key} cannot be decoded ({_one_line(exc)})"
                 if problem is not None:
@@ -250,6 +287,8 @@ class SnapshotStore:
         arr = self._array(split, name)
         try:
             return np.asarray(arr[selection])
+        except ChunkFileError as exc:
+            raise StoreDamagedError(self.path, Damage(split, m, m + 1, name, str(exc))) from None
         except _DECODE_ERRORS as exc:
             raise StoreDamagedError(self.path, Damage(
                 split, m, m + 1, name, f"cannot be decoded ({_one_line(exc)})")) from None
@@ -414,6 +453,20 @@ class SnapshotStore:
                 "levels": per_level,
             }
         return out
+
+
+def _chunk_file_problem(path: Path, key: str) -> str | None:
+    """Why the small chunk file at ``path`` cannot be read (missing, or not a regular file:
+    a symlink, a folder, a fifo), or None."""
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return f"chunk {key} is missing"
+    if stat.S_ISREG(mode):
+        return None
+    kind = ("a symbolic link" if stat.S_ISLNK(mode) else "a folder" if stat.S_ISDIR(mode)
+            else "a device, fifo or socket")
+    return f"chunk file {key} is {kind}, not a regular file"
 
 
 def _dir_size(path: Path) -> int:

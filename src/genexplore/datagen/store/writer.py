@@ -12,12 +12,17 @@ leaves some maps without ``done``, and a restart rewrites exactly those (generat
 deterministic, so rewriting is idempotent).  The store skeleton itself is created in a
 temporary directory (``.<name>.creating-*``) and renamed into place, so a half-created store
 never exists; it writes every chunk of the small per-map arrays, so a chunk file missing later
-is damage.
+is damage, and last the metadata checksums (:func:`.files.write_metadata_checksums`), so the
+store's attributes and array metadata are covered as written.  The checksums are the one
+addition to the files of earlier versions: every other file is byte for byte as before.
 
 Resuming.  An existing store is accepted only when its ``town_version`` and ``config`` equal
 the run's, so a rerun with another seed or config is refused instead of mixing two data sets.
-It is then verified (:meth:`~.reader.SnapshotStore.verify`) and its damaged maps are reset to
-not done, their chunks deleted, so the run generates them again.
+Its metadata must pass the reader's checks (:mod:`.files`; damaged metadata is refused with
+one line: the layout it would rebuild from cannot be trusted).  It is then verified
+(:meth:`~.reader.SnapshotStore.verify`) and its damaged maps are reset to not done, their chunk
+files deleted (whatever they became: a folder, a symlink, a fifo), so the run generates them
+again.
 
 One writer at a time.  :meth:`StoreWriter.open_or_create` holds an OS file lock
 (:func:`genexplore.core.fileio.exclusive_lock`) on ``.<name>.lock`` beside the store
@@ -42,6 +47,7 @@ import numpy as np
 from genexplore.core.config import check_int, config_differences, resume_refused
 from genexplore.core.errors import InputError
 from genexplore.core.fileio import exclusive_lock
+from genexplore.datagen.store.files import checked_store, write_metadata_checksums
 from genexplore.datagen.store.reader import Damage, SnapshotStore
 from genexplore.datagen.store.schema import (
     DATASET_FORMAT,
@@ -249,7 +255,8 @@ class StoreWriter:
                     "rerun with the same options to resume, or write to another store"))
             _remove_partial_files(path)
             damage = reader.verify(progress=progress)
-            writer = cls(path, zarr.open_group(str(path), mode="r+"))
+            store = checked_store(path, reader._meta.bounds, read_only=False)
+            writer = cls(path, zarr.open_group(store=store, mode="r+"))
             writer._reset(damage, {s.name: s for s in splits})
             return writer
         tmp = path.parent / f".{path.name}.creating-{uuid.uuid4().hex}"
@@ -257,6 +264,7 @@ class StoreWriter:
             root = zarr.open_group(str(tmp), mode="w", attributes=attrs)
             for layout in splits:
                 _create_split(root, layout)
+            write_metadata_checksums(tmp, root)
             os.rename(tmp, path)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -276,7 +284,7 @@ class StoreWriter:
                 arr = self._array(d.split, name)
                 for m in range(d.first, d.end):
                     key = arr.metadata.encode_chunk_key((m,) + (0,) * (arr.ndim - 1))
-                    (self.path / d.split / name / key).unlink(missing_ok=True)
+                    _remove(self.path / d.split / name / key)
             if small_chunk:
                 seeds = layouts[d.split].map_seeds if d.split in layouts else None
                 for name in SMALL_ARRAYS:
@@ -291,7 +299,7 @@ class StoreWriter:
         step = arr.chunks[0]
         for c in range(d.first // step, (d.end - 1) // step + 1):
             key = arr.metadata.encode_chunk_key((c,) + (0,) * (arr.ndim - 1))
-            (self.path / d.split / name / key).unlink(missing_ok=True)
+            _remove(self.path / d.split / name / key)
         sl = slice(d.first, d.end)
         if name == "map_seed" and seeds is not None:
             arr[sl] = seeds[sl]
@@ -379,6 +387,15 @@ class StoreWriter:
         if split not in self._seed_cache:
             self._seed_cache[split] = np.asarray(self._split(split)["map_seed"][:], dtype=np.uint64)
         return self._seed_cache[split]
+
+
+def _remove(path: Path) -> None:
+    """Delete a chunk file, whatever it became: a folder with what it holds, a symlink itself
+    (never what it points to), a fifo."""
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    else:
+        path.unlink(missing_ok=True)
 
 
 def _remove_partial_files(path: Path) -> None:
