@@ -8,11 +8,18 @@
   error line and exit code 2; exit 0 when the store is whole.  ``generate`` with the same
   options regenerates what ``verify`` reports;
 * ``rollout-gif`` writes one exploration rollout as an animated GIF.
+
+What a store's reader warns about (:class:`~genexplore.datagen.store.files.StoreWarning`: a
+store without metadata checksums, unfinished maps left out) is printed by these commands and by
+``predictor train``/``evaluate`` as one ``warning: ...`` line on stderr, each message once
+(:func:`store_warnings_as_lines`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import warnings
 from pathlib import Path
 from typing import Optional
 
@@ -33,6 +40,29 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+
+@contextlib.contextmanager
+def store_warnings_as_lines():
+    """Within the block, print each store warning once as one ``warning: ...`` line on
+    stderr (Python's own form spends two lines on a file name and a source line)."""
+    from genexplore.datagen.store.files import StoreWarning
+
+    seen: set[str] = set()
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", StoreWarning)
+        shown = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if not issubclass(category, StoreWarning):
+                return shown(message, category, filename, lineno, file, line)
+            text = " ".join(str(message).split())
+            if text not in seen:
+                seen.add(text)
+                typer.echo(f"warning: {text}", err=True)
+
+        warnings.showwarning = show
+        yield
 
 
 def _load_config_file(path: Path):
@@ -141,8 +171,9 @@ def generate(
     cfg = resolve_config(config_file=config, paper_scale=paper_scale, seed=seed,
                          train_maps=train_maps, test_maps=test_maps,
                          train_rollouts=train_rollouts, test_rollouts=test_rollouts)
-    result = generate_dataset(cfg, out, workers=workers, backend=backend,
-                              ray_address=ray_address, progress=progress)
+    with store_warnings_as_lines():
+        result = generate_dataset(cfg, out, workers=workers, backend=backend,
+                                  ray_address=ray_address, progress=progress)
     for line in result.repaired:
         typer.echo(f"regenerated: {line}", err=True)
     typer.echo(
@@ -169,7 +200,8 @@ def info(
     """Summarise a data set store: versions, done maps, snapshots per split and level, size."""
     from genexplore.datagen.store import SnapshotStore
 
-    s = SnapshotStore.open(path).summary()
+    with store_warnings_as_lines():
+        s = SnapshotStore.open(path).summary()
     if as_json:
         typer.echo(json.dumps(s, indent=2, default=str))
         return
@@ -194,7 +226,8 @@ def verify(
     """Check every finished map against its checksums; exit 2 if any is damaged."""
     from genexplore.datagen.store import SnapshotStore
 
-    store = SnapshotStore.open(path)
+    with store_warnings_as_lines():
+        store = SnapshotStore.open(path)
     damage = store.verify(progress=progress)
     for d in damage:
         typer.echo(d.describe(store.path))

@@ -22,6 +22,7 @@ from typing import Optional
 
 import typer
 
+from genexplore.cli.dataset_cmd import store_warnings_as_lines
 from genexplore.core.errors import InputError
 
 app = typer.Typer(help="Train, evaluate and list map predictors.", no_args_is_help=True,
@@ -146,8 +147,9 @@ def train_cmd(
         log_every=log_every, device=device, threads=threads, ema_decay=ema_decay, stage=stage,
         progress=progress, data=DataConfig(dihedral=dihedral, large_mask_prob=large_mask_prob),
     )
-    result = train(model, data, out, config, model_config=overrides or None,
-                   init_from=init_from, resume=resume)
+    with store_warnings_as_lines():
+        result = train(model, data, out, config, model_config=overrides or None,
+                       init_from=init_from, resume=resume)
     typer.echo(f"{result.final}: {model} after {result.steps} steps "
                f"({result.elapsed_s / 60:.1f} min, final loss {result.final_loss:.4f})")
 
@@ -184,9 +186,10 @@ def evaluate_cmd(
         raise InputError(f"--levels must be comma-separated fractions, got {levels!r}") from None
     if not data.exists():
         raise FileNotFoundError(f"--data: dataset store {data} does not exist")
-    result = evaluate(data, specs, out, levels=level_values, max_per_level=max_per_level,
-                      n_threads=threads, n_samples=samples, split=split, seed=seed,
-                      progress=progress, fid=fid)
+    with store_warnings_as_lines():
+        result = evaluate(data, specs, out, levels=level_values, max_per_level=max_per_level,
+                          n_threads=threads, n_samples=samples, split=split, seed=seed,
+                          progress=progress, fid=fid)
     typer.echo(result.markdown_path.read_text())
     typer.echo(f"wrote {result.csv_path}, {result.markdown_path}"
                + (f", {result.figure_path}" if result.figure_path else ""))

@@ -199,6 +199,7 @@ class SnapshotBatches:
                 f"dataset store {store.path} has no split {self.config.split!r}; "
                 f"splits: {', '.join(store.splits) or 'none'}"
             )
+        store.warn_unfinished(self.config.split)  # one line: training sees only finished maps
         self.resolution = check_int("resolution", resolution, 1)
         self.batch_size = check_int("batch_size", batch_size, 1)
         self.seed = check_int("seed", seed, 0)

@@ -194,6 +194,7 @@ def evaluate(
     if split not in store.splits:
         raise InputError(f"dataset store {store.path} has no split {split!r}; "
                          f"splits: {', '.join(store.splits) or 'none'}")
+    store.warn_unfinished(split)  # one line: the tables have fewer snapshots per level
     levels = tuple(float(v) for v in levels)
     level_rows = {lv: select_rows(store, split, lv, max_per_level, seed) for lv in levels}
     if not any(len(r) for r in level_rows.values()):

@@ -327,7 +327,7 @@ def _checked_get(root: Path, key: str, bound: int, prototype, byte_range):
     except OSError as exc:  # ELOOP: a symbolic link (O_NOFOLLOW)
         kind = "a symbolic link" if path.is_symlink() else f"unreadable ({exc.strerror})"
         raise ChunkFileError(f"chunk file {path} is {kind}, not a regular file") from None
-    with os.fdopen(fd, "rb") as fh:
+    try:
         st = os.fstat(fd)
         if stat.S_ISDIR(st.st_mode):
             raise ChunkFileError(f"chunk file {path} is a folder, not a regular file")
@@ -336,6 +336,11 @@ def _checked_get(root: Path, key: str, bound: int, prototype, byte_range):
         if st.st_size > bound:
             raise ChunkFileError(f"chunk file {path} holds {st.st_size} bytes, more than its "
                                  f"chunk may ({bound})")
+        fh = os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+    with fh:
         if byte_range is None:
             data = fh.read(bound)
         else:
