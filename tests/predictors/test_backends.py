@@ -94,13 +94,68 @@ def test_digest_follows_the_weights_and_the_input_shape(tiny_lama):
     assert d0 != backends.module_digest(net, [(1, 1, 32, 32)])
 
 
-def test_cache_entry_is_used_only_when_its_checksum_matches(tmp_path):
+@pytest.fixture
+def key_home(tmp_path, monkeypatch):
+    """The cache's secret in a private folder of the test (never the user's own)."""
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    monkeypatch.setenv("GENEXPLORE_CACHE_DIR", str(tmp_path / "cache"))
+    return tmp_path / "config" / "genexplore"
+
+
+def test_cache_entry_is_used_only_when_its_tag_matches(key_home, tmp_path):
+    import hashlib
+
+    secret = backends.cache_secret()
+    assert len(secret) == 32 and backends.cache_secret() == secret  # made once, then kept
+    assert (key_home / backends.KEY_NAME).stat().st_mode & 0o777 == 0o600
+    assert key_home.stat().st_mode & 0o777 == 0o700
     path = tmp_path / "onnx" / "abc.onnx"
-    backends._write_cached(path, b"graph bytes")
-    assert backends._read_cached(path) == b"graph bytes"
-    path.write_bytes(b"graph bytez")  # damaged or changed behind our back
-    assert backends._read_cached(path) is None
-    assert backends._read_cached(tmp_path / "missing.onnx") is None
+    backends._write_cached(path, b"graph bytes", secret)
+    assert backends._read_cached(path, secret) == b"graph bytes"
+    # another graph with its digest recomputed, as a writer of the cache folder could
+    path.write_bytes(b"other graph")
+    for forged in (hashlib.sha256(b"other graph").hexdigest(),
+                   backends._tag(b"\0" * 32, "abc", b"other graph")):
+        path.with_name("abc.onnx.tag").write_text(forged + "\n")
+        assert backends._read_cached(path, secret) is None
+    # a whole entry moved under another entry's name
+    backends._write_cached(tmp_path / "onnx" / "def.onnx", b"graph of def", secret)
+    for suffix in ("", ".tag"):
+        (tmp_path / "onnx" / f"abc.onnx{suffix}").write_bytes(
+            (tmp_path / "onnx" / f"def.onnx{suffix}").read_bytes())
+    assert backends._read_cached(path, secret) is None
+    assert backends._read_cached(tmp_path / "missing.onnx", secret) is None
+    import os
+    os.mkfifo(tmp_path / "onnx" / "fifo.onnx")  # refused from its type, never opened blocking
+    (tmp_path / "onnx" / "fifo.onnx.tag").write_text("0" * 64)
+    assert backends._read_cached(tmp_path / "onnx" / "fifo.onnx", secret) is None
+
+
+@pytest.mark.parametrize("what", ["folder open to others", "key readable by others", "key a symlink"])
+def test_an_untrusted_secret_is_not_used(key_home, what):
+    import os
+
+    assert backends.cache_secret() is not None
+    key = key_home / backends.KEY_NAME
+    if what == "folder open to others":
+        key_home.chmod(0o777)
+    elif what == "key readable by others":
+        key.chmod(0o644)
+    else:
+        key.rename(key_home / "real")
+        os.symlink(key_home / "real", key)
+    with pytest.warns(UserWarning, match="ONNX graph cache not used"):
+        assert backends.cache_secret() is None
+
+
+def test_the_cache_key_follows_the_weights_and_the_exporter(tiny_lama, monkeypatch):
+    from importlib import metadata
+
+    k0 = backends.cache_key(tiny_lama.model, [(1, 1, 32, 32)])
+    real = metadata.version
+    monkeypatch.setattr(metadata, "version",
+                        lambda name: "0.0-other" if name == "onnxscript" else real(name))
+    assert backends.cache_key(tiny_lama.model, [(1, 1, 32, 32)]) != k0
 
 
 def test_loading_weights_drops_converted_graphs(tiny_lama):
@@ -111,9 +166,8 @@ def test_loading_weights_drops_converted_graphs(tiny_lama):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("backend", ["onnx", "openvino"])
-def test_lama_backend_outputs_close_to_torch_eager(backend, tmp_path, monkeypatch):
+def test_lama_backend_outputs_close_to_torch_eager(backend, tmp_path, monkeypatch, key_home):
     pytest.importorskip("onnxruntime" if backend == "onnx" else "openvino")
-    monkeypatch.setenv("GENEXPLORE_CACHE_DIR", str(tmp_path))
     torch.manual_seed(0)
     eager = LamaPredictor(LamaConfig(**TINY_LAMA))
     other = LamaPredictor(LamaConfig(**TINY_LAMA), backend=backend)
@@ -126,8 +180,8 @@ def test_lama_backend_outputs_close_to_torch_eager(backend, tmp_path, monkeypatc
     # another batch size through the same converted graph
     assert np.abs(other.predict(cells) - ref[0]).max() <= TOLERANCE
     if backend == "onnx":  # the export was cached, with its checksum
-        cached = sorted((tmp_path / "onnx").glob("*.onnx"))
-        assert len(cached) == 1 and cached[0].with_name(cached[0].name + ".sha256").is_file()
+        cached = sorted((tmp_path / "cache" / "onnx").glob("*.onnx"))
+        assert len(cached) == 1 and cached[0].with_name(cached[0].name + ".tag").is_file()
         # a fresh predictor reuses it instead of exporting again
         monkeypatch.setattr(backends.ExportedModule, "_onnx_bytes",
                             lambda *a: pytest.fail("exported again despite the cache"))
@@ -138,9 +192,8 @@ def test_lama_backend_outputs_close_to_torch_eager(backend, tmp_path, monkeypatc
 
 @pytest.mark.slow
 @pytest.mark.parametrize("backend", ["onnx", "openvino"])
-def test_ldm_backend_samples_close_to_torch_eager(backend, tmp_path, monkeypatch):
+def test_ldm_backend_samples_close_to_torch_eager(backend, tmp_path, monkeypatch, key_home):
     pytest.importorskip("onnxruntime" if backend == "onnx" else "openvino")
-    monkeypatch.setenv("GENEXPLORE_CACHE_DIR", str(tmp_path))
     eager = LatentDiffusionPredictor(LatentDiffusionConfig(**TINY_LDM), seed=0)
     other = LatentDiffusionPredictor(LatentDiffusionConfig(**TINY_LDM), backend=backend)
     other.load_state_dict(eager.state_dict())
@@ -148,3 +201,41 @@ def test_ldm_backend_samples_close_to_torch_eager(backend, tmp_path, monkeypatch
     ref = eager.predict(cells, n_samples=3, generator=5)
     out = other.predict(cells, n_samples=3, generator=5)
     assert np.abs(out - ref).max() <= TOLERANCE
+
+
+@pytest.mark.slow
+def test_a_swapped_graph_with_a_recomputed_digest_is_not_used(tmp_path, monkeypatch, key_home):
+    """Another valid graph (a model with other weights) put in an entry's place, its
+    ``.sha256`` and ``.tag`` recomputed from its bytes: exported again, never run."""
+    import hashlib
+
+    pytest.importorskip("onnxruntime")
+    torch.manual_seed(0)
+    eager = LamaPredictor(LamaConfig(**TINY_LAMA))
+    torch.manual_seed(1)
+    stranger = LamaPredictor(LamaConfig(**TINY_LAMA))
+    cells = _cells(40)
+    onnx = LamaPredictor(LamaConfig(**TINY_LAMA), backend="onnx")
+    onnx.load_state_dict(eager.state_dict())
+    onnx.predict(cells)
+    entry = next((tmp_path / "cache" / "onnx").glob("*.onnx"))
+    other = LamaPredictor(LamaConfig(**TINY_LAMA), backend="onnx")
+    other.load_state_dict(stranger.state_dict())
+    wrong = other.predict(cells)
+    graphs = sorted((tmp_path / "cache" / "onnx").glob("*.onnx"))
+    swapped = next(g for g in graphs if g != entry).read_bytes()
+    entry.write_bytes(swapped)
+    digest = hashlib.sha256(swapped).hexdigest()
+    entry.with_name(entry.name + ".sha256").write_text(digest + "\n")
+    entry.with_name(entry.name + ".tag").write_text(digest + "\n")
+    exports = []
+    real = backends.ExportedModule._onnx_bytes
+    monkeypatch.setattr(backends.ExportedModule, "_onnx_bytes",
+                        lambda self, *a: exports.append(1) or real(self, *a))
+    again = LamaPredictor(LamaConfig(**TINY_LAMA), backend="onnx")
+    again.load_state_dict(eager.state_dict())
+    out = again.predict(cells)
+    assert exports == [1]  # the swapped entry was refused and the graph exported afresh
+    ref = eager.predict(cells)
+    assert np.abs(out - ref).max() <= TOLERANCE
+    assert np.abs(wrong - ref).max() > 10 * TOLERANCE  # the swap would have shown
