@@ -4,6 +4,7 @@ layout (a deleted split, deleted arrays) is checked, not taken from what is on d
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import warnings
 
@@ -60,7 +61,6 @@ def test_edited_metadata_fails_verify_with_one_line(whole_store, capsys, edit):
     assert main(["dataset", "verify", str(whole_store), "--no-progress"]) == 2
     line = _one_error_line(capsys)
     assert line.startswith(f"error: dataset store {whole_store}: "), line
-    import re
     assert re.search(message, line), line
     with pytest.raises(DataError):
         SnapshotStore.open(whole_store)
@@ -160,7 +160,7 @@ def test_damaged_metadata_is_one_input_error_line_naming_the_file(gen_copy, tmp_
                   "--out", str(tmp_path / "run"), "--no-progress"]):
         assert main(argv) == 2, argv
         line = _one_error_line(capsys)
-        assert want in line and str(path / file) in line or want in line and str(path) in line, line
+        assert line.startswith(f"error: dataset store {path}") and want in line, line
     with pytest.raises(InputError, match="dataset store"):
         generate_dataset(cfg, path, workers=1, progress=False)
 
@@ -182,9 +182,9 @@ def test_unfinished_maps_are_one_warning_line_in_evaluate(tmp_path, capsys):
     from tests.helpers.predictors import write_tiny_store
 
     path = write_tiny_store(tmp_path / "tiny.zarr")
-    done = path / "test" / "done"
     import zarr
-    arr = zarr.open_array(str(done), mode="r+")
+
+    arr = zarr.open_array(str(path / "test" / "done"), mode="r+")
     flags = np.asarray(arr[:])
     flags[1] = False
     arr[:] = flags
@@ -203,10 +203,11 @@ def test_unfinished_maps_are_one_warning_line_in_evaluate(tmp_path, capsys):
 
 
 def test_unfinished_maps_are_one_warning_line_in_train(tmp_path, capsys):
+    import zarr
+
     from tests.helpers.predictors import TINY_LAMA, write_tiny_store
 
     path = write_tiny_store(tmp_path / "tiny.zarr")
-    import zarr
     arr = zarr.open_array(str(path / "train" / "done"), mode="r+")
     arr[4:6] = False
     opts = [x for k, v in TINY_LAMA.items() for x in ("--model-option", f"{k}={v}")]

@@ -11,6 +11,9 @@ Schema (``format = "genexplore-dataset-v2"``; readers may rely on every name bel
                 config        resolved DatasetConfig as a dict (genexplore.core.config.to_dict)
                 seed          the data set seed
                 created_by    "genexplore <version>"
+                metadata_checksums  {name: 16 hex digits}: checksums of every other root
+                              attribute, split attribute and array metadata, written at
+                              creation (:mod:`.files`; stores of older versions lack it)
     <split>/   (one group per split, e.g. "train", "test")
       group attrs: levels (list of coverage fractions), n_maps, n_rollouts, shape [H, W],
                    resolution_m, split_key (the integer that seeds the split's maps)
