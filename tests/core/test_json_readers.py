@@ -56,8 +56,8 @@ def test_trial_log_arrays_with_a_header_beyond_the_file_are_a_data_error(saved_l
     with zipfile.ZipFile(folder / "arrays.npz", "w", zipfile.ZIP_DEFLATED) as zf:
         for name, data in members.items():
             zf.writestr(name, data)
-    with pytest.raises(DataError, match=r"arrays.npz: damaged .*array truth is truncated or damaged: its header "
-                                        r"declares shape \(5000, 5000\) of \|V100000") as info:
+    with pytest.raises(DataError, match=r"arrays.npz: array truth has dtype \|V100000; a trial log holds "
+                                        r"uint8 numbers there") as info:
         TrialLog.load(folder)
     assert "\n" not in str(info.value)
 

@@ -46,7 +46,10 @@ def test_every_message_decodes_and_counts_match(log, tmp_path):
     n_robots = log.trajectory_m.shape[1]
     assert len(msgs["/map"]) == len(log.frames["time_s"])  # one per animation frame
     assert len(msgs["/robot_0/pose"]) == len(log.trajectory_time_s)
-    assert len(msgs["/predicted_map"]) == len(msgs["/tasks"]) == len(log.snapshots)
+    assert len(msgs["/tasks"]) == len(log.snapshots)
+    # a prediction for every step where it changed, not only the snapshots'
+    assert [t for t, _ in msgs["/predicted_map"]] == [round(t * 1e9) for t in log.predictions["time_s"]]
+    assert len(msgs["/predicted_map"]) > len(log.snapshots)
     assert schemas["/map"] == schemas["/predicted_map"] == "nav_msgs/msg/OccupancyGrid"
     assert schemas["/robot_0/pose"] == "geometry_msgs/msg/PoseStamped"
     assert schemas["/robot_0/path"] == "nav_msgs/msg/Path"
@@ -101,9 +104,13 @@ def test_decoded_map_is_the_team_map_cell_for_cell(log, tmp_path):
     # entropy in percent of a bit, prediction in percent
     ent = np.asarray(msgs["/generative_entropy"][k][1].data, dtype=np.int16).reshape(h, w)
     assert np.array_equal(ent, np.round(log.frames["entropy"][k] / 255.0 * 100))
-    snap = list(log.snapshots.values())[-1]
-    pred = np.asarray(msgs["/predicted_map"][-1][1].data, dtype=np.int16).reshape(h, w)
-    assert np.array_equal(pred, np.round(np.clip(snap["prediction"], 0, 1) * 100))
+    for (_, msg), q in zip(msgs["/predicted_map"], log.predictions["maps"]):
+        pred = np.asarray(msg.data, dtype=np.int16).reshape(h, w)
+        assert np.array_equal(pred, np.round(q / 255 * 100))
+    snap = list(log.snapshots.values())[-1]  # quantised to 1/255: its percent is off by <= 1
+    k = int(np.searchsorted(log.predictions["time_s"], float(snap["time_s"]) + 1e-9)) - 1
+    pred = np.asarray(msgs["/predicted_map"][k][1].data, dtype=np.int16).reshape(h, w)
+    assert np.abs(pred - np.clip(snap["prediction"], 0, 1) * 100).max() <= 0.5 + 100 / 255 / 2
 
 
 def test_log_without_frames_uses_snapshots_and_final_map(log, tmp_path):

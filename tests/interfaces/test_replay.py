@@ -115,8 +115,10 @@ def test_replay_data_round_trips(log):
     traj = np.frombuffer(blob[header["index"]["trajectory"]["offset"]:][:header["index"]["trajectory"]["length"]],
                          dtype=np.float32).reshape(log.trajectory_m.shape)
     assert np.array_equal(traj, log.trajectory_m)
-    errs = part("errors")
-    assert errs.shape == (len(log.snapshots),) + log.truth.shape and set(np.unique(errs)) <= {0, 1, 2, 3, 4}
+    errs = np.bitwise_xor.accumulate(part("errors"), axis=0)
+    assert errs.shape == (len(log.predictions["time_s"]),) + log.truth.shape
+    assert set(np.unique(errs)) <= {0, 1, 2, 3, 4}
+    assert header["prediction_time_s"] == pytest.approx(list(log.predictions["time_s"]))
     assert header["map_time_s"] == pytest.approx(list(log.frames["time_s"]))
 
 
@@ -130,3 +132,16 @@ def test_replay_cli(tmp_path, capsys, log):
     assert main(["replay", str(tmp_path / "nope"), "--out", str(tmp_path / "x.html")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "missing log.json" in err and not (tmp_path / "x.html").exists()
+
+
+def test_the_prediction_layer_follows_the_run(log):
+    """At every logged time the page shows the latest step's prediction, not the last snapshot's
+    (a page showed the prediction of 122.5 s at 300 s beside the accuracy of 300 s)."""
+    header, _ = replay_data(log)
+    shown = header["prediction_time_s"]
+    assert header["every_step_prediction"] and len(shown) > len(log.snapshots)
+    assert shown[-1] > max(float(s["time_s"]) for s in log.snapshots.values())
+    changed = list(log.predictions["time_s"])
+    for t in log.series["time_s"]:
+        k = int(np.searchsorted(shown, t + 1e-9)) - 1
+        assert shown[k] == pytest.approx(max(c for c in changed if c <= t + 1e-9))

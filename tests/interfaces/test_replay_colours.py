@@ -20,8 +20,11 @@ from tests.helpers.missions import tiny_trial
 
 @pytest.fixture(scope="module")
 def crafted():
-    """The tiny trial with its first snapshot's prediction replaced: right everywhere but at
-    one occupied cell predicted free (0.2) and one free cell predicted occupied (0.9)."""
+    """The tiny trial with its first snapshot's prediction (and the step's prediction the log
+    keeps for that time) replaced: right everywhere but at one occupied cell predicted free
+    (0.2) and one free cell predicted occupied (0.9)."""
+    from genexplore.mission.log import quantise_prediction
+
     log = copy.copy(tiny_trial())
     truth = np.asarray(log.truth)
     pred = np.where(truth == OCCUPIED, 0.8, 0.1)
@@ -30,20 +33,30 @@ def crafted():
     pred[wrong_free], pred[wrong_occ] = 0.2, 0.9
     first = next(iter(log.snapshots))
     log.snapshots = {**log.snapshots, first: {**log.snapshots[first], "prediction": pred}}
+    maps = log.predictions["maps"].copy()
+    maps[_at(log.predictions["time_s"], float(log.snapshots[first]["time_s"]))] = quantise_prediction(pred)
+    log.predictions = {**log.predictions, "maps": maps}
     return log, pred, wrong_free, wrong_occ
 
 
-def _page_image(header, blob, k):
-    """The RGB picture the page paints for snapshot ``k``: error classes through the palette."""
+def _at(times, t):
+    """The index of the prediction shown at time ``t``: the latest at or before it."""
+    return int(np.searchsorted(np.asarray(times), t + 1e-9)) - 1
+
+
+def _page_image(header, blob, t):
+    """The RGB picture the page paints at time ``t``: the error classes (stored as XOR
+    differences, undone as the page does) through the palette."""
     e = header["index"]["errors"]
-    classes = np.frombuffer(blob, np.uint8)[e["offset"]:e["offset"] + e["length"]].reshape(e["shape"])[k]
+    classes = np.frombuffer(blob, np.uint8)[e["offset"]:e["offset"] + e["length"]].reshape(e["shape"])
+    classes = np.bitwise_xor.accumulate(classes, axis=0)[_at(header["prediction_time_s"], t)]
     return np.asarray(header["palettes"]["error"], dtype=np.uint8)[classes]
 
 
 def test_wrongly_free_is_green_and_wrongly_occupied_is_blue(crafted):
     log, pred, wrong_free, wrong_occ = crafted
     header, blob = replay_data(log)
-    img = _page_image(header, blob, 0)
+    img = _page_image(header, blob, float(next(iter(log.snapshots.values()))["time_s"]))
     r, g, b = (int(v) for v in img[wrong_free])
     assert (r, g, b) == viz.WRONG_FREE_RGB and g > max(r, b)  # green
     r, g, b = (int(v) for v in img[wrong_occ])
@@ -58,9 +71,9 @@ def test_wrongly_free_is_green_and_wrongly_occupied_is_blue(crafted):
 def test_every_snapshot_is_painted_as_the_figures_paint_it(crafted):
     log, *_ = crafted
     header, blob = replay_data(log)
-    for k, snap in enumerate(log.snapshots.values()):
+    for snap in log.snapshots.values():
         want = viz.prediction_error_image(np.asarray(snap["prediction"]) >= 0.5, log.truth)
-        np.testing.assert_array_equal(_page_image(header, blob, k), want)
+        np.testing.assert_array_equal(_page_image(header, blob, float(snap["time_s"])), want)
 
 
 def test_the_legend_names_each_error_colour(crafted, tmp_path):

@@ -22,7 +22,7 @@ def test_missing_arrays_is_named(saved):
 def test_truncated_arrays_is_refused(saved):
     data = (saved / "arrays.npz").read_bytes()
     (saved / "arrays.npz").write_bytes(data[: len(data) // 2])
-    with pytest.raises(DataError, match="arrays.npz: damaged"):
+    with pytest.raises(DataError, match="arrays.npz is not a readable .npz archive"):
         TrialLog.load(saved)
 
 

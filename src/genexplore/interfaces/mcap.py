@@ -10,7 +10,9 @@ Topics (every stamp and log time is the trial's *simulated* time, starting at 0 
   100 occupied, at every step where the log holds a team map (each animation frame when the
   trial recorded frames, otherwise each snapshot plus the final map);
 * ``/predicted_map`` (``OccupancyGrid``): the predicted occupancy probability in percent, at
-  each snapshot (the log keeps the prediction only there);
+  every prediction step where it changed (the log keeps each step's prediction quantised to
+  1/255, see :mod:`genexplore.mission.log`; a log of older code has them only at the
+  snapshots);
 * ``/generative_entropy`` (``OccupancyGrid``): 0-100 for 0-1 bit, beside each ``/map``;
 * ``/robot_<i>/pose`` (``geometry_msgs/msg/PoseStamped``) at every trajectory step, heading
   along the direction of travel (the log keeps positions only);
@@ -206,6 +208,11 @@ def _reward_colour(v: float) -> dict[str, float]:
     return {"r": v, "g": 0.4 + 0.5 * v, "b": 1.0 - v, "a": 0.9}
 
 
+def predicted_percent(quantised: np.ndarray) -> np.ndarray:
+    """``int8`` 0-100 occupancy percent of a quantised prediction (0-255 for probability 0-1)."""
+    return np.round(np.asarray(quantised, dtype=np.float64) * (100.0 / 255.0)).astype(np.int8)
+
+
 def map_steps(log) -> list[tuple[float, np.ndarray, np.ndarray]]:
     """``(time_s, team map cells, entropy in bits)`` at every step where the log has a team map:
     each animation frame, or (without frames) each snapshot and the final map."""
@@ -249,9 +256,9 @@ def export_mcap(log_or_dir, out: str | Path) -> Path:
         raise InputError("MCAP export needs the 'ros' extra: pip install 'genexplore[ros]' "
                          "(mcap, mcap-ros2-support)") from None
     from genexplore.core.fileio import atomic_path
-    from genexplore.mission.log import TrialLog
+    from genexplore.mission.log import TrialLog, validate_log
 
-    log = log_or_dir if isinstance(log_or_dir, TrialLog) else TrialLog.load(log_or_dir)
+    log = validate_log(log_or_dir) if isinstance(log_or_dir, TrialLog) else TrialLog.load(log_or_dir)
     out = Path(out)
     res, origin = log.resolution_m, log.origin_m
     traj = np.asarray(log.trajectory_m, dtype=np.float64)
@@ -283,10 +290,10 @@ def export_mcap(log_or_dir, out: str | Path) -> Path:
             ks = corners[i][corners[i] < last].tolist() + [last]
             poses = [stamped[i][k] for k in ks]
             put(t, f"/robot_{i}/path", "nav_msgs/msg/Path", {"header": _header(t), "poses": poses})
+    for t, q in zip(*log.prediction_steps()):
+        put(t, "/predicted_map", grid, _grid_msg(t, predicted_percent(q), res, origin))
     for snap in log.snapshots.values():
         t = float(snap["time_s"])
-        pred = np.round(np.clip(np.asarray(snap["prediction"], dtype=np.float64), 0, 1) * 100)
-        put(t, "/predicted_map", grid, _grid_msg(t, pred.astype(np.int8), res, origin))
         tasks = np.asarray(snap["tasks_m"], dtype=np.float64).reshape(-1, 2)
         markers = [{"header": _header(t), "ns": "tasks", "id": 0, "action": 3}]  # DELETEALL
         for j, ((x, y), r) in enumerate(zip(tasks, task_rewards(log, snap))):
@@ -342,8 +349,11 @@ def expected_counts(log) -> dict[str, int]:
     """Messages per topic that :func:`export_mcap` writes for ``log``."""
     n_maps = len(map_steps(log))
     counts = {"/map": n_maps, "/generative_entropy": n_maps, "/tf": len(log.trajectory_time_s)}
+    n_predictions = len(log.prediction_steps()[0])
+    if n_predictions:
+        counts["/predicted_map"] = n_predictions
     if log.snapshots:
-        counts["/predicted_map"] = counts["/tasks"] = len(log.snapshots)
+        counts["/tasks"] = len(log.snapshots)
     for i in range(log.trajectory_m.shape[1]):
         counts[f"/robot_{i}/pose"] = len(log.trajectory_time_s)
         counts[f"/robot_{i}/path"] = n_maps

@@ -3,11 +3,14 @@ fetched), to scrub through a run in any browser and to send to a colleague.
 
 The page has a time slider and a play button; layers (truth, team map, the predicted map in
 the paper's error colours, generative entropy); the robots' paths and the tasks; and the
-explored / accuracy curves with a cursor at the current time.
+explored / accuracy curves with a cursor at the current time.  The predicted-map layer follows
+the run: it shows the prediction of the latest prediction step at or before the slider's time
+(the log keeps every step's prediction, see :mod:`genexplore.mission.log`; a log of older code
+has them only at the snapshots, and the page then says which snapshot it shows).
 
 To keep the file small every map is ``uint8`` (entropy quantised to 32 levels of a bit), each
-map is stored as its difference from the one before (XOR for the team map: few cells change
-between two frames), and everything is packed into one zlib stream, base64-encoded, that the
+map is stored as its difference from the one before (XOR for the team map and the error
+classes: few cells change between two frames), and everything is packed into one zlib stream, base64-encoded, that the
 page inflates with the browser's ``DecompressionStream("deflate")``.  The grids are drawn in
 the layout of docs/conventions.md: row 0 at the bottom, origin at the lower-left corner of cell
 ``[0, 0]``.
@@ -73,10 +76,14 @@ def replay_data(log) -> tuple[dict[str, Any], bytes]:
     ent_d[1:] -= ent[:-1]  # uint8 wrap-around; the page adds them back modulo 256
     snaps = list(log.snapshots.values())
     truth = np.asarray(log.truth, dtype=np.uint8)
-    errors = np.stack([_error_classes(s["prediction"], truth) for s in snaps]) if snaps else \
+    pred_times, pred_maps = log.prediction_steps()
+    # q >= 128 exactly where the probability is >= 0.5 (mission.log's quantisation)
+    errors = np.stack([_error_classes(q >= 128, truth) for q in pred_maps]) if len(pred_maps) else \
         np.zeros((0,) + truth.shape, dtype=np.uint8)
+    errors_d = errors.copy()
+    errors_d[1:] ^= errors[:-1]
     traj = np.asarray(log.trajectory_m, dtype=np.float32)
-    parts = {"truth": truth, "cells": cells_d, "entropy": ent_d, "errors": errors,
+    parts = {"truth": truth, "cells": cells_d, "entropy": ent_d, "errors": errors_d,
              "trajectory": traj}
     blob, index, offset = [], {}, 0
     for name, arr in parts.items():
@@ -102,6 +109,8 @@ def replay_data(log) -> tuple[dict[str, Any], bytes]:
         "trajectory_time_s": [round(float(t), 4) for t in log.trajectory_time_s],
         "map_time_s": [round(t, 4) for t, _, _ in steps],
         "snapshot_time_s": [float(s["time_s"]) for s in snaps],
+        "prediction_time_s": [round(float(t), 4) for t in pred_times],
+        "every_step_prediction": log.predictions is not None,
         "entropy_levels": ENTROPY_LEVELS, "curves": curves, "tasks": tasks,
         "palettes": _palettes(), "index": index,
     }
@@ -112,9 +121,9 @@ def write_replay(log_or_dir, out: str | Path) -> Path:
     """Write the replay page of a trial log (a :class:`~genexplore.mission.TrialLog` or its
     folder) to ``out`` (atomically); returns ``out``."""
     from genexplore.core.fileio import atomic_path
-    from genexplore.mission.log import TrialLog
+    from genexplore.mission.log import TrialLog, validate_log
 
-    log = log_or_dir if isinstance(log_or_dir, TrialLog) else TrialLog.load(log_or_dir)
+    log = validate_log(log_or_dir) if isinstance(log_or_dir, TrialLog) else TrialLog.load(log_or_dir)
     header, blob = replay_data(log)
     packed = base64.b64encode(zlib.compress(blob, 9)).decode("ascii")
     page = (_TEMPLATE.replace("__TITLE__", _html_escape(header["title"]))
@@ -189,13 +198,18 @@ function bisect(arr, t) {  // last index with arr[i] <= t, or -1
 (async function main() {
   const buf = await inflate(document.getElementById("blob").textContent);
   const W = H.width, Hh = H.height, N = W * Hh, R = H.n_robots;
-  const truth = view(buf, "truth"), errors = view(buf, "errors"), traj = view(buf, "trajectory");
+  const truth = view(buf, "truth"), traj = view(buf, "trajectory");
   // undo the frame differences once: cells by XOR, entropy by addition modulo 256
   const nMaps = H.map_time_s.length;
   const cells = new Uint8Array(view(buf, "cells")), ent = new Uint8Array(view(buf, "entropy"));
   for (let k = 1; k < nMaps; k++) {
     const a = k * N, b = (k - 1) * N;
     for (let i = 0; i < N; i++) { cells[a + i] ^= cells[b + i]; ent[a + i] = (ent[a + i] + ent[b + i]) & 255; }
+  }
+  const errors = new Uint8Array(view(buf, "errors")), nPred = H.prediction_time_s.length;
+  for (let k = 1; k < nPred; k++) {
+    const a = k * N, b = (k - 1) * N;
+    for (let i = 0; i < N; i++) errors[a + i] ^= errors[b + i];
   }
   const T = H.trajectory_time_s, S = T.length;
   const slider = document.getElementById("slider"), timeText = document.getElementById("time");
@@ -232,13 +246,15 @@ function bisect(arr, t) {  // last index with arr[i] <= t, or -1
   function draw() {
     const k = Number(slider.value), t = T[k], L = layer();
     const m = Math.max(0, bisect(H.map_time_s, t)), s = bisect(H.snapshot_time_s, t);
+    const p = bisect(H.prediction_time_s, t);
     let note = `map at ${H.map_time_s[m].toFixed(1)} s`;
     if (L === "truth") paint(truth, 0, P.state);
     else if (L === "team") paint(cells, m * N, P.state);
     else if (L === "entropy") paint(ent, m * N, P.entropy);
-    else if (s >= 0) { paint(errors, s * N, P.error); note = `prediction of ${H.snapshot_time_s[s].toFixed(1)} s`; }
+    else if (p >= 0) { paint(errors, p * N, P.error); note = `prediction of ${H.prediction_time_s[p].toFixed(1)} s` +
+           (H.every_step_prediction ? "" : " (this log kept predictions at its snapshots only)"); }
     else { paint(new Uint8Array(N), 0, P.error); note = "no prediction yet (first one at " +
-           (H.snapshot_time_s.length ? H.snapshot_time_s[0].toFixed(1) + " s)" : "none logged)"); }
+           (nPred ? H.prediction_time_s[0].toFixed(1) + " s)" : "none logged)"); }
     ctx.imageSmoothingEnabled = false;
     ctx.drawImage(off, 0, 0, mapCanvas.width, mapCanvas.height);
     if (document.getElementById("showtasks").checked && s >= 0) {
