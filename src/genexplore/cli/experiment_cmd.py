@@ -15,7 +15,9 @@ written here a second time: importing :mod:`genexplore.mission.config` loads num
 
 from __future__ import annotations
 
+import contextlib
 import functools
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Optional
 
@@ -251,7 +253,8 @@ def experiment(
     base = MissionConfig(predictor=predictor)
     if comm_range_m is not None:
         overrides["network"] = comm_network(base.network, comm_range_m)
-    mission = dataclasses.replace(base, **overrides)
+    with options_named(MISSION_OPTIONS):
+        mission = dataclasses.replace(base, **overrides)
     town = TownConfig() if size_m is None else TownConfig(size_m=(size_m, size_m))
     config = ExperimentConfig(
         rewards=names, trials=trials, seed=seed, mission=mission, town=town,
@@ -277,6 +280,28 @@ def experiment(
     for path in result.outputs:
         typer.echo(f"  {path}")
     echo_headline(result.out, config)
+
+
+#: MissionConfig fields that experiment's (and explore's) options set: a library error about
+#: one of them is shown under its option.
+MISSION_OPTIONS = {"speed_mps": "--speed-mps", "time_cap_s": "--time-cap-s", "dt_s": "--dt-s",
+                   "n_samples": "--n-samples"}
+
+
+@contextlib.contextmanager
+def options_named(fields: dict[str, str]) -> Iterator[None]:
+    """Prefix a library :class:`InputError` with the option it came from: the option of the
+    field its message starts with (``fields``: field -> option; the library names fields and
+    files, never options)."""
+    try:
+        yield
+    except InputError as exc:
+        text = str(exc)
+        field = next((f for f in fields if text.startswith(f) and not text[len(f):][:1].isalnum()
+                      and text[len(f):][:1] != "_"), None)
+        if field is None:
+            raise
+        raise type(exc)(f"{fields[field]}: {text}") from None
 
 
 def echo_headline(out: Path, config) -> None:

@@ -20,11 +20,13 @@ from genexplore.cli.experiment_cmd import (
     COMM_RANGE_HELP,
     DT_HELP,
     LARGE_MAPS_HELP,
+    MISSION_OPTIONS,
     N_SAMPLES_HELP,
     SIGNALS_HELP,
     SPEED_HELP,
     default_text,
     mission_default,
+    options_named,
 )
 from genexplore.core.errors import InputError
 
@@ -51,6 +53,10 @@ def parse_start(text: str) -> tuple[float, float]:
     return x, y
 
 
+
+
+#: MissionConfig fields set from explore's options: a field's error is shown under the option.
+OPTION_OF_FIELD = {**MISSION_OPTIONS, "robot_radius_m": "--robot-radius-m"}
 
 
 def stall_summary(log) -> str:
@@ -143,7 +149,8 @@ def explore(
         from genexplore.cli.experiment_cmd import comm_network
 
         overrides["network"] = comm_network(base.network, comm_range_m)
-    config = dataclasses.replace(base, **overrides)
+    with options_named(OPTION_OF_FIELD):
+        config = dataclasses.replace(base, **overrides)
     if entropy is not None:
         config = dataclasses.replace(config, entropy=dataclasses.replace(config.entropy, signal=entropy))
     if allocator is not None:
@@ -156,7 +163,15 @@ def explore(
         # drawn as run_trial draws them (from the trial's start stream), so the log's starts are these
         from genexplore.mission.world import mission_streams
 
-        starts_m = choose_starts(grid, config, mission_streams(np.random.default_rng(seed)).starts)
+        try:
+            starts_m = choose_starts(grid, config, mission_streams(np.random.default_rng(seed)).starts)
+        except InputError as exc:
+            if "start_spacing_m" not in str(exc):
+                raise InputError(f"--map {map_path}: {exc}") from None
+            raise InputError(
+                f"--map {map_path}: its largest free region has no {robots} cells "
+                f"{config.start_spacing_m:g} m apart for the team's starts; use fewer --robots or "
+                "give each robot a --start") from None
     n_outside = int((grid.cells == UNKNOWN).sum())
     res = grid.resolution_m
     (ox, oy), (w, h) = grid.origin_m, grid.size_m

@@ -30,6 +30,8 @@ of cell ``[0, 0]``, frame ``map``.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -120,6 +122,24 @@ def msgdef(name: str) -> str:
     visit(short)
     parts = [_DEFS[short]] + [f"MSG: {dep}\n{_DEFS[dep]}" for dep in order]
     return _SEP.join(parts)
+
+
+@contextlib.contextmanager
+def output_file(out: str | Path, what: str) -> Iterator[Path]:
+    """A temporary path beside the output file ``out`` that becomes ``out`` on success
+    (:func:`~genexplore.core.fileio.atomic_path`); an operating-system error while writing names
+    ``out``, not the temporary file (a user never saw that name), and keeps its type."""
+    from genexplore.core.fileio import atomic_path
+
+    out = Path(out)
+    if out.is_dir():
+        raise InputError(f"output file {out} is a folder; name a file to write the {what} to")
+    try:
+        with atomic_path(out) as tmp:
+            yield tmp
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise OSError(exc.errno, f"cannot write the {what} {out}: {reason}") from None
 
 
 # -- messages ---------------------------------------------------------------------------------
@@ -255,7 +275,6 @@ def export_mcap(log_or_dir, out: str | Path) -> Path:
     except ImportError:  # pragma: no cover - depends on the installed extras
         raise InputError("MCAP export needs the 'ros' extra: pip install 'genexplore[ros]' "
                          "(mcap, mcap-ros2-support)") from None
-    from genexplore.core.fileio import atomic_path
     from genexplore.mission.log import TrialLog, validate_log
 
     log = validate_log(log_or_dir) if isinstance(log_or_dir, TrialLog) else TrialLog.load(log_or_dir)
@@ -317,7 +336,7 @@ def export_mcap(log_or_dir, out: str | Path) -> Path:
         put(t, "/tf", "tf2_msgs/msg/TFMessage", {"transforms": transforms})
     queue.sort(key=lambda m: (m[0], m[1]))
 
-    with atomic_path(out) as tmp, open(tmp, "wb") as fh:
+    with output_file(out, "MCAP file") as tmp, open(tmp, "wb") as fh:
         writer = Writer(fh)
         writer.start(profile="ros2", library="genexplore")
         schema_ids, encoders, channels = {}, {}, {}

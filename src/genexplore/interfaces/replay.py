@@ -120,7 +120,7 @@ def replay_data(log) -> tuple[dict[str, Any], bytes]:
 def write_replay(log_or_dir, out: str | Path) -> Path:
     """Write the replay page of a trial log (a :class:`~genexplore.mission.TrialLog` or its
     folder) to ``out`` (atomically); returns ``out``."""
-    from genexplore.core.fileio import atomic_path
+    from genexplore.interfaces.mcap import output_file
     from genexplore.mission.log import TrialLog, validate_log
 
     log = validate_log(log_or_dir) if isinstance(log_or_dir, TrialLog) else TrialLog.load(log_or_dir)
@@ -130,7 +130,7 @@ def write_replay(log_or_dir, out: str | Path) -> Path:
             .replace("__HEADER__", json.dumps(header, separators=(",", ":"), allow_nan=False).replace("</", "<\\/"))
             .replace("__BLOB__", packed))
     out = Path(out)
-    with atomic_path(out) as tmp:
+    with output_file(out, "replay page") as tmp:
         tmp.write_text(page, encoding="utf-8")
     return out
 

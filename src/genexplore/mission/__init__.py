@@ -56,35 +56,71 @@ Decisions the paper leaves open (tested in ``tests/mission/``):
   rare oscillating run cannot stall the simulation.
 * **Stop.**  At ``time_cap_s``, when the explored fraction reaches ``stop_coverage``, or when
   no task remains and every robot is idle.
+
+The package's names are loaded on first use (PEP 562 ``__getattr__``): ``import
+genexplore.mission.config`` (the CLI's help texts read :class:`MissionConfig`'s defaults from
+it) loads the config module and what it needs, not the simulation with its numba kernels.
 """
 
-from genexplore.mission.config import (
-    DEFAULT_FALLBACK_WEIGHT,
-    DEFAULT_SIGNAL,
-    DEFAULT_TASK_PRESET,
-    MAX_SPEED_MPS,
-    SCORED_SIGNALS,
-    SETTINGS,
-    START_MODES,
-    TRAVEL_MODES,
-    MissionConfig,
-    apply_setting,
-    available_settings,
-)
-from genexplore.mission.log import LOG_FORMAT, METRIC_COLUMNS, SERIES_COLUMNS, TrialLog, TrialRecorder
-from genexplore.mission.loop import Simulation
-from genexplore.mission.plugins import (
-    ALLOCATORS,
-    PLANNERS,
-    AllocationRequest,
-    Allocator,
-    Assignment,
-    Planner,
-    register_allocator,
-    register_planner,
-)
-from genexplore.mission.trial import check_predictor_name, choose_starts, run_trial
-from genexplore.mission.world import STREAMS, mission_streams
+import importlib
+from typing import TYPE_CHECKING, Any
+
+#: Each public name and the submodule that defines it.
+_SOURCES = {
+    "config": ("DEFAULT_FALLBACK_WEIGHT", "DEFAULT_SIGNAL", "DEFAULT_TASK_PRESET", "MAX_SPEED_MPS",
+               "SCORED_SIGNALS", "SETTINGS", "START_MODES", "TRAVEL_MODES", "MissionConfig",
+               "apply_setting", "available_settings"),
+    "log": ("LOG_FORMAT", "METRIC_COLUMNS", "SERIES_COLUMNS", "TrialLog", "TrialRecorder"),
+    "loop": ("Simulation",),
+    "plugins": ("ALLOCATORS", "PLANNERS", "AllocationRequest", "Allocator", "Assignment", "Planner",
+                "register_allocator", "register_planner"),
+    "trial": ("check_predictor_name", "choose_starts", "run_trial"),
+    "world": ("STREAMS", "mission_streams"),
+}
+_MODULE_OF = {name: module for module, names in _SOURCES.items() for name in names}
+
+
+def __getattr__(name: str) -> Any:
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    # not cached here: the name is always the submodule's (a test that patches
+    # genexplore.mission.trial.run_trial patches genexplore.mission.run_trial with it)
+    return getattr(importlib.import_module(f"{__name__}.{module}"), name)
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_MODULE_OF))
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs: the names as if imported eagerly
+    from genexplore.mission.config import (
+        DEFAULT_FALLBACK_WEIGHT,
+        DEFAULT_SIGNAL,
+        DEFAULT_TASK_PRESET,
+        MAX_SPEED_MPS,
+        SCORED_SIGNALS,
+        SETTINGS,
+        START_MODES,
+        TRAVEL_MODES,
+        MissionConfig,
+        apply_setting,
+        available_settings,
+    )
+    from genexplore.mission.log import LOG_FORMAT, METRIC_COLUMNS, SERIES_COLUMNS, TrialLog, TrialRecorder
+    from genexplore.mission.loop import Simulation
+    from genexplore.mission.plugins import (
+        ALLOCATORS,
+        PLANNERS,
+        AllocationRequest,
+        Allocator,
+        Assignment,
+        Planner,
+        register_allocator,
+        register_planner,
+    )
+    from genexplore.mission.trial import check_predictor_name, choose_starts, run_trial
+    from genexplore.mission.world import STREAMS, mission_streams
 
 __all__ = [
     "ALLOCATORS",

@@ -171,8 +171,11 @@ class TrialLog:
             if folder.exists():
                 shutil.rmtree(folder)
             tmp.rename(folder)
-        except BaseException:
+        except BaseException as exc:
             shutil.rmtree(tmp, ignore_errors=True)
+            if isinstance(exc, OSError):  # name the folder asked for, not the hidden temporary one
+                reason = exc.strerror or type(exc).__name__
+                raise OSError(exc.errno, f"cannot write the trial log {folder}: {reason}") from None
             raise
         return folder
 

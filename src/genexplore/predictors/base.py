@@ -240,7 +240,10 @@ class MapPredictor(ABC):
             except (SafetensorError, OSError, ValueError) as exc:
                 raise DataError(f"cannot read weights {weights}: {exc}") from None
             check_finite_weights(state, weights)
-            predictor.load_state_dict(state)
+            try:
+                predictor.load_state_dict(state)
+            except InputError as exc:  # the weights' own message names no folder
+                raise InputError(f"checkpoint {folder}: {exc}") from None
         predictor.card = {k: v for k, v in payload.items() if k not in ("config",)}
         predictor.checkpoint_path = folder
         return predictor

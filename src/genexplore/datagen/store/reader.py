@@ -335,7 +335,7 @@ class SnapshotStore:
                 hit = np.flatnonzero(np.isclose(stored, float(lv), atol=1e-9))
                 if hit.size == 0:
                     raise InputError(
-                        f"level {lv} is not stored in split {split!r}; levels: "
+                        f"dataset store {self.path}: level {lv} is not stored in split {split!r}; levels: "
                         + ", ".join(f"{v:g}" for v in stored)
                     )
                 keep[hit] = True
