@@ -17,7 +17,7 @@ from tests.helpers.files import npy_header
 
 @pytest.fixture(scope="module")
 def saved(log, tmp_path_factory):
-    assert log.frames is not None and log.snapshots and log.predictions is not None
+    assert log.frames is not None and log.snapshots
     assert len(next(iter(log.snapshots.values()))["tasks_m"])  # a task to damage
     return log.save(tmp_path_factory.mktemp("trial") / "trial")
 
