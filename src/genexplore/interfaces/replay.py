@@ -10,8 +10,8 @@ has them only at the snapshots, and the page then says which snapshot it shows).
 
 To keep the file small every map is ``uint8`` (entropy quantised to 32 levels of a bit), each
 map is stored as its difference from the one before (XOR for the team map and the error
-classes: few cells change between two frames), and everything is packed into one zlib stream, base64-encoded, that the
-page inflates with the browser's ``DecompressionStream("deflate")``.  The grids are drawn in
+classes: few cells change between two frames), and everything is packed into one zlib stream,
+base64-encoded, that the page inflates with the browser's ``DecompressionStream("deflate")``.  The grids are drawn in
 the layout of docs/conventions.md: row 0 at the bottom, origin at the lower-left corner of cell
 ``[0, 0]``.
 """
