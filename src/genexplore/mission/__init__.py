@@ -58,8 +58,11 @@ Decisions the paper leaves open (tested in ``tests/mission/``):
   no task remains and every robot is idle.
 
 The package's names are loaded on first use (PEP 562 ``__getattr__``): ``import
-genexplore.mission.config`` (the CLI's help texts read :class:`MissionConfig`'s defaults from
-it) loads the config module and what it needs, not the simulation with its numba kernels.
+genexplore.mission.config`` loads the config module and what it imports, not the simulation,
+the trial runner or the predictors.  (The config's field types still bring numba and scipy
+along: ``LidarConfig`` lives beside the lidar's numba kernels in :mod:`genexplore.robot.lidar`
+and ``TaskConfig`` beside the task pool in :mod:`genexplore.allocation.tasks`, so the CLI's
+help texts still read the defaults from the source, ``cli.experiment_cmd.source_defaults``.)
 """
 
 import importlib
