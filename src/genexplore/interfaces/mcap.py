@@ -10,7 +10,9 @@ Topics (every stamp and log time is the trial's *simulated* time, starting at 0 
   100 occupied, at every step where the log holds a team map (each animation frame when the
   trial recorded frames, otherwise each snapshot plus the final map);
 * ``/predicted_map`` (``OccupancyGrid``): the predicted occupancy probability in percent, at
-  each snapshot (the log keeps the prediction only there);
+  every prediction step where it changed (the log keeps each step's prediction quantised to
+  1/255, see :mod:`genexplore.mission.log`; a log of older code has them only at the
+  snapshots);
 * ``/generative_entropy`` (``OccupancyGrid``): 0-100 for 0-1 bit, beside each ``/map``;
 * ``/robot_<i>/pose`` (``geometry_msgs/msg/PoseStamped``) at every trajectory step, heading
   along the direction of travel (the log keeps positions only);
@@ -28,6 +30,8 @@ of cell ``[0, 0]``, frame ``map``.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -120,6 +124,24 @@ def msgdef(name: str) -> str:
     return _SEP.join(parts)
 
 
+@contextlib.contextmanager
+def output_file(out: str | Path, what: str) -> Iterator[Path]:
+    """A temporary path beside the output file ``out`` that becomes ``out`` on success
+    (:func:`~genexplore.core.fileio.atomic_path`); an operating-system error while writing names
+    ``out``, not the temporary file (a user never saw that name), and keeps its type."""
+    from genexplore.core.fileio import atomic_path
+
+    out = Path(out)
+    if out.is_dir():
+        raise InputError(f"output file {out} is a folder; name a file to write the {what} to")
+    try:
+        with atomic_path(out) as tmp:
+            yield tmp
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise OSError(exc.errno, f"cannot write the {what} {out}: {reason}") from None
+
+
 # -- messages ---------------------------------------------------------------------------------
 def _stamp(t_s: float) -> dict[str, int]:
     ns = int(round(float(t_s) * 1e9))
@@ -206,6 +228,11 @@ def _reward_colour(v: float) -> dict[str, float]:
     return {"r": v, "g": 0.4 + 0.5 * v, "b": 1.0 - v, "a": 0.9}
 
 
+def predicted_percent(quantised: np.ndarray) -> np.ndarray:
+    """``int8`` 0-100 occupancy percent of a quantised prediction (0-255 for probability 0-1)."""
+    return np.round(np.asarray(quantised, dtype=np.float64) * (100.0 / 255.0)).astype(np.int8)
+
+
 def map_steps(log) -> list[tuple[float, np.ndarray, np.ndarray]]:
     """``(time_s, team map cells, entropy in bits)`` at every step where the log has a team map:
     each animation frame, or (without frames) each snapshot and the final map."""
@@ -248,10 +275,9 @@ def export_mcap(log_or_dir, out: str | Path) -> Path:
     except ImportError:  # pragma: no cover - depends on the installed extras
         raise InputError("MCAP export needs the 'ros' extra: pip install 'genexplore[ros]' "
                          "(mcap, mcap-ros2-support)") from None
-    from genexplore.core.fileio import atomic_path
-    from genexplore.mission.log import TrialLog
+    from genexplore.mission.log import TrialLog, validate_log
 
-    log = log_or_dir if isinstance(log_or_dir, TrialLog) else TrialLog.load(log_or_dir)
+    log = validate_log(log_or_dir) if isinstance(log_or_dir, TrialLog) else TrialLog.load(log_or_dir)
     out = Path(out)
     res, origin = log.resolution_m, log.origin_m
     traj = np.asarray(log.trajectory_m, dtype=np.float64)
@@ -283,10 +309,10 @@ def export_mcap(log_or_dir, out: str | Path) -> Path:
             ks = corners[i][corners[i] < last].tolist() + [last]
             poses = [stamped[i][k] for k in ks]
             put(t, f"/robot_{i}/path", "nav_msgs/msg/Path", {"header": _header(t), "poses": poses})
+    for t, q in zip(*log.prediction_steps()):
+        put(t, "/predicted_map", grid, _grid_msg(t, predicted_percent(q), res, origin))
     for snap in log.snapshots.values():
         t = float(snap["time_s"])
-        pred = np.round(np.clip(np.asarray(snap["prediction"], dtype=np.float64), 0, 1) * 100)
-        put(t, "/predicted_map", grid, _grid_msg(t, pred.astype(np.int8), res, origin))
         tasks = np.asarray(snap["tasks_m"], dtype=np.float64).reshape(-1, 2)
         markers = [{"header": _header(t), "ns": "tasks", "id": 0, "action": 3}]  # DELETEALL
         for j, ((x, y), r) in enumerate(zip(tasks, task_rewards(log, snap))):
@@ -310,7 +336,7 @@ def export_mcap(log_or_dir, out: str | Path) -> Path:
         put(t, "/tf", "tf2_msgs/msg/TFMessage", {"transforms": transforms})
     queue.sort(key=lambda m: (m[0], m[1]))
 
-    with atomic_path(out) as tmp, open(tmp, "wb") as fh:
+    with output_file(out, "MCAP file") as tmp, open(tmp, "wb") as fh:
         writer = Writer(fh)
         writer.start(profile="ros2", library="genexplore")
         schema_ids, encoders, channels = {}, {}, {}
@@ -342,8 +368,11 @@ def expected_counts(log) -> dict[str, int]:
     """Messages per topic that :func:`export_mcap` writes for ``log``."""
     n_maps = len(map_steps(log))
     counts = {"/map": n_maps, "/generative_entropy": n_maps, "/tf": len(log.trajectory_time_s)}
+    n_predictions = len(log.prediction_steps()[0])
+    if n_predictions:
+        counts["/predicted_map"] = n_predictions
     if log.snapshots:
-        counts["/predicted_map"] = counts["/tasks"] = len(log.snapshots)
+        counts["/tasks"] = len(log.snapshots)
     for i in range(log.trajectory_m.shape[1]):
         counts[f"/robot_{i}/pose"] = len(log.trajectory_time_s)
         counts[f"/robot_{i}/path"] = n_maps
