@@ -47,7 +47,7 @@ def test_a_map_without_frontier_finishes_every_known_task_as_observed():
     cells[5:8, 5:8] = O  # a building, every cell of the map known: no frontier anywhere
     _, removed = pool.update(cells, np.zeros((0, 2)))
     assert sorted(removed.tolist()) == [0, 1, 2] and len(pool) == 0
-    assert pool.removal_counts == {"reached": 0, "occupied": 0, "enclosed": 0, "observed": 3}
+    assert pool.removal_counts == {"reached": 0, "occupied": 0, "enclosed": 0, "observed": 3, "retired": 0}
 
 
 def _segments(*segments):
@@ -98,4 +98,4 @@ def test_a_task_a_robot_reaches_counts_as_reached_whatever_else_holds():
     robots = pool.positions_m() + [0.5, 0.0]
     _, removed = pool.update(cells, robots)
     assert sorted(removed.tolist()) == [0, 1, 2]
-    assert pool.removal_counts == {"reached": 3, "occupied": 0, "enclosed": 0, "observed": 0}
+    assert pool.removal_counts == {"reached": 3, "occupied": 0, "enclosed": 0, "observed": 0, "retired": 0}

@@ -41,7 +41,7 @@ def test_a_task_reached_by_any_one_robot_of_three_is_removed(reacher):
     added, removed = pool.update(_unknown(), robots)
     assert removed.tolist() == [3] and len(added) == 0
     assert pool.ids.tolist() == [0, 1, 2, 4]
-    assert pool.removal_counts == {"reached": 1, "occupied": 0, "enclosed": 0, "observed": 0}
+    assert pool.removal_counts == {"reached": 1, "occupied": 0, "enclosed": 0, "observed": 0, "retired": 0}
 
 
 def test_each_robot_reaches_its_own_task():

@@ -5,6 +5,7 @@ and an allocation whose inputs did not change gives the same result without a me
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from genexplore.mission.loop import Simulation
 from genexplore.mission.world import mission_streams
@@ -27,13 +28,16 @@ def _inputs(sim):
             {j: t.reward for j, t in sim.team.tasks.items()})
 
 
-def test_same_inputs_same_allocation_without_messages(town):
-    sim = _simulation(town)
+@pytest.mark.parametrize("goal_margin", [0.0, 0.25])
+def test_same_inputs_same_allocation_without_messages(town, goal_margin):
+    sim = _simulation(town, goal_margin=goal_margin)
     team = sim.team
     sim.sense()
     sim.predict()
     sim.update_uncertainty()
     sim.allocate()
+    if goal_margin > 0:  # the robots' goals are news to the team the first time: tell it once
+        sim.allocate()
     queues, sent, before = [list(r.queue) for r in sim.robots], sim.n_messages, _inputs(sim)
     assert sent > 0 and any(queues)
     views = team.agent_views()

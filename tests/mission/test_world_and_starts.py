@@ -34,7 +34,9 @@ def test_town_trial_is_bit_identical_to_a_saved_run():
     """A map without unknown cells runs exactly as before unknown cells meant 'outside'
     (the saved run was made by the code before that change, same town, seed and config)."""
     saved = np.load(DATA / "town_1_0_seed3_5s.npz")
-    log = run_trial(town_from_seed((1, 0), TINY), mission_config(time_cap_s=5.0), np.random.default_rng(3))
+    # the task life cycle and goal hysteresis came later and change the allocation: off here
+    cfg = mission_config(time_cap_s=5.0, retire_tasks=False, goal_margin=0.0)
+    log = run_trial(town_from_seed((1, 0), TINY), cfg, np.random.default_rng(3))
     for col in log.series.columns:
         if col == "stalled":  # a column the saved run's code did not log: none of its 5 s stalled
             assert not log.series[col].any()

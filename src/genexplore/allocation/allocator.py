@@ -37,7 +37,8 @@ class AllocationRequest:
     ``rewards`` ``[T]``: the pool's tasks and their rewards under the mission's reward;
     ``pool``: the :class:`~genexplore.allocation.tasks.TaskPool` itself; ``uncertainty``: the
     signal's field ``[H, W]`` (bits); ``travel_time``: the mission's travel times
-    (:data:`TravelTime`)."""
+    (:data:`TravelTime`); ``goals``: robot index -> the task it drives to now (robots without
+    a goal are left out; an allocator with goal hysteresis reads it, others may ignore it)."""
 
     team_map: OccupancyGrid
     positions_m: np.ndarray
@@ -47,6 +48,7 @@ class AllocationRequest:
     pool: Any
     uncertainty: np.ndarray
     travel_time: TravelTime
+    goals: dict[int, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,20 @@ kernels behind them, clusters, enclosed regions and covering, are in
   would add nothing (cells behind walls are not frontier, so they do not keep it alive).
 * Task ids are consecutive integers from 0, unique and never reused.
 
+**Retired areas** (off unless :meth:`TaskPool.enable_retirement` is called; the mission turns
+it on with ``MissionConfig.retire_tasks``).  A task is *retired* when a robot reached it (the
+``reached`` removal) or when the mission gives up on it (:meth:`TaskPool.retire`, counted as
+``retired``: it has been a robot's goal far longer than its travel time and its reward did not
+fall, :class:`genexplore.mission.loop.TaskLifecycle`).  The pool remembers the area of each
+retired task, a square of half-width ``radius_m`` centred on it (the reward box's half-width by
+default), and how many known cells it held then.  No frontier, uncertainty or covering task is
+proposed inside a remembered area until the map near it changes: once at least
+``reopen_cells`` more of its cells are known (1 m^2 in the mission) the area is forgotten
+(``n_reopened``).  Without this a goal a robot cannot finish (an unknown strip no scan resolves,
+a frontier behind a door it does not fit) is re-proposed at the same place the next period, and
+the team drives there again: the floor plans' livelock.  Counting known cells (not changed
+ones) is enough: a cell once known stays known.
+
 **Covering tasks** (all off in ``TaskConfig()``, the paper's task set, which then
 gives exactly the tasks it always gave).  One task per frontier cluster leaves long clusters
 along building walls, and small pockets of unknown space, outside every task's reward box, so
@@ -55,7 +69,8 @@ cell of a cluster of at least ``min_frontier_cells`` cells (with ``frontier_spli
 every unknown, non-enclosed cell above the threshold in a cluster of at least
 ``min_uncertainty_cells`` cells (with ``uncertainty_split``), lies within ``cover_radius_m``
 of a task, unless it lies within ``reach_radius_m`` of a robot position given to the update
-(a task there would count as reached at once; the robot is observing that spot).  Distances
+(a task there would count as reached at once; the robot is observing that spot) or inside a
+retired area (below).  Distances
 are from the cell's centre to the task's position, so with the reward box half-width
 (``box_m / 2``) at least ``cover_radius_m`` every such cell lies in some task's reward box.
 The pool only knows the team map, so "unknown observable cells" (which need the ground truth)
@@ -85,7 +100,7 @@ from genexplore.core.errors import InputError
 from genexplore.world.grid import OCCUPIED, UNKNOWN, OccupancyGrid, _check_cells, cell_to_world, world_to_cell
 
 SAMPLERS = ("halton", "sobol")
-REMOVAL_REASONS = ("reached", "occupied", "enclosed", "observed")
+REMOVAL_REASONS = ("reached", "occupied", "enclosed", "observed", "retired")
 
 #: Named task sets: option overrides of :class:`TaskConfig` (see :meth:`TaskConfig.preset`).
 #: ``paper`` is today's task set (quasirandom + one task per frontier cluster); ``covering``
@@ -185,7 +200,78 @@ class TaskPool:
         self.removal_counts = {reason: 0 for reason in REMOVAL_REASONS}
         self.n_frontier_added = 0
         self.n_uncertainty_added = 0
+        # retired areas (module docstring): centres [M, 2] and known cells in each at retirement
+        self.retire_half_cells = -1  # < 0: retirement memory off
+        self.reopen_cells = 1
+        self._retired_xy = np.zeros((0, 2), dtype=np.float64)
+        self._retired_known = np.zeros(0, dtype=np.int64)
+        self.n_reopened = 0
         self.add(self._initial_points(rng))
+
+    # -- retired areas ------------------------------------------------------------------------
+    def enable_retirement(self, radius_m: float, reopen_cells: int) -> None:
+        """Remember retired tasks' areas (squares of half-width ``radius_m``) and propose no task
+        inside one until ``reopen_cells`` more of its cells are known (module docstring)."""
+        check_positive("radius_m", radius_m)
+        check_int("reopen_cells", reopen_cells, 1)
+        self.retire_half_cells = int(round(float(radius_m) / self.resolution_m))
+        self.reopen_cells = int(reopen_cells)
+
+    @property
+    def retired_areas_m(self) -> np.ndarray:
+        """Centres ``[M, 2]`` of the retired areas still remembered (read-only view)."""
+        v = self._retired_xy.view()
+        v.flags.writeable = False
+        return v
+
+    def _known_in_areas(self, cells: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """Known cells in the square of half-width ``retire_half_cells`` around each point."""
+        if len(xy) == 0:
+            return np.zeros(0, dtype=np.int64)
+        known = np.zeros((self.shape[0] + 1, self.shape[1] + 1), dtype=np.int64)
+        known[1:, 1:] = (cells != UNKNOWN).cumsum(axis=0).cumsum(axis=1)
+        rows, cols = self._cells_of(xy)
+        h = self.retire_half_cells
+        r0, r1 = np.clip(rows - h, 0, self.shape[0]), np.clip(rows + h + 1, 0, self.shape[0])
+        c0, c1 = np.clip(cols - h, 0, self.shape[1]), np.clip(cols + h + 1, 0, self.shape[1])
+        return known[r1, c1] - known[r0, c1] - known[r1, c0] + known[r0, c0]
+
+    def _remember(self, cells: np.ndarray, xy: np.ndarray) -> None:
+        if self.retire_half_cells < 0 or len(xy) == 0:
+            return
+        self._retired_xy = np.concatenate([self._retired_xy, xy.reshape(-1, 2)])
+        self._retired_known = np.concatenate([self._retired_known, self._known_in_areas(cells, xy)])
+
+    def _reopen(self, cells: np.ndarray) -> None:
+        """Forget the retired areas in which at least ``reopen_cells`` cells became known."""
+        if len(self._retired_xy) == 0:
+            return
+        grown = self._known_in_areas(cells, self._retired_xy) - self._retired_known >= self.reopen_cells
+        if grown.any():
+            self.n_reopened += int(grown.sum())
+            self._retired_xy, self._retired_known = self._retired_xy[~grown], self._retired_known[~grown]
+
+    def _outside_retired(self, sites_m: np.ndarray) -> np.ndarray:
+        """Whether each site lies outside every remembered retired area."""
+        ok = np.ones(len(sites_m), dtype=bool)
+        if len(self._retired_xy) == 0 or len(sites_m) == 0:
+            return ok
+        half_m = (self.retire_half_cells + 0.5) * self.resolution_m
+        d = np.abs(sites_m[:, None, :] - self._retired_xy[None, :, :]).max(axis=2)
+        return ~(d < half_m).any(axis=1)
+
+    def retire(self, task_ids: Any, observed_cells: np.ndarray | OccupancyGrid) -> np.ndarray:
+        """Remove the tasks ``task_ids`` (unknown ids are ignored) as ``retired`` and remember
+        their areas (when :meth:`enable_retirement` was called); returns the ids removed."""
+        cells = observed_cells.cells if isinstance(observed_cells, OccupancyGrid) else observed_cells
+        gone = np.isin(self._ids, np.asarray(list(task_ids), dtype=np.int64))
+        if not gone.any():
+            return np.zeros(0, dtype=np.int64)
+        self.removal_counts["retired"] += int(gone.sum())
+        self._remember(cells, self._pos[gone])
+        removed = self._ids[gone].copy()
+        self._ids, self._pos = self._ids[~gone], self._pos[~gone]
+        return removed
 
     def _initial_points(self, rng: np.random.Generator) -> np.ndarray:
         n = int(self.config.n_initial)
@@ -268,7 +354,7 @@ class TaskPool:
         # the distances to the tasks already there and to the robots in one go (the same
         # arithmetic as one norm per proposal, so the same proposals pass); only the ones
         # accepted in this loop are checked one by one
-        ok = np.ones(len(sites_m), dtype=bool)
+        ok = self._outside_retired(sites_m)
         before = np.concatenate([self._pos, np.array(accepted).reshape(-1, 2)])
         if len(before):
             ok &= np.linalg.norm(sites_m[:, None, :] - before[None], axis=2).min(axis=1) >= cfg.min_task_spacing_m
@@ -288,9 +374,9 @@ class TaskPool:
         if len(rows) == 0:
             return 0
         targets = self._centres_m(rows, cols)
-        valid = np.ones(len(targets), dtype=bool)
+        valid = self._outside_retired(targets)
         if len(robots):
-            valid = cKDTree(robots).query(targets)[0] > self.config.reach_radius_m
+            valid &= cKDTree(robots).query(targets)[0] > self.config.reach_radius_m
         tasks = np.concatenate([self._pos, np.array(accepted).reshape(-1, 2)])
         sites = cover_sites(targets, valid, tasks, float(self.config.cover_radius_m))
         accepted.extend((float(x), float(y)) for x, y in targets[sites])
@@ -350,12 +436,14 @@ class TaskPool:
             gone = reason >= 0
             for k, name in enumerate(REMOVAL_REASONS):
                 self.removal_counts[name] += int(np.sum(reason == k))
+            self._remember(cells, self._pos[reason == 0])
             removed = self._ids[gone].copy()
             self._ids = self._ids[~gone]
             self._pos = self._pos[~gone]
 
         if not extract_frontiers:
             return np.zeros(0, dtype=np.int64), removed
+        self._reopen(cells)
         accepted: list[tuple[float, float]] = []
         n_front = n_unc = 0
         if cfg.frontier:

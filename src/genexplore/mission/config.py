@@ -56,6 +56,22 @@ DEFAULT_FALLBACK_WEIGHT = 1e-3
 DEFAULT_STALL_WINDOW_S = 20.0
 DEFAULT_STALL_FLOOR_WEIGHT = 0.3
 
+#: The task life cycle (:class:`genexplore.mission.loop.TaskLifecycle`,
+#: :meth:`genexplore.allocation.tasks.TaskPool.retire`): a task that has been a robot's goal
+#: for more than ``max(retire_travel_factor * its travel time at assignment, retire_min_s)``
+#: while its reward did not fall is retired, and no task is proposed in the square of
+#: half-width ``retire_radius_m`` around a retired (or reached) task until 1 m^2 more of it is
+#: known.  3x the travel time leaves room for detours around obstacles found on the way; the
+#: 30 s floor for the replans of a near goal; 5 m is the reward box's half-width.
+DEFAULT_RETIRE_TRAVEL_FACTOR = 3.0
+DEFAULT_RETIRE_MIN_S = 30.0
+DEFAULT_RETIRE_RADIUS_M = 5.0
+
+#: Goal hysteresis of ACBBA (:meth:`genexplore.allocation.acbba.Team.set_goals`): a robot
+#: keeps its current goal unless a new bundle beats it by this relative margin of the goal's
+#: discounted reward.  Chosen on tuning maps (REPRODUCTION.md / docs/floorplans.md).
+DEFAULT_GOAL_MARGIN = 0.25
+
 #: Every signal scored at the snapshots (``uncertainty.csv``), the oracle included.
 SCORED_SIGNALS = ("paper", "predictive", "stream", "samples", "oracle")
 
@@ -65,7 +81,7 @@ SCORED_SIGNALS = ("paper", "predictive", "stream", "samples", "oracle")
 #: and reward exactly, so their trial logs are those of the literal reproduction; ``generative``
 #: is this project's method (the defaults of :class:`MissionConfig`).  Any other registered reward
 #: is a setting of its own name that pins only the reward.
-_PAPER_MISSION = {"resolvable_only": False, "stall_floor_weight": 0.0}
+_PAPER_MISSION = {"resolvable_only": False, "stall_floor_weight": 0.0, "retire_tasks": False, "goal_margin": 0.0}
 SETTINGS: dict[str, dict[str, Any]] = {
     "constant": {"reward": "constant", "signal": "paper", "tasks": "paper", **_PAPER_MISSION},
     "visible": {"reward": "visible", "signal": "paper", "tasks": "paper", **_PAPER_MISSION},
@@ -163,7 +179,11 @@ class MissionConfig:
     uncertainty only while some scan could still resolve it
     (:meth:`genexplore.mission.loop.Simulation.resolvable_uncertainty`).  ``stall_window_s`` and
     ``stall_floor_weight``: the stall detector and its reaction
-    (:data:`DEFAULT_STALL_WINDOW_S`).  The paper's settings turn both off.
+    (:data:`DEFAULT_STALL_WINDOW_S`).  ``retire_tasks``, ``retire_travel_factor``,
+    ``retire_min_s`` and ``retire_radius_m``: the task life cycle
+    (:data:`DEFAULT_RETIRE_TRAVEL_FACTOR`); ``goal_margin``: ACBBA's goal hysteresis, a
+    relative margin (:data:`DEFAULT_GOAL_MARGIN`; 0 turns it off).  The paper's settings turn
+    all of these off; the frontier baselines too (they keep their own rules).
     """
 
     n_robots: int = 3
@@ -188,6 +208,11 @@ class MissionConfig:
     resolvable_only: bool = True
     stall_window_s: float = DEFAULT_STALL_WINDOW_S
     stall_floor_weight: float = DEFAULT_STALL_FLOOR_WEIGHT
+    retire_tasks: bool = True
+    retire_travel_factor: float = DEFAULT_RETIRE_TRAVEL_FACTOR
+    retire_min_s: float = DEFAULT_RETIRE_MIN_S
+    retire_radius_m: float = DEFAULT_RETIRE_RADIUS_M
+    goal_margin: float = DEFAULT_GOAL_MARGIN
     scored_signals: tuple[str, ...] = SCORED_SIGNALS
     lidar: LidarConfig = field(default_factory=LidarConfig)
     tasks: TaskConfig = field(default_factory=_default_tasks)
@@ -238,6 +263,12 @@ class MissionConfig:
         check_range("stall_window_s", self.stall_window_s, 0.0, 1e6)
         check_positive("stall_window_s", self.stall_window_s)
         check_range("stall_floor_weight", self.stall_floor_weight, 0.0, 1.0)
+        check_bool("retire_tasks", self.retire_tasks)
+        check_range("retire_travel_factor", self.retire_travel_factor, 1.0, 1e3)
+        check_range("retire_min_s", self.retire_min_s, 0.0, 1e6)
+        check_range("retire_radius_m", self.retire_radius_m, 0.0, 1e3)
+        check_positive("retire_radius_m", self.retire_radius_m)
+        check_range("goal_margin", self.goal_margin, 0.0, 10.0)
         from genexplore.mission.plugins import ALLOCATORS
 
         check_choice("allocator", self.allocator, ALLOCATORS.names())

@@ -87,6 +87,12 @@ class Simulation:
         # the stall detector: the last time the team made progress, the known cells then, the
         # tasks reached so far; whether it is stalled now, and the stalls seen (start, end) in s
         self.stall = StallDetector(config.stall_window_s, 1.0 / world.resolution_m ** 2)
+        # the task life cycle (MissionConfig.retire_tasks): goals a robot cannot finish are retired
+        self.lifecycle = TaskLifecycle(config.retire_travel_factor, config.retire_min_s) \
+            if config.retire_tasks else None
+        if self.lifecycle is not None:
+            self.pool.enable_retirement(config.retire_radius_m,
+                                        max(1, int(round(1.0 / world.resolution_m ** 2))))
         # unknown cells whose uncertainty no scan can resolve (MissionConfig.resolvable_only)
         self.unresolvable = np.zeros(self.shape, dtype=bool)
         self.t_s = 0.0
@@ -192,11 +198,14 @@ class Simulation:
             pos = np.asarray(self.pool.positions_m(), dtype=np.float64).reshape(-1, 2)
             reward_fn = self.stalled_reward_fn if self.stall.stalled else self.reward_fn
             rewards = np.asarray(reward_fn(self.map.grid, signal, pos), dtype=np.float64)
+        if self.lifecycle is not None:
+            with self._timed("tasks"):
+                ids, pos, rewards = self._retire_stale_goals(ids, pos, rewards)
         with self._timed("allocate"):
             self.motion.refresh_planner()
             answer = self.allocator.allocate(AllocationRequest(
                 team_map=self.map.grid, positions_m=self.positions(), task_ids=ids, tasks_m=pos, rewards=rewards,
-                pool=self.pool, uncertainty=signal, travel_time=self._travel_time))
+                pool=self.pool, uncertainty=signal, travel_time=self._travel_time, goals=self._goals(ids)))
             self.n_messages += int(answer.n_messages)
             self.converged = bool(answer.converged)
             live = set(int(i) for i in ids)
@@ -206,6 +215,38 @@ class Simulation:
                 if robot.goal_id is None or not queue or queue[0] != robot.goal_id:
                     robot.clear_path()
             self.tasks_by_id = {int(i): p for i, p in zip(ids, pos)}  # the pool changes only here
+        if self.lifecycle is not None:
+            with self._timed("tasks"):
+                self._watch_goals(ids, pos, rewards)
+
+    # -- the task life cycle and goal hysteresis (MissionConfig.retire_tasks, goal_margin) --------
+    def _goals(self, ids: np.ndarray) -> dict[int, int]:
+        """Each robot's current goal (the first task of its queue), among the live ``ids``."""
+        live = set(int(i) for i in ids)
+        return {r.index: int(r.queue[0]) for r in self.robots if r.queue and int(r.queue[0]) in live}
+
+    def _retire_stale_goals(self, ids: np.ndarray, pos: np.ndarray,
+                            rewards: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Retire the goals :class:`TaskLifecycle` gives up on (from the pool, which then
+        proposes nothing in their areas until the map there changes) and return the tasks left."""
+        reward_of = {int(i): float(c) for i, c in zip(ids, rewards)}
+        stale = self.lifecycle.stale(self.t_s, self._goals(ids), reward_of)
+        if not stale:
+            return ids, pos, rewards
+        self.pool.retire(stale, self.map.cells)
+        keep = ~np.isin(ids, np.asarray(stale, dtype=np.int64))
+        return ids[keep], pos[keep], rewards[keep]
+
+    def _watch_goals(self, ids: np.ndarray, pos: np.ndarray, rewards: np.ndarray) -> None:
+        """Start the clock of every robot's new goal, with its travel time and reward now."""
+        where = {int(i): k for k, i in enumerate(ids)}
+        for robot_index, goal in self._goals(ids).items():
+            if self.lifecycle.watching(robot_index) == goal:
+                continue
+            k = where[goal]
+            robot = self.robots[robot_index]
+            travel_s = float(self._travel_time(robot_index, robot.xy, pos[k][None, :])[0])
+            self.lifecycle.watch(robot_index, goal, self.t_s, travel_s, float(rewards[k]))
 
     def resolvable_uncertainty(self, scan_points_m: np.ndarray) -> np.ndarray:
         """The signal's field with the cells no scan can resolve set to 0, when
@@ -365,6 +406,9 @@ class Simulation:
             meta["n_outside"] = int((~self.world.inside).sum())
         meta.update(self.plugins)
         meta["stalls_s"] = [[round(a, 6), round(b, 6)] for a, b in self.stall.closed(self.t_s)]
+        if self.lifecycle is not None:  # only then, so the paper's settings keep their meta
+            meta["tasks_retired"] = {"goal_timeout": int(self.pool.removal_counts["retired"]),
+                                     "areas_reopened": int(self.pool.n_reopened)}
         return recorder.finish(truth=self.world.cells, team_map=self.map.cells, entropy=self.entropy.entropy,
                                meta=meta)
 
@@ -400,6 +444,47 @@ class StallDetector:
     def closed(self, end_s: float) -> list[tuple[float, float]]:
         """Every stall as (start_s, end_s), an open one ending at ``end_s``."""
         return [(a, end_s if b != b else b) for a, b in self.stalls]
+
+
+class TaskLifecycle:
+    """When to give up on a goal: a robot has driven to task ``j`` since ``t0`` (s), its travel
+    time to ``j`` was ``T`` (s, geodesic on the map of then) and ``j``'s reward was ``c0``; at
+    time ``t`` the goal is *stale* when ``t - t0 > max(factor * T, min_s)`` and its reward now
+    is at least ``(1 - REWARD_FALL) * c0`` (it did not fall: nothing the robot did on the way
+    made the place less worth visiting).  A goal that stays unreachable (``T`` infinite) gets
+    only the floor.  A robot whose goal changes is watched anew; the watch of a retired goal
+    ends with it.  Only the team's own knowledge is used (its map, tasks and rewards)."""
+
+    #: the relative fall of a goal's reward that counts as progress (predictions wobble)
+    REWARD_FALL = 0.05
+
+    def __init__(self, factor: float, min_s: float):
+        self.factor = float(factor)
+        self.min_s = float(min_s)
+        self._watch: dict[int, tuple[int, float, float, float]] = {}  # robot -> (task, t0, limit, c0)
+
+    def watching(self, robot_index: int) -> int | None:
+        """The goal the robot is watched on (None: none)."""
+        w = self._watch.get(robot_index)
+        return None if w is None else w[0]
+
+    def watch(self, robot_index: int, task_id: int, t_s: float, travel_s: float, reward: float) -> None:
+        limit = max(self.factor * travel_s, self.min_s) if np.isfinite(travel_s) else self.min_s
+        self._watch[robot_index] = (int(task_id), float(t_s), limit, float(reward))
+
+    def stale(self, t_s: float, goals: dict[int, int], rewards: dict[int, float]) -> list[int]:
+        """The goals (task ids, sorted) to retire now; ``goals``: robot -> its current goal,
+        ``rewards``: task id -> its reward now.  Robots whose goal changed stop being watched."""
+        out: set[int] = set()
+        for robot_index in sorted(self._watch):
+            task, t0, limit, c0 = self._watch[robot_index]
+            if goals.get(robot_index) != task:
+                del self._watch[robot_index]
+                continue
+            if t_s - t0 > limit and rewards.get(task, 0.0) >= (1.0 - self.REWARD_FALL) * c0:
+                out.add(task)
+                del self._watch[robot_index]
+        return sorted(out)
 
 
 def _label(plugin: Any, default: str) -> str | None:

@@ -55,13 +55,17 @@ AllocatorFactory = Callable[[AllocatorSetup], Allocator]
 class ACBBAAllocator:
     """The mission's allocator: one :class:`~genexplore.allocation.acbba.Team` for the whole
     trial (warm start), told the robots' positions and the priced tasks before each run, cut
-    after ``acbba_max_messages`` messages."""
+    after ``acbba_max_messages`` messages.  With ``goal_margin`` > 0 it is also told each
+    robot's current goal (``request.goals``): a robot keeps it unless a new bundle is better by
+    that relative margin (:meth:`genexplore.allocation.acbba.Team.set_goals`); at 0 the team is
+    never told, so the allocation is the paper's."""
 
     def __init__(self, setup: AllocatorSetup):
         from genexplore.allocation.acbba import Team
 
         cfg = setup.config
         self.max_messages = cfg.acbba_max_messages
+        self.goal_margin = float(cfg.goal_margin)
         self.team = Team(_position_map(setup.starts_m), cfg.acbba, cfg.network, setup.rng,
                          travel_time=setup.travel_time)
 
@@ -71,6 +75,8 @@ class ACBBAAllocator:
         self.team.set_positions(_position_map(request.positions_m))
         self.team.set_tasks([Task(int(i), float(p[0]), float(p[1]), float(c))
                              for i, p, c in zip(request.task_ids, request.tasks_m, request.rewards)])
+        if self.goal_margin > 0:
+            self.team.set_goals(request.goals, self.goal_margin)
         alloc = self.team.run(max_messages=self.max_messages)
         return Assignment({int(k): list(v) for k, v in alloc.paths.items()}, int(alloc.n_messages),
                           bool(alloc.converged))

@@ -73,6 +73,10 @@ class Agent:
         self._lookup: tuple[np.ndarray, np.ndarray] | None = None  # sorted task ids, columns
         self._gains_memo: tuple | None = None  # see _insertion_gains
         self._last_stamp = -np.inf
+        # goal hysteresis (Team.set_goals): the task this agent's robot drives to now and the
+        # relative bonus its reward gets in this agent's own scoring
+        self.goal_id: int | None = None
+        self.goal_margin = 0.0
 
     def stamp(self, now: float) -> float:
         """A timestamp from this agent's clock, strictly later than any it gave before, so
@@ -170,6 +174,29 @@ class Agent:
         self._gains_memo = None
         return hit
 
+    def set_goal(self, task_id: int | None, margin: float) -> bool:
+        """The robot's current goal (None: none) and the hysteresis ``margin``: this agent
+        scores its current goal at ``(1 + margin)`` times its reward, so a bundle without it
+        wins only when it beats keeping the goal by ``margin`` times the goal's discounted
+        reward (and a teammate takes the goal over only by outbidding the bonus).  Returns
+        whether anything changed (then the agent must replan)."""
+        task_id = None if task_id is None else int(task_id)
+        if task_id == self.goal_id and float(margin) == self.goal_margin:
+            return False
+        self.goal_id, self.goal_margin = task_id, float(margin)
+        self._gains_memo = None
+        return True
+
+    def scoring_rewards(self) -> np.ndarray:
+        """The rewards this agent scores paths with: its task rewards, the current goal's
+        raised by the hysteresis margin (:meth:`set_goal`)."""
+        j = self.index.get(self.goal_id) if self.goal_id is not None and self.goal_margin > 0 else None
+        if j is None:
+            return self.rewards
+        out = self.rewards.copy()
+        out[j] *= 1.0 + self.goal_margin
+        return out
+
     def set_rewards(self, rewards: Mapping[int, float]) -> None:
         for task_id, reward in rewards.items():
             self.rewards[self.index[int(task_id)]] = float(reward)
@@ -242,7 +269,7 @@ class Agent:
             and all(a is b for a, b in zip(memo[2], rows))
         ):
             return memo[3], memo[4]
-        gains, where = insertion_gains(start, rows, self.path, self.rewards, self._log_discount)
+        gains, where = insertion_gains(start, rows, self.path, self.scoring_rewards(), self._log_discount)
         gains.flags.writeable = False
         where.flags.writeable = False
         self._gains_memo = (list(self.path), start, list(rows), gains, where)
@@ -421,9 +448,10 @@ class Agent:
             return 0.0
         start, rows = self._rows()
         tau, total, prev = 0.0, 0.0, start
+        rewards = self.scoring_rewards()
         for n, j in enumerate(self.path):
             tau += float(prev[j])
-            total += math.exp(self._log_discount * tau) * float(self.rewards[j])
+            total += math.exp(self._log_discount * tau) * float(rewards[j])
             prev = rows[n]
         return total
 

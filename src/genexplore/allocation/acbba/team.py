@@ -214,6 +214,15 @@ class Team:
             agent.set_rewards(rewards)
             self._mark(agent_id, "replan")
 
+    def set_goals(self, goals: Mapping[int, int | None], margin: float) -> None:
+        """Goal hysteresis: each agent's current goal (``{agent_id: task_id or None}``; agents
+        left out have none) and the relative ``margin`` by which a new bundle must beat
+        keeping it (:meth:`Agent.set_goal`).  An agent whose goal changed replans."""
+        check_positive("margin", margin, allow_zero=True)
+        for agent_id, agent in self.agents.items():
+            if agent.set_goal(goals.get(agent_id), margin):
+                self._mark(agent_id, "replan")
+
     def set_positions(self, positions: Mapping[int, tuple[float, float]]) -> None:
         """Agents moved; each moved agent re-bids its path from the new position."""
         for agent_id, pos in positions.items():
