@@ -22,10 +22,10 @@ def _cells() -> np.ndarray:
     return cells
 
 
-def _pool(remember: bool) -> TaskPool:
+def _pool(remember: bool, reached: bool = True) -> TaskPool:
     pool = TaskPool(OccupancyGrid.full(SHAPE, resolution_m=RES), TaskConfig(n_initial=0), np.random.default_rng(0))
     if remember:
-        pool.enable_retirement(5.0, 4)
+        pool.enable_retirement(5.0, 4, reached=reached)
     return pool
 
 
@@ -65,6 +65,15 @@ def test_a_reached_task_is_remembered_and_new_cells_elsewhere_do_not_reopen_it()
     again, _ = pool.update(cells, FAR)
     assert all(np.abs(p - at).max() >= 5.0 for p in pool.positions_m()[len(pool) - len(again):])
     assert pool.n_reopened == 0
+
+
+def test_reached_tasks_are_forgotten_unless_asked_for():
+    pool, cells = _pool(True, reached=False), _cells()
+    pool.update(cells, FAR)
+    at = pool.positions_m()[0].copy()
+    pool.update(cells, at[None, :])  # reached
+    again, _ = pool.update(cells, FAR)
+    assert len(pool.retired_areas_m) == 0 and len(again) == 1 and np.allclose(pool.positions_m()[0], at)
 
 
 def test_retire_ignores_unknown_ids_and_checks_its_settings():

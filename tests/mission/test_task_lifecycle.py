@@ -19,17 +19,20 @@ from .conftest import mission_config
 def test_a_goal_is_stale_after_its_limit_only_while_its_reward_holds():
     life = TaskLifecycle(3.0, 20.0)
     life.watch(0, 7, 0.0, 10.0, 1.0)  # limit max(3 x 10 s, 20 s) = 30 s
-    assert life.stale(29.0, {0: 7}, {7: 1.0}) == [] and life.watching(0) == 7
-    assert life.stale(31.0, {0: 7}, {7: 0.97}) == [7]  # fell by < 5 %: no progress
+    assert life.stale(29.0, {7: 1.0}) == [] and life.watching(0) == 7
+    assert life.stale(31.0, {7: 0.97}) == [7]  # fell by < 5 %: no progress
     assert life.watching(0) is None
     life.watch(0, 7, 0.0, 10.0, 1.0)
-    assert life.stale(31.0, {0: 7}, {7: 0.5}) == []  # the reward fell: the robot is getting somewhere
+    assert life.stale(31.0, {7: 0.5}) == []  # the reward fell: the robot is getting somewhere
     life.watch(1, 8, 0.0, 2.0, 1.0)  # a near goal gets the 20 s floor
-    assert life.stale(19.0, {1: 8}, {8: 1.0}) == [] and life.stale(21.0, {1: 8}, {8: 1.0}) == [8]
+    assert life.stale(19.0, {8: 1.0}) == [] and life.stale(21.0, {8: 1.0}) == [8]
     life.watch(2, 9, 0.0, float("inf"), 1.0)  # unreachable on the map of then: the floor
-    assert life.stale(21.0, {2: 9}, {9: 1.0}) == [9]
+    assert life.stale(21.0, {9: 1.0}) == [9]
     life.watch(3, 4, 0.0, 1.0, 1.0)
-    assert life.stale(100.0, {3: 5}, {4: 1.0, 5: 1.0}) == [] and life.watching(3) is None  # goal changed
+    assert life.stale(100.0, {5: 1.0}) == [] and life.watching(3) is None  # task 4 left the pool
+    life.watch(3, 5, 0.0, 1.0, 1.0)
+    life.forget(3)
+    assert life.stale(100.0, {5: 1.0}) == []
 
 
 def _simulation(town, **kw):
@@ -47,6 +50,8 @@ def test_a_goal_held_too_long_is_retired_and_not_re_proposed(town):
     sim.allocate()
     goals = {r.index: r.queue[0] for r in sim.robots if r.queue}
     assert goals and all(sim.lifecycle.watching(i) == g for i, g in goals.items())
+    for robot in sim.robots:  # the robots drop their goals (as an unreachable one is dropped)
+        robot.queue = []
     sim.t_s = 1e4  # nobody moved, the map and the rewards are the same: every goal is stale
     last_id = int(sim.pool.ids.max())
     sim.allocate()
@@ -92,7 +97,7 @@ def test_the_log_counts_retirements_only_when_the_life_cycle_is_on():
 
 @pytest.mark.parametrize("field,value", [("goal_margin", -0.1), ("goal_margin", 11.0), ("retire_min_s", -1.0),
                                          ("retire_travel_factor", 0.5), ("retire_radius_m", 0.0),
-                                         ("retire_tasks", 1)])
+                                         ("retire_tasks", 1), ("retire_reached", "yes")])
 def test_bad_life_cycle_fields_are_refused_by_name(field, value):
     with pytest.raises(InputError, match=field):
         MissionConfig(**{field: value})

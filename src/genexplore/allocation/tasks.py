@@ -30,18 +30,18 @@ kernels behind them, clusters, enclosed regions and covering, are in
 * Task ids are consecutive integers from 0, unique and never reused.
 
 **Retired areas** (off unless :meth:`TaskPool.enable_retirement` is called; the mission turns
-it on with ``MissionConfig.retire_tasks``).  A task is *retired* when a robot reached it (the
-``reached`` removal) or when the mission gives up on it (:meth:`TaskPool.retire`, counted as
-``retired``: it has been a robot's goal far longer than its travel time and its reward did not
-fall, :class:`genexplore.mission.loop.TaskLifecycle`).  The pool remembers the area of each
-retired task, a square of half-width ``radius_m`` centred on it (the reward box's half-width by
-default), and how many known cells it held then.  No frontier, uncertainty or covering task is
-proposed inside a remembered area until the map near it changes: once at least
+it on with ``MissionConfig.retire_tasks``).  A task is *retired* when the mission gives up on
+it (:meth:`TaskPool.retire`, counted as ``retired``: it has been a robot's goal far longer than
+its travel time and its reward did not fall, :class:`genexplore.mission.loop.TaskLifecycle`)
+and, with ``reached=True``, when a robot reached it.  The pool remembers the area of each
+retired task, a square of half-width ``radius_m`` centred on it (the reward box's half-width
+by default), and how many known cells it held then.  No frontier, uncertainty or covering task
+is proposed inside a remembered area until the map near it changes: once at least
 ``reopen_cells`` more of its cells are known (1 m^2 in the mission) the area is forgotten
-(``n_reopened``).  Without this a goal a robot cannot finish (an unknown strip no scan resolves,
-a frontier behind a door it does not fit) is re-proposed at the same place the next period, and
-the team drives there again: the floor plans' livelock.  Counting known cells (not changed
-ones) is enough: a cell once known stays known.
+(``n_reopened``).  Without this a goal a robot cannot finish (an unknown strip no scan
+resolves, a frontier behind a door it does not fit) is re-proposed at the same place the next
+period, and the team drives there again: the floor plans' livelock.  Counting known cells (not
+changed ones) is enough: a cell once known stays known.
 
 **Covering tasks** (all off in ``TaskConfig()``, the paper's task set, which then
 gives exactly the tasks it always gave).  One task per frontier cluster leaves long clusters
@@ -203,19 +203,23 @@ class TaskPool:
         # retired areas (module docstring): centres [M, 2] and known cells in each at retirement
         self.retire_half_cells = -1  # < 0: retirement memory off
         self.reopen_cells = 1
+        self.remember_reached = False
         self._retired_xy = np.zeros((0, 2), dtype=np.float64)
         self._retired_known = np.zeros(0, dtype=np.int64)
         self.n_reopened = 0
         self.add(self._initial_points(rng))
 
     # -- retired areas ------------------------------------------------------------------------
-    def enable_retirement(self, radius_m: float, reopen_cells: int) -> None:
+    def enable_retirement(self, radius_m: float, reopen_cells: int, *, reached: bool = True) -> None:
         """Remember retired tasks' areas (squares of half-width ``radius_m``) and propose no task
-        inside one until ``reopen_cells`` more of its cells are known (module docstring)."""
+        inside one until ``reopen_cells`` more of its cells are known (module docstring);
+        ``reached``: reached tasks' areas too, not only those :meth:`retire` retires."""
         check_positive("radius_m", radius_m)
         check_int("reopen_cells", reopen_cells, 1)
+        check_bool("reached", reached)
         self.retire_half_cells = int(round(float(radius_m) / self.resolution_m))
         self.reopen_cells = int(reopen_cells)
+        self.remember_reached = bool(reached)
 
     @property
     def retired_areas_m(self) -> np.ndarray:
@@ -436,7 +440,8 @@ class TaskPool:
             gone = reason >= 0
             for k, name in enumerate(REMOVAL_REASONS):
                 self.removal_counts[name] += int(np.sum(reason == k))
-            self._remember(cells, self._pos[reason == 0])
+            if self.remember_reached:
+                self._remember(cells, self._pos[reason == 0])
             removed = self._ids[gone].copy()
             self._ids = self._ids[~gone]
             self._pos = self._pos[~gone]

@@ -66,6 +66,11 @@ DEFAULT_STALL_FLOOR_WEIGHT = 0.3
 DEFAULT_RETIRE_TRAVEL_FACTOR = 3.0
 DEFAULT_RETIRE_MIN_S = 30.0
 DEFAULT_RETIRE_RADIUS_M = 5.0
+#: Whether reached tasks' areas are remembered as well (``retire_reached``).  Off: on tuning
+#: floor plans (generated, seeds 11-12, 2 starts each) remembering them left frontiers the team
+#: still had to visit without a task (a robot passing a task does not see everything near it),
+#: and a stall of 87.5 s followed; the goals the life cycle retires are the ones that livelock.
+DEFAULT_RETIRE_REACHED = False
 
 #: Goal hysteresis of ACBBA (:meth:`genexplore.allocation.acbba.Team.set_goals`): a robot
 #: keeps its current goal unless a new bundle beats it by this relative margin of the goal's
@@ -180,7 +185,7 @@ class MissionConfig:
     (:meth:`genexplore.mission.loop.Simulation.resolvable_uncertainty`).  ``stall_window_s`` and
     ``stall_floor_weight``: the stall detector and its reaction
     (:data:`DEFAULT_STALL_WINDOW_S`).  ``retire_tasks``, ``retire_travel_factor``,
-    ``retire_min_s`` and ``retire_radius_m``: the task life cycle
+    ``retire_min_s``, ``retire_radius_m`` and ``retire_reached``: the task life cycle
     (:data:`DEFAULT_RETIRE_TRAVEL_FACTOR`); ``goal_margin``: ACBBA's goal hysteresis, a
     relative margin (:data:`DEFAULT_GOAL_MARGIN`; 0 turns it off).  The paper's settings turn
     all of these off; the frontier baselines too (they keep their own rules).
@@ -212,6 +217,7 @@ class MissionConfig:
     retire_travel_factor: float = DEFAULT_RETIRE_TRAVEL_FACTOR
     retire_min_s: float = DEFAULT_RETIRE_MIN_S
     retire_radius_m: float = DEFAULT_RETIRE_RADIUS_M
+    retire_reached: bool = DEFAULT_RETIRE_REACHED
     goal_margin: float = DEFAULT_GOAL_MARGIN
     scored_signals: tuple[str, ...] = SCORED_SIGNALS
     lidar: LidarConfig = field(default_factory=LidarConfig)
@@ -268,6 +274,7 @@ class MissionConfig:
         check_range("retire_min_s", self.retire_min_s, 0.0, 1e6)
         check_range("retire_radius_m", self.retire_radius_m, 0.0, 1e3)
         check_positive("retire_radius_m", self.retire_radius_m)
+        check_bool("retire_reached", self.retire_reached)
         check_range("goal_margin", self.goal_margin, 0.0, 10.0)
         from genexplore.mission.plugins import ALLOCATORS
 

@@ -91,8 +91,8 @@ class Simulation:
         self.lifecycle = TaskLifecycle(config.retire_travel_factor, config.retire_min_s) \
             if config.retire_tasks else None
         if self.lifecycle is not None:
-            self.pool.enable_retirement(config.retire_radius_m,
-                                        max(1, int(round(1.0 / world.resolution_m ** 2))))
+            self.pool.enable_retirement(config.retire_radius_m, max(1, int(round(1.0 / world.resolution_m ** 2))),
+                                        reached=config.retire_reached)
         # unknown cells whose uncertainty no scan can resolve (MissionConfig.resolvable_only)
         self.unresolvable = np.zeros(self.shape, dtype=bool)
         self.t_s = 0.0
@@ -229,8 +229,7 @@ class Simulation:
                             rewards: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Retire the goals :class:`TaskLifecycle` gives up on (from the pool, which then
         proposes nothing in their areas until the map there changes) and return the tasks left."""
-        reward_of = {int(i): float(c) for i, c in zip(ids, rewards)}
-        stale = self.lifecycle.stale(self.t_s, self._goals(ids), reward_of)
+        stale = self.lifecycle.stale(self.t_s, {int(i): float(c) for i, c in zip(ids, rewards)})
         if not stale:
             return ids, pos, rewards
         self.pool.retire(stale, self.map.cells)
@@ -238,15 +237,19 @@ class Simulation:
         return ids[keep], pos[keep], rewards[keep]
 
     def _watch_goals(self, ids: np.ndarray, pos: np.ndarray, rewards: np.ndarray) -> None:
-        """Start the clock of every robot's new goal, with its travel time and reward now."""
+        """Watch the goal the allocator just gave each robot (the first task of its queue): a
+        new goal starts its clock, with its travel time and reward now; the same goal as
+        before keeps its clock, even if the robot dropped it in between (a goal its planner
+        cannot reach is dropped and given again every period: the clock must run on)."""
         where = {int(i): k for k, i in enumerate(ids)}
-        for robot_index, goal in self._goals(ids).items():
-            if self.lifecycle.watching(robot_index) == goal:
-                continue
-            k = where[goal]
-            robot = self.robots[robot_index]
-            travel_s = float(self._travel_time(robot_index, robot.xy, pos[k][None, :])[0])
-            self.lifecycle.watch(robot_index, goal, self.t_s, travel_s, float(rewards[k]))
+        for robot in self.robots:
+            goal = int(robot.queue[0]) if robot.queue and int(robot.queue[0]) in where else None
+            if goal is None:
+                self.lifecycle.forget(robot.index)
+            elif self.lifecycle.watching(robot.index) != goal:
+                k = where[goal]
+                travel_s = float(self._travel_time(robot.index, robot.xy, pos[k][None, :])[0])
+                self.lifecycle.watch(robot.index, goal, self.t_s, travel_s, float(rewards[k]))
 
     def resolvable_uncertainty(self, scan_points_m: np.ndarray) -> np.ndarray:
         """The signal's field with the cells no scan can resolve set to 0, when
@@ -447,13 +450,14 @@ class StallDetector:
 
 
 class TaskLifecycle:
-    """When to give up on a goal: a robot has driven to task ``j`` since ``t0`` (s), its travel
-    time to ``j`` was ``T`` (s, geodesic on the map of then) and ``j``'s reward was ``c0``; at
-    time ``t`` the goal is *stale* when ``t - t0 > max(factor * T, min_s)`` and its reward now
-    is at least ``(1 - REWARD_FALL) * c0`` (it did not fall: nothing the robot did on the way
-    made the place less worth visiting).  A goal that stays unreachable (``T`` infinite) gets
-    only the floor.  A robot whose goal changes is watched anew; the watch of a retired goal
-    ends with it.  Only the team's own knowledge is used (its map, tasks and rewards)."""
+    """When to give up on a goal: the allocator has given task ``j`` to a robot as its first
+    task at every allocation since ``t0`` (s), its travel time to ``j`` was ``T`` (s, geodesic on
+    the map of then) and ``j``'s reward was ``c0``; at time ``t`` the goal is *stale* when
+    ``t - t0 > max(factor * T, min_s)`` and its reward now is at least ``(1 - REWARD_FALL) * c0``
+    (it did not fall: nothing the robot did on the way made the place less worth visiting).  A
+    goal that was unreachable (``T`` infinite) gets only the floor.  A robot given another goal
+    (or none) is watched anew; a watch ends when its task leaves the pool (reached, observed,
+    retired).  Only the team's own knowledge is used (its map, tasks and rewards)."""
 
     #: the relative fall of a goal's reward that counts as progress (predictions wobble)
     REWARD_FALL = 0.05
@@ -472,16 +476,18 @@ class TaskLifecycle:
         limit = max(self.factor * travel_s, self.min_s) if np.isfinite(travel_s) else self.min_s
         self._watch[robot_index] = (int(task_id), float(t_s), limit, float(reward))
 
-    def stale(self, t_s: float, goals: dict[int, int], rewards: dict[int, float]) -> list[int]:
-        """The goals (task ids, sorted) to retire now; ``goals``: robot -> its current goal,
-        ``rewards``: task id -> its reward now.  Robots whose goal changed stop being watched."""
+    def forget(self, robot_index: int) -> None:
+        self._watch.pop(robot_index, None)
+
+    def stale(self, t_s: float, rewards: dict[int, float]) -> list[int]:
+        """The goals (task ids, sorted) to retire now; ``rewards``: task id -> its reward now,
+        for every task of the pool (a watched task not in it has left: its watch ends)."""
         out: set[int] = set()
         for robot_index in sorted(self._watch):
             task, t0, limit, c0 = self._watch[robot_index]
-            if goals.get(robot_index) != task:
+            if task not in rewards:
                 del self._watch[robot_index]
-                continue
-            if t_s - t0 > limit and rewards.get(task, 0.0) >= (1.0 - self.REWARD_FALL) * c0:
+            elif t_s - t0 > limit and rewards[task] >= (1.0 - self.REWARD_FALL) * c0:
                 out.add(task)
                 del self._watch[robot_index]
         return sorted(out)

@@ -32,6 +32,15 @@ should be symmetric for exact scores; a robot's own row is only read forward, so
 may differ from task -> robot (a geodesic start row with straight task legs is exact).
 Asymmetric task -> task times do not harm the consensus, only the scores' accuracy.
 
+Goal hysteresis (``team.set_goals({agent: task_id}, margin)``; not in the papers).  An agent
+scores the task its robot drives to now at ``(1 + margin)`` times its reward, in its own bids
+only.  A bundle without the goal then wins only when it beats keeping it by ``margin`` times the
+goal's discounted reward, and a teammate takes the goal over only by outbidding the bonus; so
+small changes of the rewards between prediction periods no longer swap goals back and forth.
+The bonus is part of the agent's own score function (its bids stay capped along the bundle),
+so the consensus argument below is unchanged; at ``margin`` 0, or while nobody is told a goal,
+every bid is the paper's.
+
 Consensus (ACBBA).  Each agent keeps a *bid register* per (agent ``k``, task ``j``): the bid
 ``k`` last placed on ``j`` (``0``: none or withdrawn) and the stamp ``k``'s own clock gave that
 write.  Only ``k`` writes its registers: when it bids, and when it withdraws a bid (it was
