@@ -1,8 +1,9 @@
 """The stall sweep: generated floor plans and towns x seeds x reward settings x team sizes.
 
-For every trial it prints the explored fraction at the end and the stalls the mission's stall
-detector saw (no new area and no task reached for ``--window-s`` while a frontier remained), and
-at the end the longest stall per world and setting.  ``tests/mission/test_stall_property.py``
+For every trial it prints the explored fraction at the end, the stalls the mission's stall
+detector saw (no new area and no task reached for ``--window-s`` while a frontier remained) and,
+for ``generative``, the goals its task life cycle retired; at the end the longest stall per
+world and setting.  ``tests/mission/test_stall_property.py``
 runs a small slice of it in CI; this script is the longer sweep::
 
     python benchmarks/stall_sweep.py --seeds 4 --time-cap-s 120
@@ -56,8 +57,10 @@ def main(argv: list[str] | None = None) -> None:
             stalls = log.meta["stalls_s"]
             worst = max((b - a for a, b in stalls), default=0.0)
             longest[(kind, setting)] = max(longest.get((kind, setting), 0.0), worst)
+            retired = log.meta.get("tasks_retired")  # the task life cycle (generative only)
+            life = "" if retired is None else f", goals retired {retired['goal_timeout']}"
             print(f"{kind} seed {seed} robots {n} {setting}: explored {log.series['explored'].iloc[-1]:.3f} "
-                  f"({log.meta['end_reason']}), stalls {stalls}", flush=True)
+                  f"({log.meta['end_reason']}), stalls {stalls}{life}", flush=True)
     print("longest stall (s) per world and setting:")
     for (kind, setting), s in sorted(longest.items()):
         print(f"  {kind:5s} {setting:22s} {s:6.1f}")

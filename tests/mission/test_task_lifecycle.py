@@ -35,6 +35,17 @@ def test_a_goal_is_stale_after_its_limit_only_while_its_reward_holds():
     assert life.stale(100.0, {5: 1.0}) == []
 
 
+def test_a_goal_the_robot_comes_no_nearer_to_is_stale_even_if_its_reward_fell():
+    life = TaskLifecycle(3.0, 20.0)
+    life.watch(0, 7, 0.0, 10.0, 1.0, distance_m=10.0)
+    assert life.stale(31.0, {7: 0.5}, {0: 6.0}) == []  # nearer and the reward fell: progress
+    assert life.stale(33.5, {7: 0.5}, {0: 5.0}) == []  # still nearing
+    assert life.stale(36.0, {7: 0.5}, {0: 5.0}) == [7]  # stopped short of it: retired
+    life.watch(0, 7, 0.0, 10.0, 1.0, distance_m=10.0)
+    assert life.stale(29.0, {7: 0.5}, {0: 10.0}) == []  # not overdue yet
+    assert life.stale(31.0, {7: 0.5}, {0: 10.0}) == [7]  # standing still: retired
+
+
 def _simulation(town, **kw):
     g = town.grid
     starts = np.array([g.cell_to_world(1, 1), g.cell_to_world(1, 5), g.cell_to_world(5, 1)])

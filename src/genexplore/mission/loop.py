@@ -229,7 +229,10 @@ class Simulation:
                             rewards: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Retire the goals :class:`TaskLifecycle` gives up on (from the pool, which then
         proposes nothing in their areas until the map there changes) and return the tasks left."""
-        stale = self.lifecycle.stale(self.t_s, {int(i): float(c) for i, c in zip(ids, rewards)})
+        where = {int(i): k for k, i in enumerate(ids)}
+        distances = {r.index: float(np.hypot(*(pos[where[g]] - r.xy))) for r in self.robots
+                     if (g := self.lifecycle.watching(r.index)) is not None and g in where}
+        stale = self.lifecycle.stale(self.t_s, {int(i): float(c) for i, c in zip(ids, rewards)}, distances)
         if not stale:
             return ids, pos, rewards
         self.pool.retire(stale, self.map.cells)
@@ -249,7 +252,8 @@ class Simulation:
             elif self.lifecycle.watching(robot.index) != goal:
                 k = where[goal]
                 travel_s = float(self._travel_time(robot.index, robot.xy, pos[k][None, :])[0])
-                self.lifecycle.watch(robot.index, goal, self.t_s, travel_s, float(rewards[k]))
+                self.lifecycle.watch(robot.index, goal, self.t_s, travel_s, float(rewards[k]),
+                                     float(np.hypot(*(pos[k] - robot.xy))))
 
     def resolvable_uncertainty(self, scan_points_m: np.ndarray) -> np.ndarray:
         """The signal's field with the cells no scan can resolve set to 0, when
@@ -453,11 +457,15 @@ class TaskLifecycle:
     """When to give up on a goal: the allocator has given task ``j`` to a robot as its first
     task at every allocation since ``t0`` (s), its travel time to ``j`` was ``T`` (s, geodesic on
     the map of then) and ``j``'s reward was ``c0``; at time ``t`` the goal is *stale* when
-    ``t - t0 > max(factor * T, min_s)`` and its reward now is at least ``(1 - REWARD_FALL) * c0``
-    (it did not fall: nothing the robot did on the way made the place less worth visiting).  A
-    goal that was unreachable (``T`` infinite) gets only the floor.  A robot given another goal
-    (or none) is watched anew; a watch ends when its task leaves the pool (reached, observed,
-    retired).  Only the team's own knowledge is used (its map, tasks and rewards)."""
+    ``t - t0 > max(factor * T, min_s)`` and either its reward now is at least
+    ``(1 - REWARD_FALL) * c0`` (it did not fall: nothing the robot did on the way made the place
+    less worth visiting) or the robot came no nearer to it (straight line) since the previous
+    allocation (a goal the robot's planner cannot reach, the allocator pricing travel on a coarser grid,
+    ``TRAVEL_CELL_M``, is dropped by the robot and given back every period while the robot
+    stands still, and its reward may fall because teammates see the place).  A goal that was
+    unreachable (``T`` infinite) gets only the floor.  A robot given another goal (or none) is
+    watched anew; a watch ends when its task leaves the pool (reached, observed, retired).  Only
+    the team's own knowledge is used (its map, tasks, rewards and positions)."""
 
     #: the relative fall of a goal's reward that counts as progress (predictions wobble)
     REWARD_FALL = 0.05
@@ -472,24 +480,36 @@ class TaskLifecycle:
         w = self._watch.get(robot_index)
         return None if w is None else w[0]
 
-    def watch(self, robot_index: int, task_id: int, t_s: float, travel_s: float, reward: float) -> None:
+    def watch(self, robot_index: int, task_id: int, t_s: float, travel_s: float, reward: float,
+              distance_m: float = 0.0) -> None:
+        """Start the clock of ``task_id`` as the robot's goal; ``distance_m``: the robot's
+        straight-line distance to it now."""
         limit = max(self.factor * travel_s, self.min_s) if np.isfinite(travel_s) else self.min_s
-        self._watch[robot_index] = (int(task_id), float(t_s), limit, float(reward))
+        self._watch[robot_index] = (int(task_id), float(t_s), limit, float(reward), float(distance_m))
 
     def forget(self, robot_index: int) -> None:
         self._watch.pop(robot_index, None)
 
-    def stale(self, t_s: float, rewards: dict[int, float]) -> list[int]:
+    def stale(self, t_s: float, rewards: dict[int, float], distances_m: dict[int, float] | None = None) -> list[int]:
         """The goals (task ids, sorted) to retire now; ``rewards``: task id -> its reward now,
-        for every task of the pool (a watched task not in it has left: its watch ends)."""
+        for every task of the pool (a watched task not in it has left: its watch ends);
+        ``distances_m``: robot -> its straight-line distance to its watched goal now (compared
+        with the distance at the previous call, or at the watch's start)."""
         out: set[int] = set()
+        distances_m = distances_m or {}
         for robot_index in sorted(self._watch):
-            task, t0, limit, c0 = self._watch[robot_index]
+            task, t0, limit, c0, d0 = self._watch[robot_index]
             if task not in rewards:
                 del self._watch[robot_index]
-            elif t_s - t0 > limit and rewards[task] >= (1.0 - self.REWARD_FALL) * c0:
+                continue
+            held = rewards[task] >= (1.0 - self.REWARD_FALL) * c0
+            d = distances_m.get(robot_index, -np.inf)
+            approaching = d < d0
+            if t_s - t0 > limit and (held or not approaching):
                 out.add(task)
                 del self._watch[robot_index]
+            elif np.isfinite(d):
+                self._watch[robot_index] = (task, t0, limit, c0, d)
         return sorted(out)
 
 
