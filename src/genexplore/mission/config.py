@@ -74,8 +74,15 @@ DEFAULT_RETIRE_REACHED = False
 
 #: Goal hysteresis of ACBBA (:meth:`genexplore.allocation.acbba.Team.set_goals`): a robot
 #: keeps its current goal unless a new bundle beats it by this relative margin of the goal's
-#: discounted reward.  Chosen on tuning maps (REPRODUCTION.md / docs/floorplans.md).
-DEFAULT_GOAL_MARGIN = 0.25
+#: discounted reward.  Measured with the life cycle on, ``lama``, on tuning maps the
+#: reproduction does not use: towns (5, 0)-(5, 5) (time to 99.8 % predicted-map accuracy) and
+#: generated floor plans of seeds 11 and 12, two starts each, 300 s (explored at the cap).
+#: Margin 0: towns median 148.8 s, plans 99.9 / 99.9 / 99.4 / 96.6 % explored; 0.05: towns
+#: paired median -2.5 s (-22.5 to +10 s), plans within 1 point (99.9 / 99.9 / 99.4 / 95.7 %);
+#: 0.1 and 0.25: towns within noise (0.25: paired median -6 s) but one plan run fell from 96.6
+#: to 83-84 % (robots held far goals while nearer rooms stayed unseen).  Hysteresis buys nothing
+#: measurable there, so the default is the largest margin that cost nothing: 0.05.
+DEFAULT_GOAL_MARGIN = 0.05
 
 #: Every signal scored at the snapshots (``uncertainty.csv``), the oracle included.
 SCORED_SIGNALS = ("paper", "predictive", "stream", "samples", "oracle")
