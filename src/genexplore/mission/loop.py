@@ -473,7 +473,8 @@ class TaskLifecycle:
     def __init__(self, factor: float, min_s: float):
         self.factor = float(factor)
         self.min_s = float(min_s)
-        self._watch: dict[int, tuple[int, float, float, float]] = {}  # robot -> (task, t0, limit, c0)
+        # robot -> (task, t0, limit, c0, its distance to the task at the last look)
+        self._watch: dict[int, tuple[int, float, float, float, float]] = {}
 
     def watching(self, robot_index: int) -> int | None:
         """The goal the robot is watched on (None: none)."""
