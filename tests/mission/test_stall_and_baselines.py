@@ -89,3 +89,14 @@ def test_a_stalled_team_is_logged_and_named(town):
     assert "stalled 2 time(s)" in stall_summary(fake) and "20 s in all, the longest 15 s from t = 10 s" in \
         stall_summary(fake)
 
+
+
+def test_the_summary_names_the_life_cycle_only_when_it_ran():
+    from types import SimpleNamespace
+
+    from genexplore.cli.explore_cmd import retirement_summary
+
+    assert retirement_summary(SimpleNamespace(meta={})) is None
+    line = retirement_summary(SimpleNamespace(meta={"tasks_retired": {"goal_timeout": 2, "areas_reopened": 1}}))
+    assert line == ("task life cycle: 2 stale goal(s) retired, 1 retired area(s) reopened after the map there "
+                    "changed")

@@ -74,6 +74,17 @@ def stall_summary(log) -> str:
             f"{max(lengths):g} s from t = {stalls[lengths.index(max(lengths))][0]:g} s{react}")
 
 
+def retirement_summary(log) -> str | None:
+    """One line on the task life cycle, when it was on: goals retired because a robot pursued
+    them far longer than their travel time without progress, and retired areas reopened
+    because the map there changed."""
+    counts = log.meta.get("tasks_retired")
+    if not counts:
+        return None
+    return (f"task life cycle: {counts.get('goal_timeout', 0)} stale goal(s) retired, "
+            f"{counts.get('areas_reopened', 0)} retired area(s) reopened after the map there changed")
+
+
 def explore(
     map_path: Path = typer.Option(..., "--map", help="Map file: ROS map_server .yaml (+ PGM/PNG), .npy or .npz."),
     out: Path = typer.Option(..., "--out", help="Output folder (trial log, figures, animation)."),
@@ -233,6 +244,9 @@ def _run_and_write(grid, config, rng, model, progress, starts_m, out: Path, rewa
                f"({log.meta['end_reason']}); predicted-map accuracy "
                f"{100 * float(final['pred_acc_observable']):.1f} %")
     typer.echo(stall_summary(log))
+    retired = retirement_summary(log)
+    if retired:
+        typer.echo(retired)
     typer.echo(f"outputs in {out}:")
     for path in written:
         typer.echo(f"  {path}")
