@@ -77,3 +77,18 @@ def test_read_json_file_limits(tmp_path):
         read_json_file("/dev/zero", "cfg")
     with pytest.raises(FileNotFoundError, match="cfg .*none.json not found"):
         read_json_file(tmp_path / "none.json", "cfg")
+
+
+def test_read_bounded_reads_a_small_file_without_reserving_its_limit(tmp_path):
+    from genexplore.core.fileio import read_bounded
+    from tests.helpers.files import peak_bytes
+
+    path = tmp_path / "small.json"
+    path.write_bytes(b"{}" * 10)
+    assert read_bounded(path, "file", 1 << 30) == b"{}" * 10
+    assert peak_bytes(lambda: read_bounded(path, "file", 1 << 30)) < 8 << 20
+    big = tmp_path / "big.json"
+    big.write_bytes(b"x" * (3 << 20))
+    assert len(read_bounded(big, "file", 4 << 20)) == 3 << 20
+    with pytest.raises(InputError, match="larger than 2097152 bytes"):
+        read_bounded(big, "file", 2 << 20)

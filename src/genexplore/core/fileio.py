@@ -102,6 +102,10 @@ def open_regular(path: Path, what: str) -> Iterator[BinaryIO]:
         yield fh
 
 
+#: What :func:`read_bounded` reads at a time.
+_READ_PIECE_BYTES = 1 << 20
+
+
 def read_bounded(path: str | Path, what: str, max_bytes: int | None = None, *,
                  error: type[InputError] = InputError) -> bytes:
     """The bytes of a small user file: a regular file only (a fifo or ``/dev/zero`` would be
@@ -109,8 +113,16 @@ def read_bounded(path: str | Path, what: str, max_bytes: int | None = None, *,
     otherwise.  The YAML and JSON readers share it."""
     path = Path(path)
     limit = MAX_TEXT_BYTES if max_bytes is None else max_bytes
+    chunks, total = [], 0
     with open_regular(path, what) as fh:
-        raw = fh.read(limit + 1)
+        # in pieces: one read(limit + 1) would reserve the whole limit for a small file
+        while total <= limit:
+            piece = fh.read(min(_READ_PIECE_BYTES, limit + 1 - total))
+            if not piece:
+                break
+            chunks.append(piece)
+            total += len(piece)
+    raw = b"".join(chunks)
     if len(raw) > limit:
         raise error(f"{what} {path} is larger than {limit} bytes; is it the right file?")
     return raw
