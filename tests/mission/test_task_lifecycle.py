@@ -96,7 +96,7 @@ def test_the_paper_settings_and_the_baselines_have_both_off(setting):
     cfg = apply_setting(MissionConfig(), setting)
     assert cfg.retire_tasks is False and cfg.goal_margin == 0.0
     on = apply_setting(MissionConfig(), "generative")
-    assert on.retire_tasks is True and on.goal_margin > 0
+    assert on.retire_tasks is True and on.goal_margin == 0.0  # hysteresis: off by default (it livelocked a plan)
 
 
 def test_the_log_counts_retirements_only_when_the_life_cycle_is_on():

@@ -193,3 +193,24 @@ def test_a_fine_map_explores_like_a_coarse_map_of_the_same_metres():
         times[res] = log.time_to_reach("explored", 0.9)
     assert np.isfinite(times[0.5]) and np.isfinite(times[0.1])
     assert abs(times[0.1] - times[0.5]) <= 0.35 * times[0.5]
+
+
+def test_a_start_closer_to_a_wall_than_the_robot_radius_is_refused(tmp_path, capsys):
+    cells = np.full((100, 100), FREE, dtype=np.uint8)  # a walled 10 m room at 0.1 m
+    cells[:3, :] = cells[-3:, :] = cells[:, :3] = cells[:, -3:] = OCCUPIED
+    room = OccupancyGrid(cells, 0.1)
+    # the wall ends at x = 0.3 m: a start at x = 0.65 m (a cell centre) is 0.35 m from it
+    with pytest.raises(InputError, match=r"start \(0.65, 5\) is 0.35 m from the nearest obstacle, less than "
+                                         r"the robot radius 0.5 m"):
+        check_starts(room, [[0.65, 5.0]], 1, robot_radius_m=0.5)
+    assert check_starts(room, [[0.65, 5.0]], 1, robot_radius_m=0.3).shape == (1, 2)
+    assert check_starts(room, [[0.65, 5.0]], 1).shape == (1, 2)  # no radius given: not checked
+    from genexplore.world.mapio import save_map
+    from tests.helpers.cli import one_line_error, run_cli
+
+    path = save_map(tmp_path / "room.yaml", room)
+    code, _, err = run_cli(capsys, "explore", "--map", path, "--robots", 1, "--start", "0.65,5",
+                           "--out", tmp_path / "out")
+    line = one_line_error(err)
+    assert code != 0 and "--start: start (0.65, 5) is 0.35 m" in line and "(--robot-radius-m)" in line
+    assert not (tmp_path / "out").exists()

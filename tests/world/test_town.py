@@ -233,3 +233,16 @@ def test_config_file_town_beyond_the_cell_limit_refused():
 
     with pytest.raises(InputError, match="2000000 x 2000000 = 4e\\+12 cells is more than the limit"):
         from_dict(DatasetConfig, {"town": {"size_m": [1e6, 1e6]}})
+
+
+def test_small_towns_never_lose_their_street():
+    # on a map smaller than the street's bend the centreline can miss the map; the generator
+    # used to fail there (seed 8 at 5 m, 84 at 20 m, 18 of 120 experiment towns at 5 m)
+    from genexplore.world.town import TownConfig, town_from_seed
+
+    for size, seeds in ((5.0, [8, *range(40)]), (8.0, range(60)), (20.0, [84])):
+        for seed in seeds:
+            town = town_from_seed(seed, TownConfig(size_m=(size, size)))
+            assert town.grid.shape == (int(size / 0.5), int(size / 0.5))
+    for i in range(30):
+        town_from_seed((0, i), TownConfig(size_m=(5.0, 5.0)))

@@ -177,7 +177,10 @@ def explore(
     config = scale_to_resolution(apply_setting(config, reward), grid.resolution_m)
     rng = np.random.default_rng(seed)
     if starts:
-        starts_m = check_starts(grid, starts, robots)
+        try:
+            starts_m = check_starts(grid, starts, robots, config.robot_radius_m)
+        except InputError as exc:
+            raise InputError(f"--start: {exc}".replace("(robot_radius_m)", "(--robot-radius-m)")) from None
     else:
         # drawn as run_trial draws them (from the trial's start stream), so the log's starts are these
         from genexplore.mission.world import mission_streams

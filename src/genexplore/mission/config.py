@@ -81,8 +81,12 @@ DEFAULT_RETIRE_REACHED = False
 #: paired median -2.5 s (-22.5 to +10 s), plans within 1 point (99.9 / 99.9 / 99.4 / 95.7 %);
 #: 0.1 and 0.25: towns within noise (0.25: paired median -6 s) but one plan run fell from 96.6
 #: to 83-84 % (robots held far goals while nearer rooms stayed unseen).  Hysteresis buys nothing
-#: measurable there, so the default is the largest margin that cost nothing: 0.05.
-DEFAULT_GOAL_MARGIN = 0.05
+#: measurable there.  0.05 was then the default, until the floor-plan experiment
+#: (docs/floorplans.md) showed it livelocking on a real plan (kth_50052753, trial 6: the team
+#: stuck at 76.5 % explored from 100 s to the 300 s cap, reaching and re-reaching the same
+#: tasks, which the stall detector counts as progress; with margin 0 the same trial reached
+#: 91.1 %, the plan's ceiling).  With no gain measured anywhere, it is off by default (0).
+DEFAULT_GOAL_MARGIN = 0.0
 
 #: Every signal scored at the snapshots (``uncertainty.csv``), the oracle included.
 SCORED_SIGNALS = ("paper", "predictive", "stream", "samples", "oracle")

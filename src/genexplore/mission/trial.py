@@ -67,11 +67,15 @@ def choose_starts(truth: OccupancyGrid, config: MissionConfig, rng: np.random.Ge
     return np.stack([x, y], axis=1)
 
 
-def check_starts(truth: OccupancyGrid, starts_m: Any, n_robots: int) -> np.ndarray:
+def check_starts(truth: OccupancyGrid, starts_m: Any, n_robots: int,
+                 robot_radius_m: float | None = None) -> np.ndarray:
     """Given starts ``[n_robots, 2]`` (x_m, y_m in the map frame) as float64; a start outside
-    the map, in an obstacle or outside the world (a cell unknown in the map file), or a count
-    other than ``n_robots``, raises :class:`InputError` naming it."""
+    the map, in an obstacle or outside the world (a cell unknown in the map file), closer to an
+    obstacle than ``robot_radius_m`` (when given: the robot's disc would overlap it, and its
+    planner could not leave the start), or a count other than ``n_robots``, raises
+    :class:`InputError` naming it."""
     from genexplore.world.grid import FREE
+    from genexplore.world.starts import clearance_cells, obstacle_distance
 
     arr = np.asarray(starts_m, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] != 2 or not np.isfinite(arr).all():
@@ -90,6 +94,17 @@ def check_starts(truth: OccupancyGrid, starts_m: Any, n_robots: int) -> np.ndarr
         if state != FREE:
             what = "an obstacle" if state != 0 else "a cell unknown in the map (outside the world)"
             raise InputError(f"start ({x:g}, {y:g}) is inside {what}; choose a free cell")
+    if robot_radius_m is not None:
+        dist = None
+        for x, y in arr:
+            row, col = (int(v) for v in truth.world_to_cell(x, y))
+            dist = obstacle_distance(truth) if dist is None else dist
+            if dist[row, col] < clearance_cells(robot_radius_m, truth.resolution_m) - 1e-9:
+                gap_m = max(float(dist[row, col]) - 0.5, 0.0) * truth.resolution_m
+                raise InputError(
+                    f"start ({x:g}, {y:g}) is {gap_m:.2f} m from the nearest obstacle, less than the "
+                    f"robot radius {robot_radius_m:g} m (robot_radius_m); move it away from the wall"
+                )
     return arr
 
 
@@ -149,7 +164,7 @@ def run_trial(
     if starts_m is None:
         starts = choose_starts(grid, config, streams.starts)
     else:
-        starts = check_starts(grid, starts_m, config.n_robots)
+        starts = check_starts(grid, starts_m, config.n_robots, config.robot_radius_m)
     if predictor is None:
         from genexplore.predictors import load_predictor
 

@@ -311,6 +311,8 @@ def generate_town(
     near = (pts[:, 0] > -half - 1) & (pts[:, 0] < w_m + half + 1) & (pts[:, 1] > -half - 1) \
         & (pts[:, 1] < h_m + half + 1)
     idx = np.flatnonzero(near)
+    if idx.size == 0:  # on a map smaller than the street's bend the street can pass it by:
+        idx = np.array([int(np.argmin(np.hypot(pts[:, 0] - w_m / 2, pts[:, 1] - h_m / 2)))])  # nearest point
     lo_i, hi_i = int(idx[0]), int(idx[-1])
     centreline = LineString(pts[max(lo_i - 2, 0): hi_i + 3])
     street_full = centreline.buffer(half, cap_style="flat")
@@ -318,6 +320,8 @@ def generate_town(
     inside = np.flatnonzero(
         (pts[:, 0] >= 0) & (pts[:, 0] <= w_m) & (pts[:, 1] >= 0) & (pts[:, 1] <= h_m)
     )
+    if inside.size == 0:  # the street runs beside the map, not through it: place along its near part
+        inside = idx
     s_lo, s_hi = float(arc[inside[0]]), float(arc[inside[-1]])
 
     open_field = bool(rng.random() < cfg.open_field_prob)
