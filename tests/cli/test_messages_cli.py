@@ -132,3 +132,35 @@ def test_an_os_error_while_saving_a_trial_log_names_its_folder(tmp_path, monkeyp
         log.save(tmp_path / "trial")
     assert f"cannot write the trial log {tmp_path / 'trial'}: Permission denied" in str(info.value)
     assert ".tmp-" not in str(info.value) and list(tmp_path.iterdir()) == []
+
+
+def test_empty_names_are_refused_in_one_line(tmp_path, capsys, monkeypatch):
+    from tests.helpers.cli import one_line_error, run_cli
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "m.npy").write_bytes(b"")  # a map file in the current folder must not be picked up
+    code, _, err = run_cli(capsys, "experiment", "--maps", "", "--out", tmp_path / "o")
+    assert code != 0 and "map files: the name is empty" in one_line_error(err)
+    code, _, err = run_cli(capsys, "replay", tmp_path, "--out", "")
+    assert code != 0 and "--out: the name is empty" in one_line_error(err)
+
+
+def test_a_killed_sweep_leaves_no_half_written_figure(tmp_path, monkeypatch):
+    import dataclasses
+
+    from genexplore.experiment import sweep as sweep_mod
+    from genexplore.experiment.config import ExperimentConfig
+    from genexplore.mission import MissionConfig
+
+    out = tmp_path / "sweep"
+    out.mkdir()
+    leftover = out / ".team_size.png.k2j3x9qa.png"
+    leftover.write_bytes(b"half a png")
+    config = ExperimentConfig(rewards=("constant",), trials=1, mission=MissionConfig(predictor="prior",
+                                                                                      time_cap_s=1.0))
+    monkeypatch.setattr(sweep_mod, "run_experiment", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("stop")))
+    try:
+        sweep_mod.run_sweep(dataclasses.replace(config), [1, 2], out, workers=1)
+    except RuntimeError:
+        pass
+    assert not leftover.exists()

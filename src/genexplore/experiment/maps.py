@@ -43,6 +43,8 @@ def resolve_maps(spec: str | Path) -> list[Path]:
     import glob
 
     text = str(spec)
+    if not text.strip():  # '' would silently mean the current folder
+        raise InputError("map files: the name is empty; give a folder, a map file or a glob")
     check_path_text(text, "map files")  # a NUL byte or an over-long name: one line, no traceback
     path = Path(text).expanduser()
     if path.is_dir():

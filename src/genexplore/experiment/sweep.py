@@ -26,7 +26,7 @@ from typing import Any
 
 from genexplore.core.config import check_int, config_differences, resume_refused
 from genexplore.core.errors import InputError
-from genexplore.core.fileio import atomic_write_text, exclusive_lock
+from genexplore.core.fileio import atomic_write_text, exclusive_lock, remove_atomic_leftovers
 from genexplore.core.parallel import check_backend
 from genexplore.experiment.config import SWEEP_FORMAT, ExperimentConfig
 from genexplore.experiment.maps import check_maps, load_maps
@@ -88,6 +88,7 @@ def run_sweep(config: ExperimentConfig, robots: Any, out: str | Path, **kwargs: 
     path = out / "sweep.json"
     out.mkdir(parents=True, exist_ok=True)
     with exclusive_lock(out / ".lock", f"sweep folder {out}"):
+        remove_atomic_leftovers(out)  # team_size.png / .csv half-written by a killed sweep
         if path.is_file():
             from genexplore.core.fileio import read_json_file
 

@@ -131,6 +131,8 @@ def output_file(out: str | Path, what: str) -> Iterator[Path]:
     ``out``, not the temporary file (a user never saw that name), and keeps its type."""
     from genexplore.core.fileio import atomic_path
 
+    if not str(out).strip():
+        raise InputError(f"the output file name is empty; name a file to write the {what} to")
     out = Path(out)
     if out.is_dir():
         raise InputError(f"output file {out} is a folder; name a file to write the {what} to")
