@@ -107,3 +107,18 @@ def test_readme_diagram_names_what_the_code_has():
     assert sorted(s.strip() for s in listed.split("|")) == sorted(available_signals())
     period = float(re.search(r"every ([\d.]+) s of simulated time", diagram).group(1))
     assert period == MissionConfig().prediction_period_s
+
+
+def test_readme_diagram_calls_take_the_arguments_it_shows():
+    import inspect
+
+    calls = re.findall(rf"\b((?:{'|'.join(LAYERS)})(?:\.[A-Za-z_]\w*)+)\(([^)]*)\)", _diagram())
+    assert len(calls) >= 3, calls
+    for name, args in calls:
+        params = inspect.signature(_resolve(name)).parameters
+        shown = [a.strip() for a in args.split(",") if a.strip()]
+        unknown = [a for a in shown if a not in params]
+        assert not unknown, f"README.md's diagram calls {name}({args}) but it takes {list(params)}"
+        required = [p for p, v in params.items() if v.default is inspect.Parameter.empty
+                    and v.kind in (v.POSITIONAL_ONLY, v.POSITIONAL_OR_KEYWORD) and p != "self"]
+        assert set(required) <= set(shown), f"{name}({args}) leaves out {set(required) - set(shown)}"
