@@ -4,8 +4,14 @@ The paper's training set is 2000 town maps with 10 bounce-walk rollouts each, sn
 every 10 % of coverage (180,000 snapshots); its test set is 2000 other maps with 3 rollouts
 snapshotted at 20/35/50/65/80 % (30,000).  :meth:`DatasetConfig.paper_scale` is that preset.
 
-Work unit and determinism.  One task is one map of one split: draw the town, run its
-rollouts, return a :class:`~genexplore.datagen.store.MapBlock`.  A map's seed is
+Floor plans.  With ``floorplan_fraction`` > 0 a share of the maps are procedural floor plans
+(:mod:`genexplore.world.floorplan`) instead of towns, brought to the store's cell size and
+placed on the towns' canvas with known-free padding, and explored by the random-waypoint walk
+(:func:`~genexplore.datagen.robots.run_waypoint_rollout`; the bounce walk rarely finds a door).
+A towns-only data set (the default) is byte for byte the one made before floor plans existed.
+
+Work unit and determinism.  One task is one map of one split: draw the town (or floor plan),
+run its rollouts, return a :class:`~genexplore.datagen.store.MapBlock`.  A map's seed is
 ``SeedSequence([seed, split_key, map_index])`` (``split_key`` is the CRC-32 of the split's
 name, so a split's maps do not depend on which other splits are generated, and train and test
 maps differ); the map's own ``SeedSequence(map_seed)`` spawns one child for the town and one
