@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+DOCS = [ROOT / "README.md", ROOT / "REPRODUCTION.md", *sorted((ROOT / "docs").glob("*.md"))]
 SKIP = re.compile(r"#\s*docs-test:\s*skip\b(.*)")
 FENCE = re.compile(r"^```python[ \t]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTALL)
 
@@ -122,3 +122,60 @@ def test_readme_diagram_calls_take_the_arguments_it_shows():
         required = [p for p, v in params.items() if v.default is inspect.Parameter.empty
                     and v.kind in (v.POSITIONAL_ONLY, v.POSITIONAL_OR_KEYWORD) and p != "self"]
         assert set(required) <= set(shown), f"{name}({args}) leaves out {set(required) - set(shown)}"
+
+
+# -- the documentation's command lines ------------------------------------------------------------
+def command_lines(path: Path) -> list[tuple[int, str]]:
+    """``(line, command)`` of every ``genexplore ...`` command in the plain (not ``python``)
+    code blocks of ``path`` (backslash continuations joined, a trailing ``# comment`` dropped;
+    a line that elides options with ``...`` is left out)."""
+    out, fence, joined, start = [], None, "", None
+    for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+        if line.startswith("```"):
+            fence = None if fence is not None else (line[3:].strip() or "plain")
+            continue
+        if fence not in ("plain", "bash", "sh", "console"):
+            continue
+        start = number if start is None else start
+        joined += line.rstrip().rstrip("\\").rstrip() + " "
+        if line.rstrip().endswith("\\"):
+            continue
+        cmd = re.split(r"\s#\s", " " + joined.strip(), maxsplit=1)[0].strip()
+        if cmd.startswith("genexplore ") and " ... " not in f"{cmd} ":  # "..." elides the rest
+            out.append((start, cmd))
+        joined, start = "", None
+    return out
+
+
+def _parse(command, name: str, args: list[str], parent=None) -> None:
+    """Parse ``args`` the way the command line would, without running anything."""
+    ctx = command.make_context(name, list(args), parent=parent)
+    if hasattr(command, "resolve_command"):  # a group: parse the subcommand's own arguments
+        protected = getattr(ctx, "_protected_args", None) or getattr(ctx, "protected_args", [])
+        rest = [*protected, *ctx.args]
+        sub_name, sub, sub_args = command.resolve_command(ctx, rest)
+        _parse(sub, sub_name, sub_args, ctx)
+
+
+@pytest.mark.parametrize("path", DOCS, ids=lambda p: p.name)
+def test_documented_command_lines_parse(path):
+    """Every ``genexplore`` command line of the docs names a real command with real options
+    (parsed, not run: many of them train models or run experiments for minutes)."""
+    import shlex
+    import warnings
+
+    import typer
+
+    from genexplore.cli import app
+
+    root = typer.main.get_command(app)
+    bad = []
+    for line, cmd in command_lines(path):
+        words = [w for w in shlex.split(cmd)[1:] if not w.startswith("$(")]
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)
+                _parse(root, "genexplore", words)
+        except Exception as exc:  # click's UsageError, BadParameter, NoSuchOption
+            bad.append(f"{path.name}:{line}: {cmd}: {exc}")
+    assert not bad, "\n".join(bad)
