@@ -44,3 +44,15 @@ def test_resume_removes_half_written_trial_folders(tmp_path, no_trials):
     kept.mkdir(parents=True)
     run_experiment(_config(), out, workers=1, progress=False)
     assert not stale.exists() and kept.is_dir()
+
+
+def test_resume_removes_figures_a_killed_run_half_wrote(tmp_path, no_trials):
+    out = tmp_path / "exp"
+    run_experiment(_config(), out, workers=1, progress=False)
+    leftovers = [out / ".results.png.k2j3x9qa.png", out / ".thresholds.md.a1b2c3d4.md"]
+    for path in leftovers:
+        path.write_bytes(b"half")
+    keep = out / "notes.png"
+    keep.write_bytes(b"mine")
+    run_experiment(_config(), out, workers=1, progress=False)
+    assert not any(p.exists() for p in leftovers) and keep.exists()
