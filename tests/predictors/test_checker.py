@@ -37,7 +37,8 @@ SHAPES = ((8, 8), (50, 23), (30, 64))
 
 
 @pytest.mark.filterwarnings("error::genexplore.predictors.checker.PredictorCheckWarning")
-@pytest.mark.parametrize("name", sorted(set(available_predictors()) - {"default"}))
+# lama-indoor is a shipped checkpoint of lama (tested in test_shipped.py), not a family of its own
+@pytest.mark.parametrize("name", sorted(set(available_predictors()) - {"default", "lama-indoor"}))
 def test_every_registered_family_conforms(name, make_tiny, tmp_path):
     """Every rule of the checker, on a tiny member of the family; a built-in family's doubts
     (stochastic samples that never differ) are errors here."""

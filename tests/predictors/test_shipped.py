@@ -8,7 +8,7 @@ import pytest
 from genexplore.predictors.registry import DEFAULT_PREDICTOR, load_predictor, shipped_checkpoint
 from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
 
-SHIPPED = ("lama", "ldm", "repaint")
+SHIPPED = ("lama", "lama-indoor", "ldm", "repaint")
 
 
 def _observed() -> np.ndarray:
@@ -24,7 +24,9 @@ def test_shipped_checkpoint_loads_and_predicts(name):
     assert folder is not None and (folder / "model.safetensors").is_file()
     assert (folder / "MODEL_CARD.md").is_file()
     pred = load_predictor(name)
-    assert pred.name == name
+    from genexplore.predictors.registry import SHIPPED_VARIANTS
+
+    assert pred.name == SHIPPED_VARIANTS.get(name, name)  # a variant is a checkpoint of its family
     if name == "repaint":  # as configured one call is 910 UNet evaluations: a short chain here
         pred.config = dataclasses.replace(pred.config, num_inference_steps=4, jump_length=1,
                                           jump_n_sample=1)
@@ -41,3 +43,13 @@ def test_shipped_checkpoint_loads_and_predicts(name):
 def test_default_is_a_shipped_checkpoint():
     assert DEFAULT_PREDICTOR in SHIPPED
     assert load_predictor("default").name == DEFAULT_PREDICTOR
+
+
+def test_the_indoor_checkpoint_differs_from_the_towns_one_and_predicts_walls_indoors():
+    towns, indoor = load_predictor("lama"), load_predictor("lama-indoor")
+    cells = np.full((200, 200), UNKNOWN, np.uint8)  # a corridor seen, rooms beside it unknown
+    cells[95:105, 20:180] = FREE
+    cells[94, 20:180] = cells[105, 20:180] = OCCUPIED
+    a, b = towns.predict(cells)[0], indoor.predict(cells)[0]
+    assert not np.allclose(a, b)
+    assert np.isfinite(b).all() and (b[cells == UNKNOWN] > 0.0).any()
