@@ -94,3 +94,35 @@ def test_remove_atomic_leftovers_takes_only_atomic_temporaries(tmp_path):
     assert [p.name for p in removed] == [twin.name]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([".a.png", ".b.csv.abcdefgh.png", ".hidden",
                                                                  "a.png", "a.png.tmp"])
+
+
+def test_explore_scores_the_signals_only_when_asked(plan, tmp_path, capsys):
+    import json
+
+    from genexplore.mission.config import SCORED_SIGNALS
+
+    argv = ["explore", "--map", str(plan), "--no-progress", "--time-cap-s", "5", "--predictor", "prior"]
+    assert main([*argv, "--out", str(tmp_path / "plain")]) == 0
+    assert main([*argv, "--out", str(tmp_path / "scored"), "--score-signals"]) == 0
+    capsys.readouterr()
+    plain = json.loads((tmp_path / "plain" / "trial" / "log.json").read_text())
+    scored = json.loads((tmp_path / "scored" / "trial" / "log.json").read_text())
+    assert plain["config"]["scored_signals"] == [] and scored["config"]["scored_signals"] == list(SCORED_SIGNALS)
+    import numpy as np
+
+    a = np.load(tmp_path / "plain" / "trial" / "arrays.npz")["trajectory_m"]
+    b = np.load(tmp_path / "scored" / "trial" / "arrays.npz")["trajectory_m"]
+    np.testing.assert_array_equal(a, b)  # scoring never changes the trial
+
+
+def test_experiment_can_leave_the_signal_scores_out(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "exp"
+    assert main(["experiment", "--rewards", "visible", "--trials", "1", "--size-m", "30", "--time-cap-s", "5",
+                 "--predictor", "prior", "--workers", "1", "--no-progress", "--no-score-signals",
+                 "--out", str(out)]) == 0
+    capsys.readouterr()
+    log = json.loads((out / "trials" / "visible" / "0" / "log.json").read_text())
+    assert log["config"]["scored_signals"] == []
+    assert (out / "uncertainty.md").is_file()  # the driving signal is still scored

@@ -181,6 +181,11 @@ def experiment(
                                        help="With --maps: trials per map, each from its own seeded start "
                                             "(default 1)."),
     allocator: Optional[str] = typer.Option(None, "--allocator", help=ALLOCATOR_HELP),
+    score_signals: bool = typer.Option(
+        True, "--score-signals/--no-score-signals",
+        help="Score every uncertainty signal at the coverage snapshots (uncertainty.csv, "
+             "reliability.png; default: yes, as the reproduction needs). The trials are the same "
+             "either way; without it they run about 10 % faster."),
     predictor: str = typer.Option("auto", "--predictor", help=PREDICTOR_HELP),
     seed: int = typer.Option(0, "--seed", min=0, help="Base seed: trial i uses town seed (seed, i)."),
     speed_mps: Optional[float] = typer.Option(None, "--speed-mps", help=SPEED_HELP),
@@ -252,6 +257,8 @@ def experiment(
         overrides["start"] = "region"  # a floor plan walled all round has no free edge cell
     if allocator is not None:
         overrides["allocator"] = allocator
+    if not score_signals:
+        overrides["scored_signals"] = ()
     from genexplore.predictors.registry import AUTO_PREDICTOR, predictor_for_maps
 
     if predictor == AUTO_PREDICTOR:

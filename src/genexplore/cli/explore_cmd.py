@@ -111,6 +111,10 @@ def explore(
     comm_range_m: Optional[float] = typer.Option(None, "--comm-range-m", help=COMM_RANGE_HELP),
     large_maps: str = typer.Option("tile", "--large-maps", help=LARGE_MAPS_HELP),
     allocator: Optional[str] = typer.Option(None, "--allocator", help=ALLOCATOR_HELP),
+    score_signals: bool = typer.Option(
+        False, "--score-signals/--no-score-signals",
+        help="Also compute every uncertainty signal at the coverage snapshots, for scoring them "
+             "(default: no; the trial is the same either way, about 10 % faster without)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
     """Explore one map with a team of robots; write the trial log, figures and an animation.
@@ -174,6 +178,8 @@ def explore(
         config = dataclasses.replace(config, entropy=dataclasses.replace(config.entropy, signal=entropy))
     if allocator is not None:
         config = dataclasses.replace(config, allocator=allocator)
+    if not score_signals:  # only experiments score the signals (uncertainty.csv); a trial is the same
+        config = dataclasses.replace(config, scored_signals=())
     config = scale_to_resolution(apply_setting(config, reward), grid.resolution_m)
     rng = np.random.default_rng(seed)
     if starts:
