@@ -2,19 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+from tests.helpers.benchmarks import load_benchmark
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("explorable_ceiling", BENCH / "explorable_ceiling.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_benchmark("explorable_ceiling")
 
 
 def test_a_room_behind_a_narrow_door_lowers_the_ceiling(tmp_path):

@@ -1,23 +1,15 @@
 """``make bench``'s comparison with the last results file (benchmarks/run.py), and the limit
 table's FLOP arithmetic (benchmarks/limits.py); pure functions, no timings asserted."""
 
-import importlib.util
 import json
 import math
-import sys
 from pathlib import Path
 
 import pytest
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+from tests.helpers.benchmarks import load_benchmark
 
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+_load = load_benchmark
 
 
 run = _load("run")

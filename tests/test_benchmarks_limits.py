@@ -2,23 +2,16 @@
 counter walks the rays as ``scan_kernel`` does, and the chamfer sweep used as the travel-time
 search's bound computes the search's distances on an open grid.  No timings are asserted."""
 
-import importlib.util
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+from tests.helpers.benchmarks import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def kernels():
-    spec = importlib.util.spec_from_file_location("limits", BENCH / "limits.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["limits"] = mod
-    spec.loader.exec_module(mod)
-    return mod._numba_kernels()
+    return load_benchmark("limits")._numba_kernels()
 
 
 def test_visit_counter_matches_scan_kernel_ray_by_ray(kernels):

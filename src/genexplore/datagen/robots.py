@@ -317,6 +317,25 @@ def _level_counts(levels: Sequence[float], n_observable: int) -> tuple[np.ndarra
     return arr, np.maximum(need, 1)
 
 
+def _targets(levels: Sequence[float], n_observable: int, config: BounceConfig) -> tuple[np.ndarray, np.ndarray, int]:
+    """Sorted levels, the known-cell count reaching each, and the count at which a rollout stops
+    (``stop_coverage``, or the last level with ``stop_at_last_level``)."""
+    levels_arr, level_need = _level_counts(levels, n_observable)
+    stop_need = int(np.ceil(config.stop_coverage * n_observable - 1e-9))
+    if config.stop_at_last_level and levels_arr.size:
+        stop_need = min(stop_need, int(level_need[-1]))
+    return levels_arr, level_need, max(stop_need, 1)
+
+
+def _paths_m(truth: OccupancyGrid, cells_rc: np.ndarray, steps: int) -> np.ndarray:
+    """Robot paths ``float32 [n, steps + 1, 2]`` in world (x, y) from fractional (row, col)."""
+    res = truth.resolution_m
+    xy = np.empty((cells_rc.shape[0], steps + 1, 2), dtype=np.float32)
+    xy[..., 0] = truth.origin_m[0] + cells_rc[:, : steps + 1, 1] * res
+    xy[..., 1] = truth.origin_m[1] + cells_rc[:, : steps + 1, 0] * res
+    return xy
+
+
 @dataclass(frozen=True, eq=False)
 class MapField:
     """What every rollout on one map shares: the potential field, start cells and scan blocks."""
@@ -399,11 +418,7 @@ def run_rollout(
     if frame_every is not None:
         frame_every = check_int("frame_every", frame_every, 1)
     n_observable = int(observable.sum())
-    levels_arr, level_need = _level_counts(levels, n_observable)
-    stop_need = int(np.ceil(config.stop_coverage * n_observable - 1e-9))
-    if config.stop_at_last_level and levels_arr.size:
-        stop_need = min(stop_need, int(level_need[-1]))
-    stop_need = max(stop_need, 1)
+    levels_arr, level_need, stop_need = _targets(levels, n_observable, config)
 
     if field is None:
         field = map_field(truth, config, observable)
@@ -477,12 +492,9 @@ def run_rollout(
             block_left, _BLOCK_SHIFT, rng, pending_only, ray_reach, inv_cos, inv_sin,
         )  # fmt: skip
 
-    xy = np.empty((n, step + 1, 2), dtype=np.float32)
-    xy[..., 0] = truth.origin_m[0] + path[:, : step + 1, 1] * res
-    xy[..., 1] = truth.origin_m[1] + path[:, : step + 1, 0] * res
     return Rollout(
         snapshots=tuple(snapshots),
-        paths_m=xy,
+        paths_m=_paths_m(truth, path, step),
         final_coverage=known / n_observable,
         time_s=step * config.dt_s,
         frames=tuple(frames),
@@ -521,11 +533,7 @@ def run_waypoint_rollout(
     if field is None:
         field = map_field(truth, config, observable, starts="inside")
     n_observable = int(observable.sum())
-    levels_arr, level_need = _level_counts(levels, n_observable)
-    stop_need = int(np.ceil(config.stop_coverage * n_observable - 1e-9))
-    if config.stop_at_last_level and levels_arr.size:
-        stop_need = min(stop_need, int(level_need[-1]))
-    stop_need = max(stop_need, 1)
+    levels_arr, level_need, stop_need = _targets(levels, n_observable, config)
     res = truth.resolution_m
     candidates = field.start_cells
     n = config.n_robots
@@ -583,8 +591,5 @@ def run_waypoint_rollout(
             known += scan_kernel(cells, pos[i, 0], pos[i, 1], range_cells, cos_a, sin_a,
                                  observed, scan_mask, True, no_blocks, -1)
         track[:, step] = pos
-    xy = np.empty((n, step + 1, 2), dtype=np.float32)
-    xy[..., 0] = truth.origin_m[0] + track[:, : step + 1, 1] * res
-    xy[..., 1] = truth.origin_m[1] + track[:, : step + 1, 0] * res
-    return Rollout(snapshots=tuple(snapshots), paths_m=xy, final_coverage=known / n_observable,
-                   time_s=step * config.dt_s, frames=())
+    return Rollout(snapshots=tuple(snapshots), paths_m=_paths_m(truth, track, step),
+                   final_coverage=known / n_observable, time_s=step * config.dt_s, frames=())
