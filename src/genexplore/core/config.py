@@ -66,6 +66,18 @@ def check_positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
     return v
 
 
+
+def check_interval(name: str, value: Any, *, allow_zero: bool = False) -> tuple[float, float]:
+    """A ``(min, max)`` pair of finite numbers with ``0 < min <= max`` (``0 <=`` with
+    ``allow_zero``), as floats."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+        raise InputError(f"{name} must be a (min, max) pair of numbers, got {value!r}")
+    a = check_positive(f"{name} min", value[0], allow_zero=allow_zero)
+    b = check_positive(f"{name} max", value[1], allow_zero=allow_zero)
+    if a > b:
+        raise InputError(f"{name} must be (min, max) with min <= max, got {value!r}")
+    return a, b
+
 def check_range(name: str, value: Any, low: float, high: float) -> float:
     """A finite number in ``[low, high]``."""
     if not _is_number(value):

@@ -75,7 +75,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from genexplore.core.config import check_int, check_number, check_positive, check_range, seeded_generator, to_dict
+from genexplore.core.config import (
+    check_int,
+    check_interval,
+    check_number,
+    check_positive,
+    check_range,
+    seeded_generator,
+    to_dict,
+)
 from genexplore.core.errors import InputError
 from genexplore.world.grid import FREE, OCCUPIED, OccupancyGrid, check_cell_count
 
@@ -93,17 +101,6 @@ MAX_RESOLUTION_M = 0.5
 
 Range = tuple[float, float]
 
-
-def _check_interval(name: str, value: Range, *, allow_zero: bool = False) -> tuple[float, float]:
-    """A ``(min, max)`` pair of finite numbers with ``0 < min <= max`` (``0 <=`` with
-    ``allow_zero``), as floats."""
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
-        raise InputError(f"{name} must be a (min, max) pair of numbers, got {value!r}")
-    a = check_positive(f"{name} min", value[0], allow_zero=allow_zero)
-    b = check_positive(f"{name} max", value[1], allow_zero=allow_zero)
-    if a > b:
-        raise InputError(f"{name} must be (min, max) with min <= max, got {value!r}")
-    return a, b
 
 
 def _cell_range(name: str, value: Range, res: float, least: int) -> tuple[int, int]:
@@ -161,7 +158,7 @@ class FloorPlanConfig:
                   "branch_spacing_m",
                   "free_fraction")
         for name in ranges:
-            object.__setattr__(self, name, _check_interval(name, getattr(self, name)))
+            object.__setattr__(self, name, check_interval(name, getattr(self, name)))
         check_range("free_fraction max", self.free_fraction[1], 0.0, 1.0)
         check_positive("door_jamb_m", self.door_jamb_m, allow_zero=True)
         check_positive("branch_min_depth_m", self.branch_min_depth_m, allow_zero=True)

@@ -48,6 +48,7 @@ from shapely.geometry.base import BaseGeometry
 from genexplore.core.config import (
     check_choice,
     check_int,
+    check_interval,
     check_number,
     check_positive,
     check_range,
@@ -67,17 +68,6 @@ MAX_BUILDINGS = 100_000
 
 Range = tuple[float, float]
 
-
-def _check_interval(name: str, value: Range, *, allow_zero: bool = False) -> tuple[float, float]:
-    """A ``(min, max)`` pair of finite numbers with ``0 < min <= max`` (``0 <=`` with
-    ``allow_zero``), as floats."""
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
-        raise InputError(f"{name} must be a (min, max) pair of numbers, got {value!r}")
-    a = check_positive(f"{name} min", value[0], allow_zero=allow_zero)
-    b = check_positive(f"{name} max", value[1], allow_zero=allow_zero)
-    if a > b:
-        raise InputError(f"{name} must be (min, max) with min <= max, got {value!r}")
-    return a, b
 
 
 @dataclass(frozen=True)
@@ -131,10 +121,10 @@ class TownConfig:
         check_cell_count(f"size_m {w:g} x {h:g} m at resolution_m {res:g}: a grid", self.shape)
         for name in ("street_width_m", "building_width_m", "building_depth_m",
                      "arm_thickness_m", "street_bend_cycles"):
-            _check_interval(name, getattr(self, name))
+            check_interval(name, getattr(self, name))
         for name in ("street_bend_m", "setback_m", "spacing_m"):
-            _check_interval(name, getattr(self, name), allow_zero=True)
-        _check_interval("open_field_fraction", self.open_field_fraction, allow_zero=True)
+            check_interval(name, getattr(self, name), allow_zero=True)
+        check_interval("open_field_fraction", self.open_field_fraction, allow_zero=True)
         check_range("open_field_fraction max", self.open_field_fraction[1], 0.0, 1.0)
         nb = self.n_buildings
         if isinstance(nb, (str, bytes)) or not hasattr(nb, "__len__") or len(nb) != 2:
