@@ -142,26 +142,3 @@ def test_the_chunk_bound_holds_zstds_worst_case(n):
     assert len(Zstd(level=3).encode(noise)) <= zstd_bound(n)
     assert chunk_bound((1, 2, 3, H, W), (1, 1, 1, H, W), 1) == 6 * (zstd_bound(H * W) + 16) + 4
     assert chunk_bound((1, H, W), (1, H, W), 4) == zstd_bound(4 * H * W)
-
-
-def test_zarr_io_thread_is_joined_before_zarrs_own_exit_hook(monkeypatch):
-    """Opening a store registers, once, an exit hook that waits for zarr's I/O thread (zarr's
-    own hook waits 0.2 s; a thread alive at finalisation can crash Python 3.11.7)."""
-    import atexit
-
-    from genexplore.datagen.store import files
-
-    registered = []
-    monkeypatch.setattr(atexit, "register", lambda fn, *a, **k: registered.append(fn) or fn)
-    monkeypatch.setattr(files, "_ZARR_EXIT_HOOK", [])
-    files.stop_zarr_io_at_exit()
-    files.stop_zarr_io_at_exit()
-    assert registered == [files._join_zarr_io_thread]
-    import zarr
-    import zarr.core.sync as sync
-
-    zarr.open_group(store={}, mode="w")  # starts zarr's loop thread
-    assert sync.iothread[0] is not None and sync.iothread[0].is_alive()
-    files._join_zarr_io_thread(timeout_s=10.0)
-    assert not sync.iothread[0].is_alive()
-    sync.loop[0] = sync.iothread[0] = None  # let zarr start a fresh loop for later tests

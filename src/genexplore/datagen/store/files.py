@@ -359,44 +359,8 @@ def _checked_get(root: Path, key: str, bound: int, prototype, byte_range):
     return prototype.buffer.from_bytes(data)
 
 
-_ZARR_EXIT_HOOK: list[bool] = []
-
-
-def _join_zarr_io_thread(timeout_s: float = 30.0) -> None:
-    """Stop zarr's event-loop thread and wait for it (see :func:`stop_zarr_io_at_exit`)."""
-    import sys
-
-    sync = sys.modules.get("zarr.core.sync")
-    if sync is None:
-        return
-    loop, thread = sync.loop[0], sync.iothread[0]
-    if loop is not None and thread is not None and thread.is_alive():
-        loop.call_soon_threadsafe(loop.stop)
-        thread.join(timeout_s)
-
-
-def stop_zarr_io_at_exit() -> None:
-    """Make sure zarr's I/O thread has stopped before the interpreter finalises.
-
-    zarr runs its store I/O on an asyncio loop in a background thread and, at exit, stops it
-    but waits only 0.2 s for it.  On a loaded machine the thread can outlive that wait, and on
-    Python 3.11 before 3.11.8 an asyncio future touched while the interpreter finalises crashes
-    the process (CPython gh-113566): a command that finished its work then dies with a
-    segmentation fault.  This registers, once, an exit hook that runs before zarr's (exit hooks
-    run last-registered first) and waits up to 30 s for the thread."""
-    if _ZARR_EXIT_HOOK:
-        return
-    import atexit
-
-    import zarr.core.sync  # noqa: F401  # zarr's own exit hook first, so that ours runs before it
-
-    atexit.register(_join_zarr_io_thread)
-    _ZARR_EXIT_HOOK.append(True)
-
-
 def checked_store(path: Path, bounds: dict[str, int], *, read_only: bool):
     """A :class:`CheckedStore` over ``path`` (zarr imported only here)."""
-    stop_zarr_io_at_exit()
     from zarr.core.buffer import default_buffer_prototype
     from zarr.storage import LocalStore
 

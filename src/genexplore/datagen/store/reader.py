@@ -128,10 +128,6 @@ class SnapshotStore:
         """Open a store for reading; clear errors when it is missing or not a data set."""
         import zarr
 
-        from genexplore.datagen.store.files import stop_zarr_io_at_exit
-
-        stop_zarr_io_at_exit()
-
         path = Path(path)
         if not path.exists():
             raise FileNotFoundError(f"dataset store {path} does not exist")

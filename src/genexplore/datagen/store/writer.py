@@ -241,10 +241,6 @@ class StoreWriter:
                      progress: bool) -> "StoreWriter":
         import zarr
 
-        from genexplore.datagen.store.files import stop_zarr_io_at_exit
-
-        stop_zarr_io_at_exit()
-
         attrs = _jsonable({**attrs, "format": DATASET_FORMAT})
         # leftovers of a killed run: only the lock holder gets here, so none is in use
         for stale in path.parent.glob(f".{path.name}.creating-*"):
