@@ -95,7 +95,8 @@ def test_ctrl_c_ends_generate_and_its_workers_at_once(tmp_path):
         time.sleep(2.0)  # maps in flight and results arriving
         descendants = parent.children(recursive=True)
         os.killpg(proc.pid, signal.SIGINT)
-        assert proc.wait(timeout=20) != 0
+        # usually 2-4 s; a clean clone under CI load has taken over 20 s (2 of 5 full runs)
+        assert proc.wait(timeout=45) != 0
         _, alive = psutil.wait_procs(descendants, timeout=10)
         assert not alive, [p.cmdline() for p in alive]
     finally:
