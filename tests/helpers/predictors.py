@@ -83,6 +83,7 @@ SD_RES = 16
 TINY_FAMILIES = {
     "prior": dict(resolution=32),
     "lama": TINY_LAMA,
+    "maskgit": dict(TINY_LAMA, patch_px=(8, 4)),
     "repaint": dict(resolution=16, max_scale=4.0, block_out_channels=(8, 16), norm_num_groups=4,
                     num_inference_steps=4, jump_length=2, jump_n_sample=2),
     "ldm": dict(resolution=16, max_scale=4.0, vae_block_out_channels=(8, 16),

@@ -87,6 +87,8 @@ class MapPredictor(ABC):
     config_class: ClassVar[type] = object
     #: True when the family draws different samples for different generators.
     stochastic: ClassVar[bool] = False
+    #: Families whose checkpoints may start a training run of this one (same network).
+    init_from_families: ClassVar[tuple[str, ...]] = ()
     #: False for families that need no weights (``prior``).
     requires_checkpoint: ClassVar[bool] = True
 

@@ -43,6 +43,7 @@ PREDICTORS: Registry[type] = Registry("predictor", entry_point_group=ENTRY_POINT
 for _name, _target in (
     ("prior", "genexplore.predictors.prior:PriorPredictor"),
     ("lama", "genexplore.predictors.lama:LamaPredictor"),
+    ("maskgit", "genexplore.predictors.maskgit:MaskedDecodingPredictor"),
     ("repaint", "genexplore.predictors.repaint:RePaintPredictor"),
     ("ldm", "genexplore.predictors.ldm:LatentDiffusionPredictor"),
     ("sd", "genexplore.predictors.sd:StableDiffusionPredictor"),

@@ -480,6 +480,7 @@ class _Run:
 
         from genexplore.predictors.base import MapPredictor
         from genexplore.predictors.data import SnapshotBatches, dataset_summary
+        from genexplore.predictors.registry import read_checkpoint_config
 
         config, model_name, init_from = self.config, self.model_name, self.init_from
         _remove_stale_temporaries(self.out_dir)
@@ -492,7 +493,12 @@ class _Run:
         if config.stage is not None:
             predictor.set_training_stage(config.stage)
         if init_from is not None and meta is None:
-            source = MapPredictor.from_pretrained(init_from, expect=model_name)
+            # a family may start from another's weights when the network is the same
+            # (``init_from_families``, e.g. maskgit from lama); any other family is refused
+            family = read_checkpoint_config(init_from).get("predictor")
+            allowed = (model_name, *getattr(predictor, "init_from_families", ()))
+            source = MapPredictor.from_pretrained(
+                init_from, expect=family if family in allowed else model_name)
             predictor.load_state_dict(source.state_dict())
         params = predictor.trainable_parameters()
         if not params:
