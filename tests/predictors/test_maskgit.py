@@ -172,3 +172,15 @@ def test_training_loss_reveals_and_trains(tiny_store, tmp_path):
     with pytest.raises(InputError, match="not 'ldm'"):  # a family the network is not
         train("ldm", tiny_store, tmp_path / "x", TrainConfig(steps=1, **fast),
               model_config=TINY_FAMILIES["ldm"], init_from=lama.final)
+
+
+def test_no_reveal_rounds_is_the_network_s_deterministic_prediction():
+    from genexplore.predictors.lama import LamaConfig, LamaPredictor
+
+    obs, _ = _observed(np.random.default_rng(0))
+    p = _tiny(patch_px=())
+    lama = LamaPredictor(LamaConfig(**TINY_LAMA))
+    lama.load_state_dict(p.state_dict())
+    got = p.predict(obs, n_samples=2, generator=np.random.default_rng(0))
+    want = lama.predict(obs)[0]
+    assert np.allclose(got[0], want, atol=1e-6) and np.array_equal(got[0], got[1])

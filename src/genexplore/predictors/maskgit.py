@@ -22,7 +22,8 @@ The patch side falls over the rounds (``patch_px``, coarse to fine), and the sha
 initially masked pixels left masked after round ``r`` of ``R`` follows MaskGIT's cosine
 schedule ``cos(pi / 2 * (r + 1) / (R + 1))``.  A sample is the revealed pixels (0 or 1) and
 the final prediction's probability on the pixels still masked.  The ``K = n_samples`` chains of
-every map run as one batch of ``B * K``; ``len(patch_px) + 1`` network evaluations in all.
+every map run as one batch of ``B * K``, after one first prediction per map (the same for
+all its chains): ``1 + K * len(patch_px)`` network evaluations per map.
 
 Training (:meth:`MaskedDecodingPredictor.training_loss`): with probability ``reveal_prob`` a
 training sample gets a share ``U(0, reveal_max)`` of its masked patches (side drawn from
@@ -174,17 +175,23 @@ class MaskedDecodingPredictor(LamaPredictor):
         gen = torch_generator(generator, self.device)
         b, s = images.shape[0], images.shape[-1]
         k = int(n_samples)
-        image = self.to_tensor(images)[:, None].repeat_interleave(k, dim=0)  # [B*K, 1, S, S]
-        mask = self.to_tensor(masks)[:, None].repeat_interleave(k, dim=0)
+        image = self.to_tensor(images)[:, None]
+        mask = self.to_tensor(masks)[:, None]
         if self.model.training:
             self.model.eval()
-        masked0 = (mask > 0.5).flatten(1).sum(1).float()  # [B*K]
         n_rounds = len(cfg.patch_px)
         with torch.inference_mode():
+            # the first prediction is the same for the K chains of a map: computed once
+            prob = self._probabilities(image, mask).repeat_interleave(k, dim=0)
+            image = image.repeat_interleave(k, dim=0)  # [B*K, 1, S, S]
+            mask = mask.repeat_interleave(k, dim=0)
+            masked0 = (mask > 0.5).flatten(1).sum(1).float()  # [B*K]
             for r, side in enumerate(cfg.patch_px):
-                prob = self._probabilities(image, mask)
+                if r:
+                    prob = self._probabilities(image, mask)
                 image, mask = self._reveal_round(image, mask, prob, masked0, r, n_rounds, side, gen)
-            prob = self._probabilities(image, mask)
+            if n_rounds:
+                prob = self._probabilities(image, mask)
             out = torch.where(mask > 0.5, prob, 1.0 - image)
         return out[:, 0].reshape(b, k, s, s).float().cpu().numpy()
 
