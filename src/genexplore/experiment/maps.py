@@ -125,8 +125,15 @@ def run_map_trial(config: ExperimentConfig, reward: str, trial: int, rng: np.ran
 
         predictor = load_predictor(config.mission.predictor)
     mission = map_mission(config, reward, trial, grid)
+    sampler = None
+    if mission.sampler:  # the sampler sees the map at its model's cell size too
+        from genexplore.experiment.run import load_sampler
+
+        sampler = ResampledPredictor(load_sampler(mission.sampler), grid.resolution_m,
+                                     large=config.large_maps)
     log = run_trial(grid, mission, rng, predictor=ResampledPredictor(predictor, grid.resolution_m,
-                                                                      large=config.large_maps))
+                                                                      large=config.large_maps),
+                    sampler=sampler)
     # The trial's world under the key a town's metadata uses: its seed (seed, trial) is what
     # pairs the trials of the rewards (genexplore.experiment.uncertainty.trial_index), whatever the map.
     log.meta["town"] = {"map_file": str(path), "sha256": config.map_digests[trial],

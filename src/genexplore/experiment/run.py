@@ -61,7 +61,9 @@ def run_one_trial(config: ExperimentConfig, reward: str, trial: int, predictor: 
     if config.maps:
         return run_map_trial(config, reward, trial, rng, predictor)
     town = town_from_seed((int(config.seed), int(trial)), config.town)
-    return run_trial(town, config.mission_for(reward, trial), rng, predictor=predictor)
+    mission = config.mission_for(reward, trial)
+    sampler = load_sampler(mission.sampler) if mission.sampler else None
+    return run_trial(town, mission, rng, predictor=predictor, sampler=sampler)
 
 
 # -- workers ------------------------------------------------------------------------------------
@@ -76,6 +78,16 @@ def _load_predictor(name: str) -> Any:
         _WORKER["predictor"] = load_predictor(name)
         _WORKER["name"] = name
     return _WORKER["predictor"]
+
+
+def load_sampler(name: str) -> Any:
+    """The sampler ``name`` (:attr:`MissionConfig.sampler`) of this process, loaded once."""
+    samplers = _WORKER.setdefault("samplers", {})
+    if name not in samplers:
+        from genexplore.predictors import load_predictor
+
+        samplers[name] = load_predictor(name)
+    return samplers[name]
 
 
 def preload_predictor(name: str) -> None:

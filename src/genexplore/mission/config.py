@@ -200,6 +200,14 @@ class MissionConfig:
     (:data:`DEFAULT_RETIRE_TRAVEL_FACTOR`); ``goal_margin``: ACBBA's goal hysteresis, a
     relative margin (:data:`DEFAULT_GOAL_MARGIN`; 0 turns it off).  The paper's settings turn
     all of these off; the frontier baselines too (they keep their own rules).
+
+    ``sampler``: a second, sampling predictor (e.g. ``maskgit``) whose ``sampler_samples``
+    samples feed the uncertainty signal, while the predicted map (the accuracy the trial
+    reports) stays ``predictor``'s; ``''`` (default): the predictor's own predictions feed both.
+    ``sampler_from_explored``: the sampler runs only once the team has explored this share of
+    the observable cells (the hybrid schedule: the fast predictor's signal early, the samples'
+    later); 0 runs it from the start.  The sampler draws from the predictor stream, which a
+    deterministic predictor does not consume, so trials without a sampler are unchanged.
     """
 
     n_robots: int = 3
@@ -230,6 +238,9 @@ class MissionConfig:
     retire_radius_m: float = DEFAULT_RETIRE_RADIUS_M
     retire_reached: bool = DEFAULT_RETIRE_REACHED
     goal_margin: float = DEFAULT_GOAL_MARGIN
+    sampler: str = ""
+    sampler_samples: int = 4
+    sampler_from_explored: float = 0.0
     scored_signals: tuple[str, ...] = SCORED_SIGNALS
     lidar: LidarConfig = field(default_factory=LidarConfig)
     tasks: TaskConfig = field(default_factory=_default_tasks)
@@ -287,6 +298,13 @@ class MissionConfig:
         check_positive("retire_radius_m", self.retire_radius_m)
         check_bool("retire_reached", self.retire_reached)
         check_range("goal_margin", self.goal_margin, 0.0, 10.0)
+        if not isinstance(self.sampler, str):
+            raise InputError("sampler must be a predictor name, a checkpoint folder or '' (none), "
+                             f"got {self.sampler!r}")
+        if self.sampler:
+            check_predictor_spec(self.sampler)
+        check_int("sampler_samples", self.sampler_samples, 1, 256)
+        check_range("sampler_from_explored", self.sampler_from_explored, 0.0, 1.0)
         from genexplore.mission.plugins import ALLOCATORS
 
         check_choice("allocator", self.allocator, ALLOCATORS.names())

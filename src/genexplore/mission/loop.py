@@ -55,12 +55,18 @@ class Simulation:
 
     def __init__(self, truth: OccupancyGrid, config: MissionConfig, predictor: Any, starts_m: np.ndarray,
                  town_meta: dict | None, streams: Sequence[np.random.Generator], *,
-                 allocator: Any = None, planner: Any = None):
+                 allocator: Any = None, planner: Any = None, sampler: Any = None):
         from genexplore.allocation.rewards import make_reward
         from genexplore.allocation.tasks import TaskPool
 
         self.cfg = config
         self.predictor = predictor
+        # MissionConfig.sampler: the predictor whose samples feed the signal (None: the map's)
+        if sampler is None and config.sampler:
+            from genexplore.predictors import load_predictor
+
+            sampler = load_predictor(config.sampler)
+        self.sampler = sampler if config.sampler else None
         self.rng_tasks, self.rng_net, self.rng_pred = streams
         world = World(truth)
         self.scene = Scene(world, config, starts_m, make_planner(planner, config, world))
@@ -154,7 +160,9 @@ class Simulation:
             self.scene.sense()
 
     def predict(self) -> None:
-        """The predictor completes the team map (``n_samples`` maps)."""
+        """The predictor completes the team map (``n_samples`` maps, their mean is the predicted
+        map); with a sampler (:attr:`MissionConfig.sampler`) running, its samples are what the
+        uncertainty signal reads."""
         with self._timed("predict"):
             if self.cfg.augment:
                 from genexplore.predictors.augment import predict_augmented
@@ -163,8 +171,11 @@ class Simulation:
             else:
                 preds = self.predictor.predict(self.map.grid, n_samples=self.cfg.n_samples,
                                                generator=self.rng_pred)
-        self.predictions = preds
-        self.prediction = preds[0] if len(preds) == 1 else preds.mean(axis=0)
+            self.prediction = preds[0] if len(preds) == 1 else preds.mean(axis=0)
+            if self.sampler is not None and self.explored() >= self.cfg.sampler_from_explored:
+                preds = self.sampler.predict(self.map.grid, n_samples=self.cfg.sampler_samples,
+                                             generator=self.rng_pred)
+        self.predictions = preds  # what the signal reads: the sampler's samples when it ran
 
     def update_uncertainty(self) -> None:
         """The uncertainty signal takes the latest predictions."""

@@ -136,6 +136,7 @@ def run_trial(
     starts_m: Any = None,
     allocator: Any = None,
     planner: Any = None,
+    sampler: Any = None,
 ) -> TrialLog:
     """Run one exploration trial on ``truth`` (a :class:`~genexplore.world.town.Town` or an
     :class:`~genexplore.world.grid.OccupancyGrid`) and return its :class:`TrialLog`.
@@ -148,7 +149,9 @@ def run_trial(
     instead of :func:`choose_starts`; the start stream is drawn either way, so the other
     streams do not depend on it.  ``allocator`` and ``planner`` replace the default ACBBA
     allocator and grid planner (a registered name, a factory or an object:
-    :mod:`genexplore.mission.plugins`); the log does not record them.
+    :mod:`genexplore.mission.plugins`); the log does not record them.  ``sampler`` overrides
+    ``config.sampler`` the way ``predictor`` overrides ``config.predictor`` (it is used only
+    when ``config.sampler`` names one).
     """
     check_instance("config", config, MissionConfig)
     check_instance("rng", rng, np.random.Generator)
@@ -170,7 +173,7 @@ def run_trial(
 
         predictor = load_predictor(config.predictor)
     return Simulation(grid, config, predictor, starts, town_meta, streams.simulation,
-                      allocator=allocator, planner=planner).run(progress)
+                      allocator=allocator, planner=planner, sampler=sampler).run(progress)
 
 
 #: The cell size the mission's cell-counted defaults were chosen at (the towns' 0.5 m).
