@@ -21,7 +21,7 @@ def _grid(cells, origin=(0.0, 0.0)):
 
 
 def test_registry_and_unknown_names():
-    assert set(REWARDS) == {"constant", "visible", "generative"}
+    assert set(REWARDS) == {"constant", "visible", "generative", "generative-joint"}
     assert isinstance(make_reward("constant"), ConstantReward)
     assert make_reward("visible", range_m=5.0).range_m == 5.0
     assert make_reward("generative", box_m=4.0).box_m == 4.0
@@ -230,14 +230,15 @@ def test_a_taken_reward_name_is_refused_unless_replaced_and_a_plugin_runs_a_miss
     assert isinstance(make_reward("constant"), ConstantReward) and not isinstance(make_reward("constant"), _Doubled)
     rewards.register_reward("constant", _Doubled, replace=True)
     assert isinstance(make_reward("constant"), _Doubled)
-    assert rewards.available_rewards() == ("constant", "visible", "generative")  # replaced in place
+    assert rewards.available_rewards() == ("constant", "visible", "generative", "generative-joint")  # in place
     # a new name, as a lazy "module:attr" target, works through the mission config and a setting
     rewards.register_reward("doubled", f"{__name__}:_Doubled")
     assert MissionConfig(reward="doubled").reward == "doubled"
     assert apply_setting(MissionConfig(), "doubled").reward == "doubled"
     grid = _grid(np.zeros((4, 4), np.uint8))
     assert make_reward("doubled")(grid, None, [[0.5, 0.5], [1.0, 1.0]]).tolist() == [2.0, 2.0]
-    with pytest.raises(ValueError, match="unknown reward 'zz'; allowed: constant, visible, generative, doubled"):
+    with pytest.raises(ValueError,
+                       match="unknown reward 'zz'; allowed: constant, visible, generative, generative-joint, doubled"):
         MissionConfig(reward="zz")
 
 
@@ -252,7 +253,7 @@ def test_installed_reward_plugins_come_through_the_entry_point_group(monkeypatch
            importlib.metadata.EntryPoint("visible", f"{__name__}:_Doubled", rewards.ENTRY_POINT_GROUP)]
     monkeypatch.setattr(importlib.metadata, "entry_points",
                         lambda *, group: [ep for ep in eps if ep.group == group])
-    assert rewards.available_rewards() == ("constant", "visible", "generative", "doubled")
+    assert rewards.available_rewards() == ("constant", "visible", "generative", "generative-joint", "doubled")
     assert MissionConfig(reward="doubled").reward == "doubled"
     assert isinstance(make_reward("doubled"), _Doubled)
     assert isinstance(make_reward("visible"), VisibleEntropyReward)  # built-in names win

@@ -20,7 +20,20 @@ settings and in logs:
   the mean entropy per cell, with cells outside the map counted as 0 so boxes at the edge are
   not inflated.  Box sums come from one integral image (a summed-area table).
 
-A reward is called as ``reward(observed, entropy, task_positions_m) -> [N] float64``.
+* ``generative-joint`` (joint box entropy, off by default): from the K predicted samples of
+  the step, not from a per-cell signal (:class:`JointBoxReward`).  With K samples the cells of
+  one building are correlated, so a per-cell entropy summed over a box counts one uncertain
+  building once per cell; here each sample's thresholded unknown cells in the box are one
+  *outcome*, samples whose outcomes agree on at least ``agreement`` (90 %) of the box's unknown
+  cells form one group, and the box's value is the entropy (bits) of the group sizes -- one
+  building present in some samples and absent in others is one split, whatever its size --
+  times the share of the box's cells the groups disagree on (so a split over one cell weighs
+  less than a split over a house), divided by ``log2 K`` to stay in ``[0, 1]``.  With K = 1
+  it is 0 (only the fallback below remains), so it needs a sampling predictor or test-time
+  augmentation (``MissionConfig.n_samples`` / ``augment``).
+
+A reward is called as ``reward(observed, entropy, task_positions_m) -> [N] float64``; a reward
+with ``needs_samples = True`` is also given the step's predictions as ``samples=[K, H, W]``.
 
 **Fallback**.  ACBBA bids on nothing worth 0, so where the ``generative`` signal is
 zero at every task (an oracle of the prediction errors, or an entropy that has collapsed) the
@@ -245,6 +258,117 @@ class UncertaintyBoxReward:
         return reward
 
 
+def _box_bounds(grid: OccupancyGrid, pos: np.ndarray, box_m: float):
+    """Cell bounds ``(r0, r1, c0, c1, half)`` of the ``box_m`` boxes centred on the tasks' cells."""
+    half = max(0, int(round(box_m / 2.0 / grid.resolution_m)))
+    h, w = grid.shape
+    row, col = grid.world_to_cell(pos[:, 0], pos[:, 1])
+    return (np.clip(row - half, 0, h), np.clip(row + half + 1, 0, h),
+            np.clip(col - half, 0, w), np.clip(col + half + 1, 0, w), half)
+
+
+def outcome_groups(outcomes: np.ndarray, agreement: float) -> np.ndarray:
+    """Group ids ``[K]`` of the K boolean outcomes ``[K, n]``: in sample order, each joins the
+    first group whose first member it agrees with on at least ``agreement`` of the n cells,
+    else founds a new one (deterministic; with n = 0 every sample is one group)."""
+    k, n = outcomes.shape
+    ids = np.zeros(k, dtype=np.int64)
+    reps: list[np.ndarray] = []
+    need = agreement * n - 1e-9
+    for i in range(k):
+        for g, rep in enumerate(reps):
+            if np.count_nonzero(outcomes[i] == rep) >= need:
+                ids[i] = g
+                break
+        else:
+            ids[i] = len(reps)
+            reps.append(outcomes[i])
+    return ids
+
+
+def joint_box_entropy(samples: np.ndarray, unknown: np.ndarray, r0, r1, c0, c1,
+                      agreement: float = 0.9) -> tuple[np.ndarray, np.ndarray]:
+    """Per box ``(bits, disagree_cells)``: the entropy of the outcome groups' sizes
+    (:func:`outcome_groups` of the samples' thresholded unknown cells in the box) and the number
+    of the box's unknown cells on which the groups' first members are not all equal."""
+    samples = np.asarray(samples)
+    k = samples.shape[0]
+    bits = np.zeros(len(r0))
+    disagree = np.zeros(len(r0), dtype=np.int64)
+    if k < 2:
+        return bits, disagree
+    occupied = samples >= 0.5
+    for j in range(len(r0)):
+        box = (slice(int(r0[j]), int(r1[j])), slice(int(c0[j]), int(c1[j])))
+        cells = unknown[box]
+        if not cells.any():
+            continue
+        outcomes = occupied[(slice(None), *box)][:, cells]
+        ids = outcome_groups(outcomes, agreement)
+        sizes = np.bincount(ids)
+        if len(sizes) < 2:
+            continue
+        f = sizes / k
+        bits[j] = float(-(f * np.log2(f)).sum())
+        first = outcomes[[int(np.flatnonzero(ids == g)[0]) for g in range(len(sizes))]]
+        disagree[j] = int(np.count_nonzero((first != first[0]).any(axis=0)))
+    return bits, disagree
+
+
+@dataclass(frozen=True)
+class JointBoxReward:
+    """``generative-joint``: the joint entropy of the K samples' outcomes in the task's box
+    (module docstring), ``bits * disagree_cells / box_cells / log2 K`` in ``[0, 1]``.
+
+    ``agreement``: the share of a box's unknown cells two outcomes must agree on to be one
+    group (0.9).  ``fallback_weight``, ``range_m``, ``n_rays``: the visible-entropy floor, as
+    for ``generative``.  Cells outside the map count as box cells (as for ``generative``), so
+    edge boxes are not inflated."""
+
+    box_m: float = 10.0
+    agreement: float = 0.9
+    fallback_weight: float = 0.0
+    range_m: float = 10.0
+    n_rays: int = 360
+    _visible: "VisibleCounts" = field(default_factory=lambda: VisibleCounts(), init=False, repr=False, compare=False)
+
+    name = "generative-joint"
+    needs_entropy = False
+    needs_samples = True
+
+    def __post_init__(self) -> None:
+        check_positive("box_m", self.box_m)
+        check_number("agreement", self.agreement, low=0.0, high=1.0)
+        check_number("fallback_weight", self.fallback_weight, low=0.0, high=1.0)
+        check_positive("range_m", self.range_m)
+        check_int("n_rays", self.n_rays, 1)
+
+    def __call__(self, observed: OccupancyGrid, entropy: np.ndarray | None, task_positions_m, *,
+                 samples: np.ndarray | None = None) -> np.ndarray:
+        from genexplore.world.grid import UNKNOWN
+
+        grid = _check_observed(observed)
+        pos = _positions(task_positions_m)
+        if len(pos) == 0:
+            return np.zeros(0)
+        if samples is None:
+            raise InputError("the generative-joint reward needs the step's predicted samples, got samples=None")
+        samples = np.asarray(samples)
+        if samples.ndim == 2:
+            samples = samples[None]
+        if samples.ndim != 3 or samples.shape[1:] != grid.shape:
+            raise InputError(f"samples must be [K, H, W] with (H, W) = {grid.shape}, got shape {samples.shape}")
+        r0, r1, c0, c1, half = _box_bounds(grid, pos, self.box_m)
+        bits, disagree = joint_box_entropy(samples, grid.cells == UNKNOWN, r0, r1, c0, c1, self.agreement)
+        k = samples.shape[0]
+        reward = bits * disagree / float((2 * half + 1) ** 2) / (math.log2(k) if k > 1 else 1.0)
+        weight = float(self.fallback_weight)
+        if weight > 0.0:
+            visible = _visible_fraction(grid, pos, self.range_m, int(self.n_rays), self._visible)
+            reward = (reward + weight * visible) / (1.0 + weight)
+        return reward
+
+
 #: Installed packages add rewards under this entry-point group, e.g. in their pyproject.toml:
 #: ``[project.entry-points."genexplore.rewards"] mine = "pkg.mod:MyReward"``.
 ENTRY_POINT_GROUP = "genexplore.rewards"
@@ -252,7 +376,7 @@ ENTRY_POINT_GROUP = "genexplore.rewards"
 #: Reward name -> factory (called with the reward's options as keywords).  The one list of
 #: reward names: extend it with :func:`register_reward`, never by editing copies elsewhere.
 REWARDS: Registry[Callable[..., Any]] = Registry("reward", entry_point_group=ENTRY_POINT_GROUP)
-for _cls in (ConstantReward, VisibleEntropyReward, UncertaintyBoxReward):
+for _cls in (ConstantReward, VisibleEntropyReward, UncertaintyBoxReward, JointBoxReward):
     REWARDS.register(_cls.name, _cls)
 del _cls
 

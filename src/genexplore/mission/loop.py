@@ -197,7 +197,11 @@ class Simulation:
             ids = np.asarray(self.pool.ids, dtype=np.int64)
             pos = np.asarray(self.pool.positions_m(), dtype=np.float64).reshape(-1, 2)
             reward_fn = self.stalled_reward_fn if self.stall.stalled else self.reward_fn
-            rewards = np.asarray(reward_fn(self.map.grid, signal, pos), dtype=np.float64)
+            if getattr(reward_fn, "needs_samples", False):  # the joint box reward reads the K samples
+                rewards = np.asarray(reward_fn(self.map.grid, signal, pos, samples=self.predictions),
+                                     dtype=np.float64)
+            else:
+                rewards = np.asarray(reward_fn(self.map.grid, signal, pos), dtype=np.float64)
         if self.lifecycle is not None:
             with self._timed("tasks"):
                 ids, pos, rewards = self._retire_stale_goals(ids, pos, rewards)
