@@ -30,7 +30,7 @@ from genexplore.core.config import (
 )
 from genexplore.core.errors import InputError
 from genexplore.robot.lidar import LidarConfig
-from genexplore.uncertainty.signals import SignalConfig
+from genexplore.uncertainty.signals import SIGNALS, SignalConfig
 
 START_MODES = ("together", "scattered", "region")
 TRAVEL_MODES = ("geodesic", "straight")
@@ -91,6 +91,15 @@ DEFAULT_GOAL_MARGIN = 0.0
 #: Every signal scored at the snapshots (``uncertainty.csv``), the oracle included.
 SCORED_SIGNALS = ("paper", "predictive", "stream", "samples", "oracle")
 
+#: The learned error head (:mod:`genexplore.predictors.error_head`) as the signal
+#: ``error-head``: its network is a predictor's (torch, a checkpoint), so ``uncertainty/``, a
+#: layer below ``predictors/``, cannot hold it; the mission, which wires predictors and signals
+#: together, registers it here as a lazy target (nothing is imported until a trial uses it).
+#: It is no default and not in :data:`SCORED_SIGNALS`, so every existing setting's trial logs
+#: stay as they were; ``generative-error-head`` (below) or ``entropy="error-head"`` selects it.
+ERROR_HEAD_SIGNAL = "error-head"
+SIGNALS.register(ERROR_HEAD_SIGNAL, "genexplore.predictors.error_head:ErrorHeadSignal")
+
 #: The experiment's reward settings: a name and the mission fields it pins on top of the base
 #: config.  The paper's baselines (``constant``, ``visible``) and its literal generative entropy
 #: (``generative-paper``: the saturating belief over the paper's task set) keep main's task set
@@ -104,6 +113,8 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "generative": {"reward": "generative"},
     "generative-paper": {"reward": "generative", "signal": "paper", "tasks": "paper",
                          "reward_fallback_weight": 0.0, **_PAPER_MISSION},
+    # this project's method with the learned error head as its signal (a candidate, not a default)
+    "generative-error-head": {"reward": "generative", "signal": ERROR_HEAD_SIGNAL},
     # the field's baselines (genexplore.allocation.frontier): they ignore the rewards and the
     # uncertainty, and drive to frontier tasks of the default (covering) task set
     "nearest-frontier": {"reward": "constant", "allocator": "nearest-frontier", **_PAPER_MISSION},
