@@ -86,7 +86,8 @@ TIME_CAP_HELP = f"Simulated seconds per trial ({default_text(mission_default('ti
 DT_HELP = f"Simulation time step in s ({default_text(mission_default('dt_s'))})."
 N_SAMPLES_HELP = f"Predicted samples per prediction step ({default_text(mission_default('n_samples'))})."
 SIGNALS_HELP = ("Uncertainty signal of the generative setting: paper, predictive, stream, samples, oracle "
-                f"(a ground-truth upper bound); {default_text(mission_default('signal'))}.")
+                "(a ground-truth upper bound), error-head (the learned error head of lama's predictions); "
+                f"{default_text(mission_default('signal'))}.")
 
 
 def parse_rewards(text: str) -> tuple[str, ...]:

@@ -68,6 +68,11 @@ observed cells, ``reset()``), chosen by name (``SignalConfig.signal``,
 * ``oracle``: the error of the latest prediction against the ground truth
   (``truth_cells``): a **ground-truth upper bound** for measuring how far a signal is from
   perfect, never a default and never available to a real robot.
+
+One more is registered from above this layer: ``error-head``, a small CNN trained to estimate
+the oracle's binary error from the observation and the prediction
+(:mod:`genexplore.predictors.error_head`; a network with a checkpoint is a predictor's, so the
+mission registers it, :mod:`genexplore.mission.config`).
 """
 
 from __future__ import annotations
