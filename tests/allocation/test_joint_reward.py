@@ -112,3 +112,12 @@ def test_fallback_keeps_robots_moving_where_the_samples_agree():
     grid, pos = _unknown_map(), _centre()
     value = JointBoxReward(fallback_weight=0.5)(grid, None, pos, samples=_samples(2))[0]
     assert 0.0 < value <= 1.0
+
+
+def test_a_mission_gives_the_reward_its_samples():
+    from tests.helpers.missions import tiny_trial
+
+    # without the samples the reward refuses to run (test above), so a finished trial shows the
+    # loop passes them
+    log = tiny_trial(reward="generative-joint", n_samples=2, time_cap_s=5.0, scored_signals=())
+    assert log.config.reward == "generative-joint" and log.config.n_samples == 2 and len(log.series) > 0
