@@ -181,3 +181,20 @@ def test_the_shipped_head_is_small_loads_and_ranks_a_lama_like_error():
     p[100:120, 150:170] = 0.5  # ... but for one undecided patch
     q = head.predict(cells, p)
     assert q[110, 160] > q[110, 100]  # the undecided patch is likelier wrong
+
+
+def test_the_command_trains_scores_and_resumes_from_its_folder(tiny_store, tiny_lama, tmp_path):
+    model = tiny_lama.save_pretrained(tmp_path / "lama")
+    run = tmp_path / "run"
+    argv = ["--data", str(tiny_store), "--levels", "0.2,0.5", "--snapshots", "6", "--steps", "2",
+            "--batch", "2", "--test-data", str(tiny_store), "--test-levels", "0.2,0.5",
+            "--test-snapshots", "4", "--predictor", str(model), "--run", str(run)]
+    first = eh.main(argv)
+    assert first["train_snapshots"] == 6 and [r["level"] for r in first["scores"]] == [0.2, 0.5]
+    assert (run / "checkpoint.safetensors").is_file() and (run / "train_examples.npz").is_file()
+    head = eh.ErrorHead.load(run / "final")
+    assert head.card["data"]["snapshots"] == 6
+    # a longer second run continues from step 2 on the cached examples
+    second = eh.main([*argv[:7], "4", *argv[8:]])
+    history = eh.ErrorHead.load(run / "final").card["training"]["history"]
+    assert [h[0] for h in history] == [2, 4] and second["train_snapshots"] == 6

@@ -496,8 +496,9 @@ def _examples(args: Any, path: str, split: str, levels: Sequence[float], n: int,
     from genexplore.datagen.store.reader import SnapshotStore
     from genexplore.predictors.registry import load_predictor
 
-    if cache.is_file():
-        return dict(read_npz(cache, "error-head examples"))
+    if cache.is_file():  # built by an earlier run of the same folder
+        arrays, _ = read_npz(cache, "error-head examples")
+        return arrays
     store = SnapshotStore.open(path)
     rows = pick_rows(store, split, levels, n, seed)
     predictor = load_predictor(args.predictor)
