@@ -216,6 +216,25 @@ def _ratios(counts: dict[str, float]) -> dict[str, float]:
     return out
 
 
+def building_labels(truth_cells, labels: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+    """The buildings of a map as ``(label map, number of labels)``: 0 = no building, ``k > 0``
+    the cells of building ``k``.
+
+    ``labels`` (the map generator's building map) is checked and used when given; without it
+    the buildings are the 8-connected components of the truth's occupied cells.  The one rule
+    for every metric that counts buildings (:func:`prediction_metrics` and
+    :mod:`genexplore.world.sample_metrics`).
+    """
+    truth = _cells("truth_cells", truth_cells)
+    if labels is None:
+        lab, n = ndimage.label(truth == OCCUPIED, ndimage.generate_binary_structure(2, 2))
+        return lab, int(n)
+    lab = np.asarray(labels)
+    if lab.shape != truth.shape or not np.issubdtype(lab.dtype, np.integer) or (lab.size and lab.min() < 0):
+        raise InputError(f"labels must be a non-negative integer [H, W] map of shape {truth.shape}")
+    return lab, int(lab.max()) if lab.size else 0
+
+
 def prediction_metrics(pred_prob, observed_cells, truth_cells, labels: np.ndarray | None = None) -> dict[str, float]:
     """Quality of one predicted map against the truth (see the module docstring).
 
@@ -239,13 +258,7 @@ def prediction_metrics(pred_prob, observed_cells, truth_cells, labels: np.ndarra
         p, t = (occ, true_occ) if mask is None else (occ[mask], true_occ[mask])
         for key, value in zip(("tp", "fp", "fn", "tn"), _confusion(p, t)):
             counts[f"{key}_{part}"] = value
-    if labels is None:
-        lab, n = ndimage.label(true_occ, ndimage.generate_binary_structure(2, 2))
-    else:
-        lab = np.asarray(labels)
-        if lab.shape != truth.shape or not np.issubdtype(lab.dtype, np.integer) or (lab.size and lab.min() < 0):
-            raise InputError(f"labels must be a non-negative integer [H, W] map of shape {truth.shape}")
-        n = int(lab.max()) if lab.size else 0
+    lab, n = building_labels(truth, labels)
     flat = lab.ravel()
     size = np.bincount(flat, minlength=n + 1)
     seen = np.bincount(flat, weights=(~unknown).ravel(), minlength=n + 1)
