@@ -177,3 +177,32 @@ def install_fake_plugins(monkeypatch, plugins: dict[str, str] | None = None) -> 
 
     monkeypatch.setattr(importlib.metadata, "entry_points", entry_points)
     return asked
+
+
+# -- a fake stochastic family with samples known in advance (the per-sample evaluation) ------
+from genexplore.predictors.prior import PriorPredictor  # noqa: E402
+
+
+class AllOrNothingPredictor(PriorPredictor):
+    """Stochastic by its flag, with known samples: the even-numbered samples say every unknown
+    cell is occupied (p = 1), the odd-numbered ones that every one is free (p = 0), whatever
+    the generator.  So with K = 2 the mean is 0.5 on the unknown cells (thresholded: the
+    prior's map), the two samples differ on every unknown cell, and sample 0 places every
+    wholly unseen building.  ``calls`` counts its ``predict_many`` calls."""
+
+    name = "allornothing"
+    stochastic = True
+    calls = 0
+
+    def predict_many(self, observed, *, n_samples=1, generator=None):
+        type(self).calls += 1
+        out = super().predict_many(observed, n_samples=n_samples, generator=generator)
+        cells = np.stack(self._checked_cells(observed, n_samples, generator))
+        unknown = np.broadcast_to((cells == UNKNOWN)[:, None], out.shape).copy()
+        unknown[:, 1::2] = False
+        out[unknown] = 1.0
+        return out
+
+
+ALL_OR_NOTHING = {"allornothing": "tests.helpers.predictors:AllOrNothingPredictor"}
+"""The plug-in map for :func:`install_fake_plugins` that installs :class:`AllOrNothingPredictor`."""

@@ -152,3 +152,95 @@ def test_fid_without_the_extra_says_not_installed(tiny_store, tmp_path, monkeypa
     assert {r["fid"] for r in off.rows} == {"not computed"}
     with pytest.raises(ValueError, match="fid must be true or false"):
         evaluate(tiny_store, ["prior"], tmp_path / "g", fid="yes", progress=False)
+
+
+def _by_hand(tiny_store, levels):
+    from genexplore.datagen.store import SnapshotStore
+
+    store = SnapshotStore.open(tiny_store)
+    snaps, truths = store.read("test", store.index("test", levels=list(levels)))
+    return snaps, truths
+
+
+def test_per_sample_columns_of_a_two_sample_model(tiny_store, tmp_path, monkeypatch):
+    """K = 2 samples, one all occupied and one all free on the unknown cells: numbers by hand."""
+    from genexplore.predictors import fid
+    from genexplore.predictors.evaluate import FID_COLUMNS, METRIC_COLUMNS, SAMPLE_COLUMNS
+    from genexplore.world.grid import FREE, OCCUPIED, UNKNOWN
+    from tests.helpers.predictors import ALL_OR_NOTHING, AllOrNothingPredictor
+
+    install_fake_plugins(monkeypatch, ALL_OR_NOTHING)
+    monkeypatch.setattr(AllOrNothingPredictor, "calls", 0)
+    images = []
+
+    def counting(x):
+        images.append(x.shape[0])
+        return block_means(x)
+
+    levels = (0.35, 0.8)
+    res = evaluate(tiny_store, ["prior", "allornothing"], tmp_path / "e", levels=levels,
+                   n_samples=2, n_threads=1, figure=False, progress=False, fid_model=counting,
+                   fid_of="sample")
+    snaps, truths = _by_hand(tiny_store, levels)
+    n = len(snaps)
+    assert AllOrNothingPredictor.calls == 1 + n  # one warm-up call, then one per snapshot
+    unknown = snaps == UNKNOWN
+    occ, free = int((truths[unknown] == OCCUPIED).sum()), int((truths[unknown] == FREE).sum())
+    rows = {(r["model"], r["level"]): r for r in res.rows}
+    a, p = rows[("allornothing", "all")], rows[("prior", "all")]
+    assert a["n_unseen_buildings"] > 0
+    # sample 0: tp = occ, fp = free; sample 1: fn = occ
+    assert a["iou_sample"] == pytest.approx(occ / (2 * occ + free))
+    assert a["unseen_recall_any"] == 1.0 and a["unseen_recall_sample"] == 0.5
+    assert a["diversity"] == 1.0  # the two samples differ on every unknown cell
+    assert a["occupied_share_sample"] == 0.5
+    assert a["occupied_share_truth"] == pytest.approx(occ / (occ + free))
+    assert p["occupied_share_truth"] == a["occupied_share_truth"]
+    # the mean (0.5 on unknown cells, not > 0.5) is the prior's map: the old columns agree
+    for column in ("accuracy_unknown", "iou_occupied_unknown", "n_found"):
+        assert a[column] == p[column]
+    # the prior: deterministic, so no diversity; it never draws anything
+    assert np.isnan(p["diversity"]) and p["iou_sample"] == 0.0 and p["n_drawn_unseen"] == 0
+    assert p["unseen_recall_any"] == 0.0 and np.isnan(p["unseen_precision_sample"])
+    # FID of the first sample: every unknown cell occupied, against the truths
+    full = np.where(unknown, OCCUPIED, snaps).astype(np.uint8)
+    assert a["fid"] == pytest.approx(fid.fid_of_maps(full, truths, block_means), rel=1e-6)
+    prior_maps = np.where(unknown, FREE, snaps).astype(np.uint8)
+    assert p["fid"] == pytest.approx(fid.fid_of_maps(prior_maps, truths, block_means), rel=1e-6)
+    # the truth is featurised once per distinct map for both models, then each model's maps
+    assert sum(images) == len({t.tobytes() for t in truths}) + 2 * n
+    header = next(csv.reader(res.csv_path.open()))
+    assert header == ["model", "level", "n_snapshots", *METRIC_COLUMNS, *FID_COLUMNS,
+                      *SAMPLE_COLUMNS]
+    md = res.markdown_path.read_text()
+    assert "### FID of the first sample of each snapshot" in md
+    assert "K = 2 sample(s)" in md and "### Diversity" in md
+    diversity = md.split("### Diversity")[1].split("###")[0]
+    assert "| prior | n/a | n/a | n/a |" in diversity
+    assert "| allornothing | 1.000 | 1.000 | 1.000 |" in diversity  # at 35 %, 80 %, all
+
+
+def test_fid_of_mean_and_one_sample(tiny_store, tmp_path, monkeypatch):
+    """fid_of="mean" (the default) scores the thresholded mean; with K = 1 the per-sample IoU
+    is the IoU and there is no diversity; no extra predict call for K = 1."""
+    from genexplore.predictors import fid
+    from genexplore.world.grid import FREE, UNKNOWN
+    from tests.helpers.predictors import ALL_OR_NOTHING, AllOrNothingPredictor
+
+    install_fake_plugins(monkeypatch, ALL_OR_NOTHING)
+    res = evaluate(tiny_store, ["allornothing"], tmp_path / "e", levels=(0.5,), n_samples=2,
+                   n_threads=1, figure=False, progress=False, fid_model=block_means)
+    snaps, truths = _by_hand(tiny_store, (0.5,))
+    prior_maps = np.where(snaps == UNKNOWN, FREE, snaps).astype(np.uint8)
+    assert res.rows[0]["fid"] == pytest.approx(fid.fid_of_maps(prior_maps, truths, block_means),
+                                               rel=1e-6)
+    monkeypatch.setattr(AllOrNothingPredictor, "calls", 0)
+    one = evaluate(tiny_store, ["allornothing"], tmp_path / "f", levels=(0.5,), n_threads=1,
+                   figure=False, progress=False, fid=False)
+    assert AllOrNothingPredictor.calls == 1 + len(snaps)
+    row = one.rows[0]
+    assert np.isnan(row["diversity"])
+    assert row["iou_sample"] == row["iou_occupied_unknown"]
+    assert row["unseen_recall_sample"] == row["unseen_recall_any"] == 1.0
+    with pytest.raises(ValueError, match="fid_of must be one of mean, sample"):
+        evaluate(tiny_store, ["prior"], tmp_path / "g", fid_of="first", progress=False)

@@ -165,7 +165,9 @@ def evaluate_cmd(
                                                 help="At most this many snapshots per level."),
     threads: int = typer.Option(2, "--threads", help="torch CPU threads."),
     samples: int = typer.Option(1, "--samples", min=1, max=256,
-                                help="Samples per prediction (averaged; 1-256, default 1)."),
+                                help="Samples per prediction, K (1-256, default 1): the main "
+                                     "columns score their mean, the per-sample columns each "
+                                     "sample."),
     split: str = typer.Option("test", "--split", help="Store split to evaluate on."),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of subsets and sampling."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar."),
@@ -173,8 +175,23 @@ def evaluate_cmd(
         None, "--fid/--no-fid",
         help="FID per level (default: when the metrics extra is installed, else the columns "
              "say 'not installed'); --no-fid skips the Inception pass."),
+    fid_of: str = typer.Option(
+        "mean", "--fid-of",
+        help="What FID scores: 'mean' (the thresholded mean of the K samples, the default) or "
+             "'sample' (the first sample of each snapshot, as the paper scores a generative "
+             "model)."),
 ) -> None:
-    """Evaluate predictors on held-out snapshots; write tables, CSV and the comparison figure."""
+    """Evaluate predictors on held-out snapshots; write tables, CSV and the comparison figure.
+
+    results.csv / results.md: accuracy, IoU, F1, unseen-building recall, completion, ECE,
+    time and FID of the thresholded mean of the K samples; then per-sample columns:
+    iou_sample (each sample thresholded on its own), unseen_recall_any / unseen_recall_sample
+    (wholly unseen buildings with >= half their cells occupied by any sample / by one sample
+    on average), unseen_precision_sample and n_drawn_unseen (occupied components drawn away
+    from every observed cell, and the share of them on a true building), diversity (mean
+    pairwise disagreement of the samples on unknown cells; n/a for K = 1 or a deterministic
+    model), occupied_share_sample / occupied_share_truth.
+    """
     from genexplore.predictors.evaluate import evaluate
 
     specs = [m.strip() for m in models.split(",") if m.strip()]
@@ -189,7 +206,7 @@ def evaluate_cmd(
     with store_warnings_as_lines():
         result = evaluate(data, specs, out, levels=level_values, max_per_level=max_per_level,
                           n_threads=threads, n_samples=samples, split=split, seed=seed,
-                          progress=progress, fid=fid)
+                          progress=progress, fid=fid, fid_of=fid_of)
     typer.echo(result.markdown_path.read_text())
     typer.echo(f"wrote {result.csv_path}, {result.markdown_path}"
                + (f", {result.figure_path}" if result.figure_path else ""))

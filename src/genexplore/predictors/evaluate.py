@@ -32,8 +32,24 @@ FID (the paper's Table II; :mod:`genexplore.predictors.fid`): per level and over
 Fréchet Inception Distance between the predicted maps (thresholded as above, rendered as the
 paper's grayscale images) and the ground-truth maps of the same snapshots, with ``fid_n``
 images in each set; it needs the Inception of the ``metrics`` extra, and without it the
-columns say "not installed". LPIPS is not computed: its AlexNet / VGG backbones come from
-torchvision downloads, which this package neither needs nor can fetch offline.
+columns say "not installed". With ``fid_of="sample"`` the predicted set is instead
+the *first sample* of each snapshot, thresholded on its own (how the paper's Table II scores a
+generative model: one drawn map per input, not a majority vote, which smooths a sampler's
+maps towards the mean); the default ``"mean"`` keeps the earlier numbers.  The ground-truth
+set is featurised once per run (one forward pass per distinct map) and reused for every model
+and level; that is the expensive part.  LPIPS is not computed: its AlexNet / VGG backbones
+come from torchvision downloads, which this package neither needs nor can fetch offline.
+
+Per-sample columns (:mod:`genexplore.world.sample_metrics`, where the exact definitions are),
+appended after the FID columns so the earlier columns keep their order and values:
+``iou_sample`` (each sample thresholded on its own, confusion counts pooled over snapshots and
+samples), ``unseen_recall_any`` / ``unseen_recall_sample`` (wholly unseen buildings placed,
+i.e. at least half of their cells occupied, by any of the K samples / by one sample on
+average), ``unseen_precision_sample`` (components drawn in wholly unknown space that lie on a
+truth building), ``diversity`` (mean pairwise disagreement of the K samples on the unknown
+cells; NaN for K = 1 and for a deterministic family), ``occupied_share_sample`` /
+``occupied_share_truth`` and ``n_drawn_unseen``.  They read the ``[K, H, W]`` samples that
+``predict`` already returns: no prediction is added, whatever K.
 """
 
 from __future__ import annotations
@@ -51,6 +67,7 @@ import numpy as np
 from genexplore.core.config import check_bool, check_int
 from genexplore.core.errors import InputError
 from genexplore.core.fileio import atomic_path, atomic_write_text
+from genexplore.world.sample_metrics import SAMPLE_COLUMNS as _SAMPLE_COLUMNS
 
 DEFAULT_LEVELS = (0.2, 0.35, 0.5, 0.65, 0.8)
 #: Columns of results.csv after the metric columns: FID and the images in each of its sets.
@@ -61,6 +78,10 @@ METRIC_COLUMNS = (
     "iou_occupied_all", "unseen_building_recall", "n_unseen_buildings", "n_found",
     "completion_recall", "completion_ceiling", "ece_unknown", "ms_per_map", "cpu_ms_per_map",
 )
+#: Columns of results.csv after the FID columns: the per-sample measures.
+SAMPLE_COLUMNS = _SAMPLE_COLUMNS
+#: What the FID's predicted set is made of (``fid_of``).
+FID_OF = ("mean", "sample")
 #: (column, heading) of the Markdown tables.
 TABLES = (
     ("accuracy_all", "Accuracy, all cells"),
@@ -76,6 +97,23 @@ TABLES = (
     ("ms_per_map", "Inference wall time per map [ms] (encode + predict + decode)"),
     ("cpu_ms_per_map", "Inference CPU time per map [ms] (all threads of this process)"),
 )
+#: (column, heading) of the per-sample tables (after the FID table).
+SAMPLE_TABLES = (
+    ("iou_sample", "Per-sample IoU of the occupied class among unknown cells (each sample "
+                   "thresholded at 0.5 on its own; counts pooled over snapshots and samples)"),
+    ("unseen_recall_any", "Wholly unseen buildings placed by at least one of the K samples "
+                          "(placed: >= 50 % of its cells occupied in the sample)"),
+    ("unseen_recall_sample", "Wholly unseen buildings placed, mean over the K samples"),
+    ("unseen_precision_sample", "Precision of what samples draw in wholly unknown space: share of "
+                                "occupied components touching no observed cell that lie on a "
+                                "truth building with >= 50 % of their cells"),
+    ("n_drawn_unseen", "Components drawn in wholly unknown space (the precision's denominator; "
+                       "summed over samples)"),
+    ("diversity", "Diversity: mean pairwise disagreement of the K samples on the unknown cells "
+                  "(n/a: K = 1 or a deterministic model)"),
+    ("occupied_share_sample", "Occupied share of the unknown cells, samples"),
+    ("occupied_share_truth", "Occupied share of the unknown cells, truth (same for every model)"),
+)
 FOOTNOTE = (
     "Predicted map = observation with unknown cells set occupied where p > 0.5; counts pooled "
     "over all snapshots of a level. LPIPS (one of the paper's metrics) is not reported: its "
@@ -84,6 +122,9 @@ FOOTNOTE = (
 )
 FID_TITLE = ("FID of the predicted maps against the ground-truth maps of the same snapshots "
              "(Inception-v3 pool features of the paper's grayscale map images; lower is better)")
+FID_TITLE_SAMPLE = ("FID of the first sample of each snapshot (thresholded on its own) against "
+                    "the ground-truth maps of the same snapshots (Inception-v3 pool features of "
+                    "the paper's grayscale map images; lower is better)")
 FID_NOTE = (
     "FID cells: value (N = images in each of the two sets); * marks N < {min_n}, where FID is "
     "biased upwards (its expectation falls roughly as 1/N), so such values compare only with "
@@ -152,6 +193,7 @@ def evaluate(
     fid: bool | None = None,
     fid_model: Any = None,
     fid_batch_size: int = 16,
+    fid_of: str = "mean",
 ) -> EvalResult:
     """Evaluate ``models`` (names, ``"default"`` or checkpoint folders) on ``split`` of the store.
 
@@ -161,6 +203,8 @@ def evaluate(
     True without the extra or a ``fid_model``: columns say "not installed").
     ``fid_model`` replaces the shipped Inception by any callable mapping an
     :func:`genexplore.predictors.fid.inception_batch` to [N, D] features (tests use a tiny one).
+    ``fid_of``: ``"mean"`` (the thresholded mean of the K samples, the earlier default) or
+    ``"sample"`` (the first sample of each snapshot, as the paper scores a generative model).
     """
     from tqdm.auto import tqdm
 
@@ -170,6 +214,7 @@ def evaluate(
     from genexplore.uncertainty.scores import calibration, pool_calibration
     from genexplore.world.grid import OCCUPIED, UNKNOWN
     from genexplore.world.metrics import pool_prediction_metrics, prediction_metrics
+    from genexplore.world.sample_metrics import pool_sample_metrics, sample_metrics
 
     if not models:
         raise InputError("evaluate needs at least one model")
@@ -181,6 +226,8 @@ def evaluate(
     n_samples = check_int("n_samples", n_samples, 1, MAX_EVAL_SAMPLES)
     seed = check_int("seed", seed, 0)
     fid_batch_size = check_int("fid_batch_size", fid_batch_size, low=1)
+    if fid_of not in FID_OF:
+        raise InputError(f"fid_of must be one of {', '.join(FID_OF)}, got {fid_of!r}")
     from genexplore.predictors import fid as fidlib
 
     if fid is not None:
@@ -217,6 +264,7 @@ def evaluate(
     times: dict[tuple[str, float], list[float]] = {}
     cpu_times: dict[tuple[str, float], list[float]] = {}
     calib: dict[tuple[str, float], list[dict[str, Any]]] = {}
+    per_sample: dict[tuple[str, float], list[dict[str, float]]] = {}
     label_cache: dict[int, np.ndarray] = {}
     # FID inputs: the rendered predicted maps per (model, level), and the ground-truth maps
     # (rendered once per distinct map) with, per level, which one each snapshot shows
@@ -252,15 +300,18 @@ def evaluate(
                             prediction_metrics(prob, snap, truth, label_cache[m]))
                         calib.setdefault((label, lv), []).append(
                             calibration(prob, truth == OCCUPIED, snap == UNKNOWN))
+                        per_sample.setdefault((label, lv), []).append(
+                            sample_metrics(prob, snap, truth, label_cache[m]))
                         if fid_state == "compute":
+                            fid_map = prob if fid_of == "mean" else prob[:1]
                             pred_images.setdefault((label, lv), []).append(
-                                fidlib.map_image(fidlib.predicted_cells(prob, snap)))
+                                fidlib.map_image(fidlib.predicted_cells(fid_map, snap)))
                     bar.update(1)
 
     fid_values = _fid_values(fid_state, fid_model, labels, levels, pred_images, truth_images,
                              truth_of, fid_batch_size, progress)
     result_rows: list[dict[str, Any]] = []
-    for label in labels:
+    for label, p in zip(labels, predictors):
         for lv in (*levels, "all"):
             keys = [(label, lv)] if lv != "all" else [(label, x) for x in levels]
             metrics = [row for k in keys for row in per.get(k, [])]
@@ -278,6 +329,10 @@ def evaluate(
                 [x for k in keys for x in cpu_times.get(k, [])]))
             row["fid"] = fid_values.get((label, lv), fid_state)
             row["fid_n"] = len(metrics)
+            sampled = pool_sample_metrics(s for k in keys for s in per_sample.get(k, []))
+            row.update({c: sampled[c] for c in SAMPLE_COLUMNS})
+            if not getattr(p, "stochastic", False):
+                row["diversity"] = float("nan")  # equal samples by contract: 0 says nothing
             result_rows.append(row)
 
     out_dir = Path(out_dir)
@@ -285,11 +340,11 @@ def evaluate(
     csv_path = out_dir / "results.csv"
     with atomic_path(csv_path) as tmp, tmp.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=["model", "level", "n_snapshots", *METRIC_COLUMNS,
-                                                *FID_COLUMNS])
+                                                *FID_COLUMNS, *SAMPLE_COLUMNS])
         writer.writeheader()
         writer.writerows(result_rows)
-    md_path = atomic_write_text(out_dir / "results.md", markdown_tables(result_rows, levels, store,
-                                                                        split, n_threads))
+    md_path = atomic_write_text(out_dir / "results.md", markdown_tables(
+        result_rows, levels, store, split, n_threads, n_samples=n_samples, fid_of=fid_of))
     fig_path = None
     if figure:
         fig_path = comparison_figure(store, split, predictors, labels, levels,
@@ -303,7 +358,7 @@ def evaluate(
     atomic_write_text(out_dir / "eval_config.json", json.dumps({
         "data": str(store.path), "split": split, "levels": list(levels),
         "max_per_level": max_per_level, "n_threads": n_threads, "n_samples": n_samples,
-        "seed": seed, "models": {lab: str(spec) for lab, spec in zip(labels, models)},
+        "seed": seed, "fid_of": fid_of, "models": {lab: str(spec) for lab, spec in zip(labels, models)},
         "snapshots_per_level": {str(lv): int(len(r)) for lv, r in level_rows.items()},
         "fid": {"state": fid_state if fid_state != "compute" else "computed",
                 "features": ("shipped Inception " + str(fidlib.inception_path())
@@ -360,13 +415,16 @@ def _fid_cell(row: dict[str, Any], min_n: int) -> str:
 def _fmt(column: str, value: float) -> str:
     if value is None or (isinstance(value, float) and np.isnan(value)):
         return "n/a"
+    if column.startswith("n_"):
+        return f"{int(value)}"
     if column.endswith("ms_per_map"):
         return f"{value:.1f}"
     return f"{value:.3f}"
 
 
 def markdown_tables(rows: list[dict[str, Any]], levels: Sequence[float], store: Any = None,
-                    split: str = "test", n_threads: int = 2) -> str:
+                    split: str = "test", n_threads: int = 2, *, n_samples: int | None = None,
+                    fid_of: str = "mean") -> str:
     """Markdown: one table per metric, models as rows, coverage levels (and all) as columns."""
     models = list(dict.fromkeys(r["model"] for r in rows))
     cols = [*levels, "all"]
@@ -379,23 +437,32 @@ def markdown_tables(rows: list[dict[str, Any]], levels: Sequence[float], store: 
         n = {c: index.get((models[0], c), {}).get("n_snapshots", 0) for c in cols}
         out.append(f"Test data: `{store.path}` split `{split}`; snapshots per level: "
                    + ", ".join(f"{int(round(c * 100))} %: {n[c]}" for c in levels)
-                   + f"; inference on {n_threads} CPU thread(s).\n")
-    for column, title in TABLES:
-        out += [f"### {title}", "", head, sep]
+                   + f"; inference on {n_threads} CPU thread(s)"
+                   + (f"; K = {n_samples} sample(s) per prediction" if n_samples else "")
+                   + ".\n")
+
+    def table(column: str, title: str) -> None:
+        out.extend([f"### {title}", "", head, sep])
         for m in models:
             cells = [_fmt(column, index[(m, c)].get(column, float("nan"))) if (m, c) in index
                      else "n/a" for c in cols]
             out.append(f"| {m} | " + " | ".join(cells) + " |")
         out.append("")
+
+    for column, title in TABLES:
+        table(column, title)
     if any("fid" in r for r in rows):
         from genexplore.predictors.fid import MIN_UNBIASED_N
 
-        out += [f"### {FID_TITLE}", "", head, sep]
+        out += [f"### {FID_TITLE if fid_of == 'mean' else FID_TITLE_SAMPLE}", "", head, sep]
         for m in models:
             cells = [_fid_cell(index[(m, c)], MIN_UNBIASED_N) if (m, c) in index else "n/a"
                      for c in cols]
             out.append(f"| {m} | " + " | ".join(cells) + " |")
         out += ["", FID_NOTE.format(min_n=MIN_UNBIASED_N), ""]
+    if any("iou_sample" in r for r in rows):
+        for column, title in SAMPLE_TABLES:
+            table(column, title)
     out.append(f"Note: {FOOTNOTE}")
     return "\n".join(out) + "\n"
 

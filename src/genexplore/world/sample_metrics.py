@@ -44,6 +44,10 @@ Every ratio is returned with its counts so snapshots can be pooled
 (:func:`pool_sample_metrics` sums the counts and recomputes the ratios); a ratio whose
 denominator is 0 is NaN.  The counts need the samples themselves, which ``predict`` returns
 (``[K, H, W]``), so no extra prediction is made for them.
+
+scipy and :mod:`genexplore.world.metrics` (numba) are imported inside the functions, so the
+evaluation can read :data:`SAMPLE_COLUMNS` without loading them (``genexplore --help`` must
+not).
 """
 
 from __future__ import annotations
@@ -51,11 +55,9 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 import numpy as np
-from scipy import ndimage
 
 from genexplore.core.errors import InputError
 from genexplore.world.grid import OCCUPIED, UNKNOWN, _check_cells
-from genexplore.world.metrics import building_labels, safe_ratio
 
 #: The ratios :func:`sample_metrics` returns, in the order of the evaluation's columns.
 SAMPLE_COLUMNS = (
@@ -68,10 +70,13 @@ SAMPLE_COUNTS = (
     "n_placed", "n_drawn_unseen", "n_drawn_right", "n_differ", "n_pair_cells",
     "n_occupied_sample", "n_sample_cells", "n_occupied_truth", "n_unknown",
 )
-_EIGHT = ndimage.generate_binary_structure(2, 2)
+#: 8-connectivity (the 3 x 3 block).
+_EIGHT = np.ones((3, 3), bool)
 
 
 def _ratios(c: dict[str, int]) -> dict[str, float]:
+    from genexplore.world.metrics import safe_ratio
+
     return {
         "iou_sample": safe_ratio(c["tp_sample"], c["tp_sample"] + c["fp_sample"] + c["fn_sample"]),
         "unseen_recall_any": safe_ratio(c["n_placed_any"], c["n_unseen"]),
@@ -90,6 +95,10 @@ def sample_metrics(samples, observed_cells, truth_cells,
     ``samples``: occupancy probabilities ``[K, H, W]`` (or one ``[H, W]`` map, K = 1) in
     [0, 1]; ``labels``: the building map, as for :func:`~genexplore.world.metrics.prediction_metrics`.
     """
+    from scipy import ndimage
+
+    from genexplore.world.metrics import building_labels
+
     obs = _check_cells(observed_cells, "observed_cells")
     truth = _check_cells(truth_cells, "truth_cells")
     if obs.shape != truth.shape:
