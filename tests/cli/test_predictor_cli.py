@@ -35,6 +35,7 @@ def test_train_evaluate_list(store, tmp_path, capsys):
     assert "Accuracy, unknown cells" in capsys.readouterr().out
     # --no-fid skips the Inception pass: the FID column says so instead of a number
     assert "not computed" in (ev / "results.csv").read_text()
+    assert "iou_sample" in (ev / "results.csv").read_text().splitlines()[0]
     assert main(["predictor", "export", "--run", str(out), "--out", str(tmp_path / "exp")]) == 0
     card = (tmp_path / "exp" / "MODEL_CARD.md").read_text()
     assert "steps: 3" in card and (tmp_path / "exp" / "model.safetensors").is_file()
@@ -52,6 +53,8 @@ def test_train_evaluate_list(store, tmp_path, capsys):
     (["predictor", "evaluate", "--data", "STORE", "--models", "/no/ckpt", "--out", "Y"], "neither"),
     (["predictor", "evaluate", "--data", "/no/store.zarr", "--models", "prior", "--out", "Y"], "does not exist"),
     (["predictor", "evaluate", "--data", "STORE", "--models", "lama", "--out", "Y", "--levels", "a,b"], "--levels"),
+    (["predictor", "evaluate", "--data", "STORE", "--models", "prior", "--out", "Y", "--fid-of", "first"],
+     "fid_of must be one of mean, sample"),
     (["predictor", "train", "--model", "lama", "--data", "STORE", "--out", "Y", "--model-option", "bad"], "KEY=VALUE"),
     (["predictor", "train", "--model", "lama", "--data", "STORE", "--out", "Y", "--steps", "0"], "steps"),
 ])
