@@ -17,7 +17,7 @@ from genexplore.world.grid import OCCUPIED, UNKNOWN, OccupancyGrid
 from tests.helpers.predictors import PLUGIN_TARGET, TINY_FAMILIES, TINY_LAMA, install_fake_plugins
 from tests.helpers.registries import scratch_registry
 
-FAMILIES = ("prior", "lama", "repaint", "ldm", "sd")
+FAMILIES = ("prior", "lama", "maskgit", "repaint", "ldm", "sd")
 
 
 def test_every_built_in_family_is_covered():

@@ -119,6 +119,10 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # uncertainty, and drive to frontier tasks of the default (covering) task set
     "nearest-frontier": {"reward": "constant", "allocator": "nearest-frontier", **_PAPER_MISSION},
     "coordinated-frontier": {"reward": "constant", "allocator": "coordinated-frontier", **_PAPER_MISSION},
+    # issue-23 samplers: the map stays the predictor's, the K samples of maskgit feed the signal
+    # from the start (samples) or once half the map is known (hybrid: the fast signal early)
+    "generative-samples": {"reward": "generative", "sampler": "maskgit"},
+    "generative-hybrid": {"reward": "generative", "sampler": "maskgit", "sampler_from_explored": 0.5},
 }
 
 

@@ -343,6 +343,8 @@ class Simulation:
                     field = self.shadows[name].entropy
                 else:
                     preds = self.predictions
+                    if name == "oracle":  # the error of the predicted map, whatever fed the signal
+                        preds = self.prediction[None]
                     if name == "samples" and len(preds) == 1:
                         preds = self._augmented_predictions()
                         if preds is None:
