@@ -149,3 +149,14 @@ def test_animation_of_a_large_map_keeps_frames_small(tmp_path):
     with Image.open(path) as img:
         assert max(img.size) <= MAX_FRAME_PIXELS and img.n_frames == 3
         assert img.size[0] > img.size[1]  # the map's aspect kept
+
+
+@pytest.mark.slow  # loads maskgit and runs it beside the predictor: ~5-10 s
+def test_a_sampler_setting_says_so_and_the_sampler_sees_the_map_at_its_cell_size(tmp_path, capsys, plan_yaml):
+    out = tmp_path / "run"
+    code, stdout, err = run(capsys, "explore", "--map", plan_yaml, "--reward", "generative-samples",
+                            "--out", out, "--robots", "2", "--seed", "4", *FAST)
+    assert code == 0, err
+    assert "signal from 4 samples of maskgit" in stdout
+    config = json.loads((out / "trial" / "log.json").read_text())["config"]
+    assert config["sampler"] == "maskgit" and config["sampler_samples"] == 4

@@ -218,7 +218,12 @@ def explore(
                    f"(x{model.factor} by area), {how}")
     else:
         typer.echo(f"predictor {predictor}{why}")
-    typer.echo(f"setting {reward}: reward {config.reward}, allocator {config.allocator}")
+    sampler = ""
+    if config.sampler:
+        since = (f" from {config.sampler_from_explored:.0%} explored"
+                 if config.sampler_from_explored > 0 else "")
+        sampler = f", signal from {config.sampler_samples} samples of {config.sampler}{since}"
+    typer.echo(f"setting {reward}: reward {config.reward}, allocator {config.allocator}{sampler}")
     if config.network.range_m is not None:
         typer.echo(f"communication range {config.network.range_m:g} m: task-allocation messages reach only "
                    f"teammates within it, relayed through the team")
@@ -238,7 +243,15 @@ def _run_and_write(grid, config, rng, model, progress, starts_m, out: Path, rewa
     from genexplore.experiment import figures as figs
     from genexplore.mission import run_trial
 
-    log = run_trial(grid, config, rng, predictor=model, progress=progress, starts_m=starts_m)
+    sampler_model = None
+    if config.sampler:  # the sampler sees the map at its model's cell size, like the predictor
+        from genexplore.predictors import load_predictor
+        from genexplore.predictors.resampled import ResampledPredictor
+
+        sampler_model = ResampledPredictor(load_predictor(config.sampler), grid.resolution_m,
+                                           large=model.large)
+    log = run_trial(grid, config, rng, predictor=model, progress=progress, starts_m=starts_m,
+                    sampler=sampler_model)
     written = [log.save(out / "trial")]
     written.append(figs.results_figure({reward: [log]}, out / "results.png"))
     written.append(final_map_figure(log, out / "final_map.png"))
