@@ -123,6 +123,8 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # from the start (samples) or once half the map is known (hybrid: the fast signal early)
     "generative-samples": {"reward": "generative", "sampler": "maskgit"},
     "generative-hybrid": {"reward": "generative", "sampler": "maskgit", "sampler_from_explored": 0.5},
+    # the joint box reward on maskgit's samples (one uncertain building counts once per box)
+    "generative-joint-samples": {"reward": "generative-joint", "sampler": "maskgit"},
 }
 
 
