@@ -110,9 +110,10 @@ def check_maps(config: ExperimentConfig, grids: list[Any] | None = None) -> None
 
 
 def run_map_trial(config: ExperimentConfig, reward: str, trial: int, rng: np.random.Generator,
-                  predictor: Any) -> TrialLog:
+                  predictor: Any, sampler: Any = None) -> TrialLog:
     """Trial ``trial`` of ``reward`` on the map file ``maps[trial]`` (refused when the file no
-    longer has its stored digest), with ``predictor`` (loaded from the config when ``None``)."""
+    longer has its stored digest), with ``predictor`` (loaded from the config when ``None``)
+    and, when the setting names one, ``sampler`` (loaded from it when ``None``)."""
     from genexplore.predictors.resampled import ResampledPredictor
     from genexplore.world.mapio import load_map
 
@@ -125,12 +126,14 @@ def run_map_trial(config: ExperimentConfig, reward: str, trial: int, rng: np.ran
 
         predictor = load_predictor(config.mission.predictor)
     mission = map_mission(config, reward, trial, grid)
-    sampler = None
     if mission.sampler:  # the sampler sees the map at its model's cell size too
-        from genexplore.experiment.run import load_sampler
+        if sampler is None:
+            from genexplore.predictors import load_predictor
 
-        sampler = ResampledPredictor(load_sampler(mission.sampler), grid.resolution_m,
-                                     large=config.large_maps)
+            sampler = load_predictor(mission.sampler)
+        sampler = ResampledPredictor(sampler, grid.resolution_m, large=config.large_maps)
+    else:
+        sampler = None
     log = run_trial(grid, mission, rng, predictor=ResampledPredictor(predictor, grid.resolution_m,
                                                                       large=config.large_maps),
                     sampler=sampler)

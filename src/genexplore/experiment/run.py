@@ -58,11 +58,11 @@ def run_one_trial(config: ExperimentConfig, reward: str, trial: int, predictor: 
     from genexplore.world.town import town_from_seed
 
     rng = np.random.default_rng(np.random.SeedSequence([int(config.seed), int(trial)]))
-    if config.maps:
-        return run_map_trial(config, reward, trial, rng, predictor)
-    town = town_from_seed((int(config.seed), int(trial)), config.town)
     mission = config.mission_for(reward, trial)
     sampler = load_sampler(mission.sampler) if mission.sampler else None
+    if config.maps:
+        return run_map_trial(config, reward, trial, rng, predictor, sampler)
+    town = town_from_seed((int(config.seed), int(trial)), config.town)
     return run_trial(town, mission, rng, predictor=predictor, sampler=sampler)
 
 
