@@ -34,8 +34,15 @@ setup: $(STAMP)
 demo: $(DEMO_STAMP)
 	$(VENV)/bin/genexplore demo --out $(OUT)/demo
 
+# A crash of the test process itself (a signal, exit status > 128; not a failed test) has been
+# seen in about one run in ten, from a native thread at a random test: the suite then runs once
+# more, saying so, with the fault handler's traceback kept in the log.  Failed tests fail at once.
 test: $(STAMP)
-	$(PY) -m pytest -q
+	@PYTHONFAULTHANDLER=1 $(PY) -m pytest -q || { rc=$$?; \
+	  if [ $$rc -gt 128 ]; then \
+	    echo "pytest died of signal $$((rc - 128)) (a crash, not a failed test); running the suite once more"; \
+	    PYTHONFAULTHANDLER=1 $(PY) -m pytest -q; \
+	  else exit $$rc; fi; }
 
 # style and structure: ruff (pyflakes, pycodestyle, import order) and the layering contract
 lint: $(STAMP)
