@@ -17,13 +17,13 @@ import numpy as np
 
 
 def main() -> None:
-    from genexplore.mission import MissionConfig, apply_setting, run_trial
+    from genexplore.mission import SCORED_SIGNALS, MissionConfig, apply_setting, run_trial
     from genexplore.predictors import load_predictor
     from genexplore.world.town import town_from_seed
 
     town = town_from_seed(3)
     predictor = load_predictor("lama")
-    base = apply_setting(MissionConfig(predictor="lama"), "generative")
+    base = apply_setting(MissionConfig(predictor="lama", scored_signals=SCORED_SIGNALS), "generative")
     runs = (("warm-up", dataclasses.replace(base, time_cap_s=20.0)), ("scored", base),
             ("not scored", dataclasses.replace(base, scored_signals=())), ("scored again", base))
     logs = {}

@@ -12,12 +12,13 @@ from genexplore.experiment import figures as figs
 from genexplore.experiment.config import ExperimentConfig
 from genexplore.experiment.run import is_finished, load_logs, run_experiment, run_one_trial, trial_dir
 from genexplore.experiment.tables import threshold_rows
-from genexplore.mission import MissionConfig, TrialLog
+from genexplore.mission import SCORED_SIGNALS, MissionConfig, TrialLog
 from tests.helpers.missions import TINY_TOWN
 
 
 def _config(**kw) -> ExperimentConfig:
-    mission = MissionConfig(predictor="prior", time_cap_s=10.0, dt_s=0.5, snapshot_coverages=(0.2, 0.3))
+    mission = MissionConfig(predictor="prior", time_cap_s=10.0, dt_s=0.5, snapshot_coverages=(0.2, 0.3),
+                            scored_signals=SCORED_SIGNALS)  # scoring is asked for
     base = dict(rewards=("visible", "generative"), trials=2, seed=7, mission=mission, town=TINY_TOWN,
                 frame_period_s=5.0)
     base.update(kw)

@@ -55,7 +55,7 @@ def test_settings_keep_fields_no_preset_sets():
 
 @pytest.mark.parametrize("signal", ["paper", "predictive", "stream", "oracle"])
 def test_the_logged_entropy_is_the_signal_that_drove_the_reward(town, signal):
-    cfg = _config(entropy=signal, snapshot_coverages=(0.2,), time_cap_s=15.0)
+    cfg = _config(entropy=signal, snapshot_coverages=(0.2,), time_cap_s=15.0, scored_signals=SCORED_SIGNALS)
     log = run_trial(town, cfg, np.random.default_rng(1))
     snap = log.snapshots["0.20"]
     assert np.array_equal(snap["entropy"], snap[f"signal/{signal}"])
@@ -68,11 +68,18 @@ def test_the_logged_entropy_is_the_signal_that_drove_the_reward(town, signal):
 
 
 def test_scoring_the_signals_does_not_change_the_trial(town):
-    cfg = _config(snapshot_coverages=(0.2, 0.35))
+    cfg = _config(snapshot_coverages=(0.2, 0.35), scored_signals=SCORED_SIGNALS)
     a = run_trial(town, cfg, np.random.default_rng(2))
     b = run_trial(town, dataclasses.replace(cfg, scored_signals=()), np.random.default_rng(2))
     assert a.series.equals(b.series) and np.array_equal(a.trajectory_m, b.trajectory_m)
     assert "signal/paper" in a.snapshots["0.20"] and "signal/paper" not in b.snapshots["0.20"]
+
+
+def test_the_signals_are_scored_only_when_asked(town):
+    assert MissionConfig().scored_signals == ()
+    log = run_trial(town, _config(snapshot_coverages=(0.2,), time_cap_s=15.0), np.random.default_rng(2))
+    snap = log.snapshots["0.20"]
+    assert "entropy" in snap and not any(k.startswith("signal/") for k in snap)
 
 
 def _open_field():
@@ -104,6 +111,7 @@ def test_a_zero_signal_still_ends_the_exploration_with_the_floor():
 
 
 def test_augment_feeds_eight_predictions(town):
-    cfg = _config(entropy="samples", augment=True, snapshot_coverages=(0.2,), time_cap_s=5.0)
+    cfg = _config(entropy="samples", augment=True, snapshot_coverages=(0.2,), time_cap_s=5.0,
+                  scored_signals=SCORED_SIGNALS)
     log = run_trial(town, cfg, np.random.default_rng(3))
     assert np.array_equal(log.snapshots["0.20"]["entropy"], log.snapshots["0.20"]["signal/samples"])

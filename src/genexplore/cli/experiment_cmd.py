@@ -258,8 +258,9 @@ def experiment(
         overrides["start"] = "region"  # a floor plan walled all round has no free edge cell
     if allocator is not None:
         overrides["allocator"] = allocator
-    if not score_signals:
-        overrides["scored_signals"] = ()
+    from genexplore.mission.config import SCORED_SIGNALS
+
+    overrides["scored_signals"] = SCORED_SIGNALS if score_signals else ()
     from genexplore.predictors.registry import AUTO_PREDICTOR, predictor_for_maps
 
     if predictor == AUTO_PREDICTOR:

@@ -180,6 +180,10 @@ def explore(
         config = dataclasses.replace(config, allocator=allocator)
     if not score_signals:  # only experiments score the signals (uncertainty.csv); a trial is the same
         config = dataclasses.replace(config, scored_signals=())
+    elif not config.scored_signals:  # asked for, and the config names none: every signal
+        from genexplore.mission.config import SCORED_SIGNALS
+
+        config = dataclasses.replace(config, scored_signals=SCORED_SIGNALS)
     config = scale_to_resolution(apply_setting(config, reward), grid.resolution_m)
     rng = np.random.default_rng(seed)
     if starts:

@@ -195,7 +195,11 @@ class MissionConfig:
     ``snapshot_coverages`` are the explored fractions at which the team map, the entropy and
     the tasks are kept for the paper's Figures 1-2, with every signal of ``scored_signals``
     evaluated on the same predictions (``signal/<name>``) so that the uncertainty can be scored
-    afterwards (:mod:`genexplore.experiment.uncertainty`).
+    afterwards (:mod:`genexplore.experiment.uncertainty`).  Scoring is asked for, not done by
+    default (``scored_signals=()``): it changes nothing in the trial, yet its ``samples``
+    signal runs eight flipped predictions at every snapshot, about a tenth of a default
+    trial's CPU time.  ``genexplore experiment`` asks for :data:`SCORED_SIGNALS` unless told
+    ``--no-score-signals``; ``genexplore explore`` only with ``--score-signals``.
 
     The uncertainty signal that drives the ``generative`` reward is ``entropy.signal``
     (``entropy`` may be given as a signal name); the default is the best measured
@@ -258,7 +262,7 @@ class MissionConfig:
     sampler: str = ""
     sampler_samples: int = 4
     sampler_from_explored: float = 0.0
-    scored_signals: tuple[str, ...] = SCORED_SIGNALS
+    scored_signals: tuple[str, ...] = ()
     lidar: LidarConfig = field(default_factory=LidarConfig)
     tasks: TaskConfig = field(default_factory=_default_tasks)
     entropy: SignalConfig = field(default_factory=_default_entropy)
