@@ -200,6 +200,9 @@ class TaskPool:
         self.removal_counts = {reason: 0 for reason in REMOVAL_REASONS}
         self.n_frontier_added = 0
         self.n_uncertainty_added = 0
+        #: ``(size, row, col)`` of the frontier clusters of at least ``min_frontier_cells`` cells
+        #: found by the latest update, largest first (None when it extracted none)
+        self.frontier_sites: list[tuple[int, int, int]] | None = None
         # retired areas (module docstring): centres [M, 2] and known cells in each at retirement
         self.retire_half_cells = -1  # < 0: retirement memory off
         self.reopen_cells = 1
@@ -393,6 +396,7 @@ class TaskPool:
         uncertainty: np.ndarray | None = None,
         *,
         extract_frontiers: bool = True,
+        enclosed: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Remove finished tasks, then add frontier (and covering) tasks; returns
         ``(added_ids, removed_ids)``.
@@ -401,6 +405,10 @@ class TaskPool:
         can check completion every step and add frontier tasks less often.
         ``uncertainty`` (float ``[H, W]``, bits per cell, e.g. the entropy behind the reward) is
         used only with ``config.uncertainty_tasks``; without it no uncertainty tasks are added.
+        ``enclosed``: :func:`~genexplore.allocation.clusters.enclosed_unknown_mask` of
+        ``observed_cells`` when the caller already has it (it is computed here otherwise).
+        After an update that extracted frontiers, :attr:`frontier_sites` holds the frontier
+        clusters it found, so the caller need not label the same map again.
         """
         cells = observed_cells.cells if isinstance(observed_cells, OccupancyGrid) else observed_cells
         _check_cells(cells, "observed_cells")
@@ -413,7 +421,9 @@ class TaskPool:
 
         removed = np.zeros(0, dtype=np.int64)
         front = frontier_mask(cells)
-        enclosed: np.ndarray | None = None
+        if enclosed is not None and np.shape(enclosed) != self.shape:
+            raise InputError(f"enclosed mask shape {np.shape(enclosed)} differs from the task grid {self.shape}")
+        self.frontier_sites = None
         if len(self._ids):
             rows, cols = self._cells_of(self._pos)
             state = cells[rows, cols]
@@ -424,7 +434,8 @@ class TaskPool:
             reason[(reason < 0) & (state == OCCUPIED)] = 1
             in_unknown = (reason < 0) & (state == UNKNOWN)
             if in_unknown.any():
-                enclosed = enclosed_unknown_mask(cells)
+                if enclosed is None:
+                    enclosed = enclosed_unknown_mask(cells)
                 reason[in_unknown & enclosed[rows, cols]] = 2
             known = (reason < 0) & (state != UNKNOWN)
             if known.any():
@@ -454,6 +465,7 @@ class TaskPool:
         if cfg.frontier:
             fc = label_clusters(front)
             proposals = largest_first(fc, cfg.min_frontier_cells)
+            self.frontier_sites = proposals
             if proposals:
                 r, c = np.array([(p[1], p[2]) for p in proposals]).T
                 n_front += self._propose(self._centres_m(r, c), accepted, robots)

@@ -101,6 +101,7 @@ class Simulation:
                                         reached=config.retire_reached)
         # unknown cells whose uncertainty no scan can resolve (MissionConfig.resolvable_only)
         self.unresolvable = np.zeros(self.shape, dtype=bool)
+        self._enclosed: np.ndarray | None = None  # enclosed unknown cells of this cycle's map
         self.t_s = 0.0
         self.starts_m = np.asarray(starts_m, dtype=np.float64)
         self.predictions: np.ndarray | None = None  # latest predicted maps [K, H, W]
@@ -201,7 +202,7 @@ class Simulation:
             signal = self.resolvable_uncertainty(passed)
             uncertainty = signal if self.cfg.tasks.uncertainty_tasks else None
             reached_before = self.pool.removal_counts["reached"]
-            self.pool.update(self.map.cells, passed, uncertainty)
+            self.pool.update(self.map.cells, passed, uncertainty, enclosed=self._enclosed)
             self.stall.update(self.t_s, int(np.count_nonzero(self.map.cells)),
                               self.pool.removal_counts["reached"] > reached_before, self._has_frontier())
         with self._timed("reward"):
@@ -280,6 +281,7 @@ class Simulation:
         uncertainty would otherwise draw the reward and the uncertainty tasks to places where
         looking again shows nothing new: on floor plans, thin unknown strips inside walls."""
         field = self.entropy.entropy
+        self._enclosed = None
         if not self.cfg.resolvable_only:
             return field
         from genexplore.allocation.clusters import enclosed_unknown_mask
@@ -288,13 +290,16 @@ class Simulation:
         pts = np.asarray(scan_points_m, dtype=np.float64).reshape(-1, 2)
         missed_unknown(self.map.cells, (pts[:, 1] - self.origin[1]) / self.res, (pts[:, 0] - self.origin[0]) / self.res,
                        self.lidar.range_cells, out=self.unresolvable)
-        hidden = self.unresolvable | enclosed_unknown_mask(self.map.cells)
+        self._enclosed = enclosed_unknown_mask(self.map.cells)  # the task pool's update reuses it
+        hidden = self.unresolvable | self._enclosed
         return np.where(hidden, 0.0, field).astype(field.dtype, copy=False) if hidden.any() else field
 
     def _has_frontier(self) -> bool:
         """Whether the team map has a frontier cluster the task pool would propose a task at."""
         from genexplore.allocation.clusters import frontier_clusters
 
+        if self.pool.frontier_sites is not None:  # the update just labelled this map's frontier
+            return bool(self.pool.frontier_sites)
         return bool(frontier_clusters(self.map.cells, self.cfg.tasks.min_frontier_cells))
 
     def move(self) -> None:
