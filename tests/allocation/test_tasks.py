@@ -436,3 +436,24 @@ def test_dilate_cross_is_binary_dilation():
         mask = rng.random(shape) < 0.2
         want = ndimage.binary_dilation(mask, ndimage.generate_binary_structure(2, 1))
         assert np.array_equal(dilate_cross(mask), want)
+
+
+def test_given_enclosed_mask_and_kept_frontier_sites_change_nothing(town_walk):
+    """An update given the enclosed mask the caller computed gives the same tasks as one that
+    computes it, and keeps the frontier clusters it labelled (what ``frontier_clusters`` gives)."""
+    from genexplore.allocation.clusters import enclosed_unknown_mask, frontier_clusters
+
+    truth, stages = town_walk
+    cfg = TaskConfig.preset("covering")
+    a = TaskPool(truth, cfg, np.random.default_rng(7))
+    b = TaskPool(truth, cfg, np.random.default_rng(7))
+    assert a.frontier_sites is None
+    for cells, robots, unc in stages:
+        a.update(cells, robots, unc)
+        b.update(cells, robots, unc, enclosed=enclosed_unknown_mask(cells))
+        assert np.array_equal(a.ids, b.ids) and np.array_equal(a.positions_m(), b.positions_m())
+        assert a.frontier_sites == b.frontier_sites == frontier_clusters(cells, cfg.min_frontier_cells)
+    a.update(stages[-1][0], stages[-1][1], extract_frontiers=False)
+    assert a.frontier_sites is None  # nothing labelled: the caller must not reuse stale clusters
+    with pytest.raises(InputError, match="enclosed mask shape"):
+        a.update(stages[-1][0], stages[-1][1], enclosed=np.zeros((3, 3), bool))
