@@ -9,6 +9,12 @@ Rows (each with its speed target):
 * ``default``: the ``generative`` setting with its default signal
   (:data:`genexplore.mission.config.DEFAULT_SIGNAL`) and the default predictor (the shipped
   checkpoint; an untrained model of the default family when none ships).  Target >= 40x.
+* ``default, first trial``: the ``default`` trial as the first one of a fresh Python process
+  (a child process that imports, loads the checkpoint and runs it with no warm-up): what the
+  trial costs when the TorchScript trace, the first calls of every kernel and oneDNN's
+  primitive set-up are still to be paid (the numba kernels come from their on-disk cache,
+  which the warm rows have filled).  Only the trial's own CPU time counts, not the imports and
+  the checkpoint load (those are in ``benchmarks/cold_start.py``).  Target >= 70x.
 * ``floor``: ``genexplore explore`` on a generated 600 x 600 floor plan at 0.1 m (60 m x 60 m:
   rooms off corridors, a walled edge; :func:`floor_plan`) with the default predictor, set up
   as the command sets it up (starts in the largest free region, settings scaled to the
@@ -35,6 +41,16 @@ ROWS = {
     "default": ("trial speed, default signal and predictor (generative setting)", 40.0),
     "floor": ("explore: 600 x 600 floor plan at 0.1 m, default predictor", 10.0),
 }
+FIRST_TRIAL = ("trial speed, default signal and predictor, first trial in a fresh process", 70.0)
+
+_FIRST_CHILD = r"""
+import json, sys
+sys.path.insert(0, sys.argv[1])
+import bench_mission
+trial = bench_mission.prepare("default")
+res = trial(400.0)
+print("RESULT " + json.dumps({k: v for k, v in res.items()}))
+"""
 
 
 def floor_plan(n: int = 600, seed: int = 0) -> np.ndarray:
@@ -133,20 +149,41 @@ def prepare(setting: str) -> Callable[[float], dict]:
     return trial
 
 
-def run() -> list[dict]:
+def first_trial() -> dict:
+    """The ``default`` trial run first in a fresh process (:data:`_FIRST_CHILD`)."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    env = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
+    done = subprocess.run([sys.executable, "-c", _FIRST_CHILD, str(Path(__file__).resolve().parent)],
+                          capture_output=True, text=True, env=env, check=True)
+    line = [ln for ln in done.stdout.splitlines() if ln.startswith("RESULT ")][-1]
+    return json.loads(line[len("RESULT "):])
+
+
+def _row(name: str, target: float, res: dict) -> dict:
     import os
 
+    parts = ", ".join(f"{k} {v:.2f}" for k, v in res["timing"].items() if k not in ("wall", "cpu") and v >= 0.005)
+    return {
+        "name": f"{name} (CPU)", "value": res["sim_s"] / res["cpu_s"], "unit": "x real time",
+        "target": f">= {target:g}", "target_op": ">=", "target_value": target,
+        "note": (f"{res['label']}; {res['sim_s']:.0f} s simulated, explored {res['explored']:.1%}; "
+                 f"wall {res['sim_s'] / res['wall_s']:.0f}x; load {os.getloadavg()[0]:.2f}; "
+                 f"CPU s by part: {parts}"),
+    }
+
+
+def run() -> list[dict]:
     rows: list[dict] = []
     for setting, (name, target) in ROWS.items():
         trial = prepare(setting)
         trial(5.0)  # imports, numba caches, the model's first call
         res = trial(400.0)
-        parts = ", ".join(f"{k} {v:.2f}" for k, v in res["timing"].items() if k not in ("wall", "cpu") and v >= 0.005)
-        rows.append({
-            "name": f"{name} (CPU)", "value": res["sim_s"] / res["cpu_s"], "unit": "x real time",
-            "target": f">= {target:g}", "target_op": ">=", "target_value": target,
-            "note": (f"{res['label']}; {res['sim_s']:.0f} s simulated, explored {res['explored']:.1%}; "
-                     f"wall {res['sim_s'] / res['wall_s']:.0f}x; load {os.getloadavg()[0]:.2f}; "
-                     f"CPU s by part: {parts}"),
-        })
+        rows.append(_row(name, target, res))
+        if setting == "default":
+            rows.append(_row(*FIRST_TRIAL, first_trial()))
     return rows

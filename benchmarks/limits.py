@@ -301,6 +301,21 @@ def ldm_figures(repeats: int) -> dict:
             "steps": cfg.num_inference_steps, "conv_peak_paired_gflops": probe_flops / probe_s / 1e9}
 
 
+def maskgit_figures(repeats: int) -> dict:
+    """FLOPs and CPU time of one shipped ``maskgit`` prediction of K = 4 samples (its shared
+    first pass at batch 1, then its reveal rounds at batch K, encoding and decoding included)."""
+    from genexplore.predictors import load_predictor
+
+    cells = observed_map()
+    p = load_predictor("maskgit")
+    rng = np.random.default_rng(0)
+    flops, _ = count_flops(lambda: p.predict(cells, n_samples=LDM_K, generator=rng))
+    probe, probe_flops = conv_probe()
+    s, probe_s = best_cpu_pair(lambda: p.predict(cells, n_samples=LDM_K, generator=rng), probe, repeats)
+    return {"flops": flops, "s": s, "rounds": len(p.config.patch_px),
+            "conv_peak_paired_gflops": probe_flops / probe_s / 1e9}
+
+
 def repaint_figures(repeats: int) -> dict:
     import torch
 
@@ -491,7 +506,8 @@ def measure(repeats: int = 5) -> dict:
     load_before = list(os.getloadavg())
     out = {"peak_matmul_gflops": peak_matmul_gflops(repeats=repeats),
            "peak_conv_gflops": peak_conv_gflops(repeats=repeats),
-           "lama": lama_figures(repeats), "ldm": ldm_figures(repeats), "repaint": repaint_figures(repeats),
+           "lama": lama_figures(repeats), "ldm": ldm_figures(repeats),
+           "maskgit": maskgit_figures(repeats), "repaint": repaint_figures(repeats),
            "stream_dram": stream_gbps(1 << 25, max(2, repeats // 2)),
            "stream_cache": stream_gbps(1 << 12, repeats),
            "lidar": lidar_figures(repeats, kernels), "planner": planner_figures(repeats, kernels)}
@@ -541,6 +557,10 @@ def rows_from(f: dict) -> list[dict]:
                           ldm["conv_peak_paired_gflops"])
     rows += predictor_row(f"ldm per prediction (K={LDM_K}, {ldm['steps']} steps)", ldm["flops"], ldm["s"],
                           "VAE encode + steps + decode", ldm["conv_peak_paired_gflops"])
+    mg = f["maskgit"]
+    rows += predictor_row(f"maskgit per prediction (K={LDM_K}, {mg['rounds']} reveal round(s))", mg["flops"],
+                          mg["s"], "the lama network: one shared pass, then K in a batch",
+                          mg["conv_peak_paired_gflops"])
     rp = f["repaint"]
     rows += predictor_row("repaint per sampler step (UNet, K=1)", rp["step_flops"], rp["step_s"], "pixels 64x64",
                           rp["conv_peak_paired_gflops"])
