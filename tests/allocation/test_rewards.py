@@ -334,3 +334,24 @@ def test_visible_counts_kept_between_calls_equal_a_fresh_count():
     fresh = make_reward("generative", fallback_weight=1e-3)(OccupancyGrid(observed, 0.5), ent, tasks)
     assert np.array_equal(again, fresh)
     assert not np.array_equal(first, again)
+
+
+def test_near_any_direct_and_summed_area_paths_agree():
+    """Which points have a changed cell within k cells: the direct comparison (few changes) and
+    the summed-area table (many) give the same answer, points off the map included."""
+    from genexplore.allocation.rewards import _near_any
+
+    rng = np.random.default_rng(5)
+    for density in (0.0005, 0.01, 0.5):
+        changed = rng.random((120, 90)) < density
+        changed[rng.integers(120), rng.integers(90)] = True
+        ch_r, ch_c = np.nonzero(changed)
+        r = rng.integers(-30, 150, size=400)
+        c = rng.integers(-30, 120, size=400)
+        for k in (0, 3, 22):
+            got = _near_any(r, c, ch_r, ch_c, k, changed)
+            ref = np.array([bool(np.any((np.abs(ch_r - ri) <= k) & (np.abs(ch_c - ci) <= k)))
+                            for ri, ci in zip(r, c)])
+            assert np.array_equal(got, ref)
+            if k > 0 and density < 0.5:  # not all one answer
+                assert 0 < got.sum() < len(r)

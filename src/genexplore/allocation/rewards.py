@@ -139,7 +139,7 @@ class VisibleCounts:
     A scan from a point reads only the cells within its range (plus the cell its last ray
     step ends in), so its count stays valid while no cell within ``ceil(range) + 2`` cells of
     the point changes.  Each call compares the map with the one of the previous call, drops the
-    counts of the points near a changed cell (one summed-area table of the changed cells) and
+    counts of the points near a changed cell (:func:`_near_any`) and
     casts rays only from the points without a count: the same counts as casting from every
     point (:func:`genexplore.robot.lidar.count_visible_unknown` treats every point on its own), at
     the cost of the points near the robots.  Counts of points not asked for are forgotten.
@@ -161,16 +161,12 @@ class VisibleCounts:
             self._counts = {}
         else:
             changed = cells != self._cells
-            if changed.any():
-                h, w = cells.shape
-                sat = np.zeros((h + 1, w + 1), dtype=np.int64)
-                np.cumsum(np.cumsum(changed, axis=0), axis=1, out=sat[1:, 1:])
+            ch_r, ch_c = np.nonzero(changed)
+            if len(ch_r):
                 k = int(math.ceil(range_cells)) + 2
                 r = np.floor(rows_f).astype(np.int64)
                 c = np.floor(cols_f).astype(np.int64)
-                r0, r1 = np.clip(r - k, 0, h), np.clip(r + k + 1, 0, h)
-                c0, c1 = np.clip(c - k, 0, w), np.clip(c + k + 1, 0, w)
-                hit = (sat[r1, c1] - sat[r0, c1] - sat[r1, c0] + sat[r0, c0]) > 0
+                hit = _near_any(r, c, ch_r, ch_c, k, changed)
                 self._counts = {key: self._counts[key] for key, h_ in zip(keys, hit)
                                 if not h_ and key in self._counts}
             else:
@@ -183,6 +179,30 @@ class VisibleCounts:
         self._frame = frame
         self._cells = cells.copy()
         return np.array([self._counts[key] for key in keys], dtype=np.int64)
+
+
+def _near_any(r: np.ndarray, c: np.ndarray, ch_r: np.ndarray, ch_c: np.ndarray, k: int,
+              changed: np.ndarray) -> np.ndarray:
+    """Whether a changed cell (``ch_r``, ``ch_c``: the cells of the mask ``changed``) lies in the
+    square of half-width ``k`` cells around each point's cell (``r``, ``c``).
+
+    A few changed cells (a scan's worth) are compared with the points near their bounding box
+    directly; many (a whole new map) go through a summed-area table of ``changed``, whose cost
+    is the map's size.  Both give the same answer."""
+    near = (r >= ch_r.min() - k) & (r <= ch_r.max() + k) & (c >= ch_c.min() - k) & (c <= ch_c.max() + k)
+    idx = np.flatnonzero(near)
+    if len(idx) * len(ch_r) <= 1 << 20:
+        hit = np.zeros(len(r), dtype=bool)
+        if len(idx):
+            hit[idx] = ((np.abs(ch_r[None, :] - r[idx, None]) <= k)
+                        & (np.abs(ch_c[None, :] - c[idx, None]) <= k)).any(axis=1)
+        return hit
+    h, w = changed.shape
+    sat = np.zeros((h + 1, w + 1), dtype=np.int64)
+    np.cumsum(np.cumsum(changed, axis=0), axis=1, out=sat[1:, 1:])
+    r0, r1 = np.clip(r - k, 0, h), np.clip(r + k + 1, 0, h)
+    c0, c1 = np.clip(c - k, 0, w), np.clip(c + k + 1, 0, w)
+    return (sat[r1, c1] - sat[r0, c1] - sat[r1, c0] + sat[r0, c0]) > 0
 
 
 def _visible_fraction(grid: OccupancyGrid, pos: np.ndarray, range_m: float, n_rays: int,

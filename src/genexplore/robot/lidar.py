@@ -517,6 +517,14 @@ def _missed_unknown(cells, rows_f, cols_f, range_cells, off_r, off_c, out):  # f
             c = c0 + off_c[k]
             if r < 0 or r >= n_rows or c < 0 or c >= n_cols or cells[r, c] != _UNKNOWN or out[r, c]:
                 continue
+            # the walk is 4-connected, so it enters the cell from one of its 4 neighbours, which
+            # it must have passed (free or marked): without such a neighbour now (nothing in
+            # ``out`` changes during a walk) the walk would stop short, so it is not walked
+            if not ((r > 0 and (cells[r - 1, c] == _FREE or out[r - 1, c]))
+                    or (r + 1 < n_rows and (cells[r + 1, c] == _FREE or out[r + 1, c]))
+                    or (c > 0 and (cells[r, c - 1] == _FREE or out[r, c - 1]))
+                    or (c + 1 < n_cols and (cells[r, c + 1] == _FREE or out[r, c + 1]))):
+                continue
             dr = r + 0.5 - row_f
             dc = c + 0.5 - col_f
             dist = math.sqrt(dr * dr + dc * dc)
