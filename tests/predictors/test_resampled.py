@@ -150,3 +150,30 @@ def test_downscale_predicts_the_whole_map_in_one_piece_within_the_limit():
 def test_large_mode_is_checked():
     with pytest.raises(InputError, match="large"):
         ResampledPredictor(Recording(), 0.1, large="shrink")
+
+
+def test_downsample_and_back_to_fine_match_a_block_by_block_reference():
+    """Every coarse cell from its own block (unknown beyond the edge; known when at least half
+    is known; occupied when known and any cell is), and back on the fine grid each fine cell
+    takes its block's clipped probability unless it is observed."""
+    rng = np.random.default_rng(4)
+    for shape, f in (((37, 29), 3), ((40, 40), 4), ((9, 31), 2), ((5, 5), 7)):
+        cells = rng.choice([0, 1, 2], size=shape, p=[0.4, 0.4, 0.2]).astype(np.uint8)
+        got = downsample_cells(cells, f)
+        nr, nc = -(-shape[0] // f), -(-shape[1] // f)
+        assert got.shape == (nr, nc)
+        for i in range(nr):
+            for j in range(nc):
+                block = np.zeros((f, f), np.uint8)  # unknown beyond the edge
+                part = cells[i * f:(i + 1) * f, j * f:(j + 1) * f]
+                block[:part.shape[0], :part.shape[1]] = part
+                known = np.count_nonzero(block) * 2 >= f * f
+                want = (2 if (block == 2).any() else 1) if known else 0
+                assert got[i, j] == want
+        probs = (rng.random((2, nr, nc)) * 1.4 - 0.2).astype(np.float32)
+        up = ResampledPredictor._back_to_fine(probs, cells, f)
+        assert up.shape == (2, *shape) and up.dtype == np.float32
+        rows, cols = np.indices(shape)
+        want = np.clip(probs[:, rows // f, cols // f], 0.0, 1.0)
+        want[:, cells == 2], want[:, cells == 1] = 1.0, 0.0
+        assert np.array_equal(up, want)

@@ -324,8 +324,11 @@ def _check_array_header(where: str, key: str, shape: tuple[int, ...], dtype: Any
 def quantise_prediction(prediction: np.ndarray) -> np.ndarray:
     """``uint8`` occupancy ``round(255 * p)`` of a predicted map (``p`` clipped to [0, 1]; a NaN
     counts as 0.5, unknown): ``q >= 128`` exactly where ``p >= 0.5``."""
-    p = np.nan_to_num(np.asarray(prediction, dtype=np.float64), nan=0.5)
-    return np.round(np.clip(p, 0.0, 1.0) * 255.0).astype(np.uint8)
+    p = np.array(prediction, dtype=np.float64)  # a copy: the steps below work in place
+    np.nan_to_num(p, copy=False, nan=0.5)
+    np.clip(p, 0.0, 1.0, out=p)
+    np.multiply(p, 255.0, out=p)
+    return np.rint(p, out=p).astype(np.uint8)  # np.round to 0 decimals is rint: half to even
 
 
 def prediction_deltas(maps: np.ndarray) -> np.ndarray:

@@ -56,9 +56,13 @@ def downsample_cells(cells: np.ndarray, factor: int) -> np.ndarray:
     hp, wp = -(-h // factor) * factor, -(-w // factor) * factor
     padded = np.full((hp, wp), UNKNOWN, dtype=np.uint8)
     padded[:h, :w] = cells
-    blocks = padded.reshape(hp // factor, factor, wp // factor, factor)
-    known = (blocks != UNKNOWN).sum(axis=(1, 3))
-    occupied = (blocks == OCCUPIED).any(axis=(1, 3))
+    nr, nc = hp // factor, wp // factor
+    # over each block's rows first (whole fine rows at a time), then over its columns: the same
+    # exact counts as summing each block at once, in fewer and contiguous passes
+    known_rows = (padded != UNKNOWN).view(np.uint8).reshape(nr, factor, wp).sum(axis=1, dtype=np.int64)
+    known = known_rows.reshape(nr, nc, factor).sum(axis=2)
+    occupied_rows = (padded == OCCUPIED).view(np.uint8).reshape(nr, factor, wp).max(axis=1)
+    occupied = occupied_rows.reshape(nr, nc, factor).max(axis=2).astype(bool)
     out = np.full(known.shape, UNKNOWN, dtype=np.uint8)
     is_known = known * 2 >= factor * factor
     out[is_known] = FREE
@@ -180,8 +184,9 @@ class ResampledPredictor:
         """``probs [n_samples, h, w]`` of coarse cells of ``factor`` fine cells a side over the
         fine grid ``fine``, with its observed cells restored exactly."""
         h, w = fine.shape
-        up = np.repeat(np.repeat(probs, factor, axis=1), factor, axis=2)[:, :h, :w]
-        up = np.clip(up, 0.0, 1.0)
-        up[:, fine == OCCUPIED] = 1.0
-        up[:, fine == FREE] = 0.0
+        # clipped before it is repeated (the same values, a factor^2 fewer to clip)
+        up = np.repeat(np.repeat(np.clip(probs, 0.0, 1.0), factor, axis=1), factor, axis=2)[:, :h, :w]
+        up = np.ascontiguousarray(up)
+        np.copyto(up, np.float32(1.0) if up.dtype == np.float32 else 1.0, where=(fine == OCCUPIED)[None])
+        np.copyto(up, np.float32(0.0) if up.dtype == np.float32 else 0.0, where=(fine == FREE)[None])
         return up
