@@ -156,7 +156,7 @@ def stage_profile(n_maps: int = PROFILE_MAPS) -> list[dict]:
         while field is None:  # as generate_map_block: the next town when robots cannot start
             town = generate_town(cfg.town, town_rng)
             observable = observable_mask(town.grid)
-            field = gen._map_field_or_none(town, cfg.bounce, observable)
+            field = gen._map_field_or_none(town.grid, cfg.bounce, observable)
         t0 = add("town generation (town, observable mask, potential field)", t0)
         rollouts = [run_rollout(town.grid, gen.TRAIN_LEVELS, np.random.default_rng(child),
                                 config=cfg.bounce, lidar=cfg.lidar, observable=observable,

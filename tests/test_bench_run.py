@@ -44,3 +44,14 @@ def test_floor_plan_is_walled_and_connected():
     walls = (cells == OCCUPIED).mean()
     assert 0.03 < walls < 0.15
     assert np.array_equal(cells, _load("bench_mission").floor_plan())  # deterministic
+
+
+def test_data_engine_stage_profile_runs_on_one_map():
+    """The data-engine benchmark's per-stage profile still follows the generator's code paths
+    (it calls their private steps), with every stage timed and their shares summing to one."""
+    rows = _load("bench_dataset").stage_profile(1)
+    names = [r["name"] for r in rows]
+    assert any("town generation" in n for n in names) and any("lidar" in n for n in names)
+    assert all(r["value"] >= 0 and r["unit"] == "ms/map" for r in rows)
+    shares = [float(r["note"].split(" %")[0]) for r in rows]
+    assert abs(sum(shares) - 100.0) < 1.0
