@@ -222,6 +222,9 @@ def explore(
     if config.sampler:
         since = (f" from {config.sampler_from_explored:.0%} explored"
                  if config.sampler_from_explored > 0 else "")
+        if config.sampler_below_entropy_bits > 0:
+            since += (f"{' and' if since else ''} once the predictor's mean entropy over the unknown cells is below "
+                      f"{config.sampler_below_entropy_bits:g} bits")
         sampler = f", signal from {config.sampler_samples} samples of {config.sampler}{since}"
     typer.echo(f"setting {reward}: reward {config.reward}, allocator {config.allocator}{sampler}")
     if config.network.range_m is not None:

@@ -123,6 +123,13 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # from the start (samples) or once half the map is known (hybrid: the fast signal early)
     "generative-samples": {"reward": "generative", "sampler": "maskgit"},
     "generative-hybrid": {"reward": "generative", "sampler": "maskgit", "sampler_from_explored": 0.5},
+    # the schedules measured beside it on the tuning towns (REPRODUCTION.md): an earlier explored
+    # share, and the confidence switch at three mean entropies of lama's prediction over the
+    # unknown cells (0.10 / 0.07 / 0.05 bits: about 35 / 45 / 50 % explored in a generative trial)
+    "generative-hybrid-0.35": {"reward": "generative", "sampler": "maskgit", "sampler_from_explored": 0.35},
+    "generative-confident-0.10": {"reward": "generative", "sampler": "maskgit", "sampler_below_entropy_bits": 0.10},
+    "generative-confident-0.07": {"reward": "generative", "sampler": "maskgit", "sampler_below_entropy_bits": 0.07},
+    "generative-confident-0.05": {"reward": "generative", "sampler": "maskgit", "sampler_below_entropy_bits": 0.05},
     # the joint box reward on maskgit's samples (one uncertain building counts once per box)
     "generative-joint-samples": {"reward": "generative-joint", "sampler": "maskgit"},
 }
@@ -223,8 +230,19 @@ class MissionConfig:
     reports) stays ``predictor``'s; ``''`` (default): the predictor's own predictions feed both.
     ``sampler_from_explored``: the sampler runs only once the team has explored this share of
     the observable cells (the hybrid schedule: the fast predictor's signal early, the samples'
-    later); 0 runs it from the start.  The sampler draws from the predictor stream, which a
-    deterministic predictor does not consume, so trials without a sampler are unchanged.
+    later); 0 runs it from the start.  ``sampler_below_entropy_bits``: the confidence switch
+    beside it: the sampler runs only once the mean binary entropy (bits) of the predictor's own
+    latest prediction over the still-unknown cells has fallen below this value (the predictor is
+    then confident, and its confidently wrong cells, unseen buildings it paints free, are what
+    the samples can add); 0 (default) turns it off.  When both switches are set, both must hold
+    at the same prediction step.  The switch is one-way (latched): from the first step at which
+    it fires the sampler feeds the signal to the end of the trial, even if a later prediction is
+    less confident (the explored share never falls, so the explored switch is one-way by itself;
+    a latched entropy switch keeps the two alike, and the signal does not flip between the two
+    predictors' fields from one step to the next).  The entropy is computed only until the
+    switch fires, from the prediction the step makes anyway.  The sampler draws from the
+    predictor stream, which a deterministic predictor does not consume, so trials without a
+    sampler are unchanged.
     """
 
     n_robots: int = 3
@@ -258,6 +276,7 @@ class MissionConfig:
     sampler: str = ""
     sampler_samples: int = 4
     sampler_from_explored: float = 0.0
+    sampler_below_entropy_bits: float = 0.0
     scored_signals: tuple[str, ...] = SCORED_SIGNALS
     lidar: LidarConfig = field(default_factory=LidarConfig)
     tasks: TaskConfig = field(default_factory=_default_tasks)
@@ -322,6 +341,7 @@ class MissionConfig:
             check_predictor_spec(self.sampler)
         check_int("sampler_samples", self.sampler_samples, 1, 256)
         check_range("sampler_from_explored", self.sampler_from_explored, 0.0, 1.0)
+        check_range("sampler_below_entropy_bits", self.sampler_below_entropy_bits, 0.0, 1.0)
         from genexplore.mission.plugins import ALLOCATORS
 
         check_choice("allocator", self.allocator, ALLOCATORS.names())

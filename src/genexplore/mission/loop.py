@@ -67,6 +67,11 @@ class Simulation:
 
             sampler = load_predictor(config.sampler)
         self.sampler = sampler if config.sampler else None
+        # the sampler's switch (MissionConfig.sampler_from_explored, sampler_below_entropy_bits):
+        # latched at the first prediction step at which it holds; where it fired (with the
+        # confidence switch on, for the log's meta)
+        self.sampler_on = False
+        self.sampler_started: dict[str, float] | None = None
         self.rng_tasks, self.rng_net, self.rng_pred = streams
         world = World(truth)
         self.scene = Scene(world, config, starts_m, make_planner(planner, config, world))
@@ -172,10 +177,34 @@ class Simulation:
                 preds = self.predictor.predict(self.map.grid, n_samples=self.cfg.n_samples,
                                                generator=self.rng_pred)
             self.prediction = preds[0] if len(preds) == 1 else preds.mean(axis=0)
-            if self.sampler is not None and self.explored() >= self.cfg.sampler_from_explored:
+            if self.sampler is not None and self._sampler_switch():
                 preds = self.sampler.predict(self.map.grid, n_samples=self.cfg.sampler_samples,
                                              generator=self.rng_pred)
         self.predictions = preds  # what the signal reads: the sampler's samples when it ran
+
+    def _sampler_switch(self) -> bool:
+        """Whether the sampler feeds the signal from this step on: the team has explored
+        ``sampler_from_explored`` of the map and, with ``sampler_below_entropy_bits`` > 0, the
+        mean binary entropy of :attr:`prediction` over the unknown cells is below it.  The
+        confidence switch is latched (:class:`~genexplore.mission.config.MissionConfig`); the
+        entropy is computed only until it fires, on the unknown cells only."""
+        cfg = self.cfg
+        if self.sampler_on or cfg.sampler_below_entropy_bits <= 0:
+            return self.sampler_on or self.explored() >= cfg.sampler_from_explored
+        explored = self.explored()
+        if explored < cfg.sampler_from_explored:
+            return False
+        from genexplore.uncertainty.signals import binary_entropy_bits
+        from genexplore.world.grid import UNKNOWN
+
+        unknown = self.map.cells == UNKNOWN
+        mean_bits = float(binary_entropy_bits(self.prediction[unknown]).mean()) if unknown.any() else 0.0
+        if mean_bits >= cfg.sampler_below_entropy_bits:
+            return False
+        self.sampler_on = True
+        self.sampler_started = {"t_s": float(self.t_s), "explored": float(explored),
+                                "mean_entropy_bits": mean_bits}
+        return True
 
     def update_uncertainty(self) -> None:
         """The uncertainty signal takes the latest predictions."""
@@ -429,6 +458,9 @@ class Simulation:
         if self.world.inside is not None:  # only then, so a map without any keeps its log as it was
             meta["n_outside"] = int((~self.world.inside).sum())
         meta.update(self.plugins)
+        if self.sampler is not None and self.cfg.sampler_below_entropy_bits > 0:
+            # only then, so the logs of every other setting stay as they were; None: never fired
+            meta["sampler_started"] = self.sampler_started
         meta["stalls_s"] = [[round(a, 6), round(b, 6)] for a, b in self.stall.closed(self.t_s)]
         if self.lifecycle is not None:  # only then, so the paper's settings keep their meta
             meta["tasks_retired"] = {"goal_timeout": int(self.pool.removal_counts["retired"]),
