@@ -123,13 +123,15 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # from the start (samples) or once half the map is known (hybrid: the fast signal early)
     "generative-samples": {"reward": "generative", "sampler": "maskgit"},
     "generative-hybrid": {"reward": "generative", "sampler": "maskgit", "sampler_from_explored": 0.5},
-    # the schedules measured beside it on the tuning towns (REPRODUCTION.md): an earlier explored
-    # share, and the confidence switch at three mean entropies of lama's prediction over the
-    # unknown cells (0.10 / 0.07 / 0.05 bits: about 35 / 45 / 50 % explored in a generative trial)
+    # the schedules measured beside it on the tuning towns (REPRODUCTION.md): earlier explored
+    # shares, and the confidence switch at three mean entropies of lama's prediction over the
+    # unknown cells (0.20 / 0.15 / 0.10 bits; a generative trial there shows 0.08-0.22 bits at
+    # 35 % explored and 0.05-0.13 at 50 %, and reaches 99.8 % accuracy at 50-65 % explored)
+    "generative-hybrid-0.2": {"reward": "generative", "sampler": "maskgit", "sampler_from_explored": 0.2},
     "generative-hybrid-0.35": {"reward": "generative", "sampler": "maskgit", "sampler_from_explored": 0.35},
+    "generative-confident-0.20": {"reward": "generative", "sampler": "maskgit", "sampler_below_entropy_bits": 0.20},
+    "generative-confident-0.15": {"reward": "generative", "sampler": "maskgit", "sampler_below_entropy_bits": 0.15},
     "generative-confident-0.10": {"reward": "generative", "sampler": "maskgit", "sampler_below_entropy_bits": 0.10},
-    "generative-confident-0.07": {"reward": "generative", "sampler": "maskgit", "sampler_below_entropy_bits": 0.07},
-    "generative-confident-0.05": {"reward": "generative", "sampler": "maskgit", "sampler_below_entropy_bits": 0.05},
     # the joint box reward on maskgit's samples (one uncertain building counts once per box)
     "generative-joint-samples": {"reward": "generative-joint", "sampler": "maskgit"},
 }
