@@ -126,7 +126,9 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # the schedules measured beside it on the tuning towns (REPRODUCTION.md): earlier explored
     # shares, and the confidence switch at three mean entropies of lama's prediction over the
     # unknown cells (0.20 / 0.15 / 0.10 bits; a generative trial there shows 0.08-0.22 bits at
-    # 35 % explored and 0.05-0.13 at 50 %, and reaches 99.8 % accuracy at 50-65 % explored)
+    # 35 % explored and 0.05-0.13 at 50 %, and reaches 99.8 % accuracy at 50-65 % explored);
+    # none beat generative, there or on the 20 towns (0.35 and 0.10 bits: paired +1.2 and 0.0 s
+    # at 99.8 %, p = 0.40 and 0.84): kept as candidates so the documented commands rerun
     "generative-hybrid-0.2": {"reward": "generative", "sampler": "maskgit", "sampler_from_explored": 0.2},
     "generative-hybrid-0.35": {"reward": "generative", "sampler": "maskgit", "sampler_from_explored": 0.35},
     "generative-confident-0.20": {"reward": "generative", "sampler": "maskgit", "sampler_below_entropy_bits": 0.20},
