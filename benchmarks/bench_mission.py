@@ -47,6 +47,8 @@ _FIRST_CHILD = r"""
 import json, sys
 sys.path.insert(0, sys.argv[1])
 import bench_mission
+from genexplore.core.parallel import steady_heap
+steady_heap()
 trial = bench_mission.prepare("default")
 res = trial(400.0)
 print("RESULT " + json.dumps({k: v for k, v in res.items()}))

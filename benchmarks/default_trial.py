@@ -6,7 +6,9 @@ numba kernel, read from its on-disk cache, and of every oneDNN primitive, lazy i
 ``scipy.stats``); the second is the warm figure.  Both are given as real-time factors by CPU
 time (``time.process_time``) and by wall clock, with the CPU seconds of each part of the
 mission loop.  The imports and the checkpoint load before the first trial are not counted
-(``benchmarks/cold_start.py`` times those).
+(``benchmarks/cold_start.py`` times those).  The heap is set as the CLI sets it
+(:func:`genexplore.core.parallel.steady_heap`) unless ``--plain-heap``; the system CPU time of
+the process is printed too, since that is what the heap setting changes.
 
     OMP_NUM_THREADS=1 python benchmarks/default_trial.py [--json OUT.json]
 """
@@ -22,8 +24,14 @@ import time
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", help="also write the figures to this file")
+    ap.add_argument("--plain-heap", action="store_true",
+                    help="leave glibc's heap thresholds at their defaults (no steady_heap)")
     args = ap.parse_args()
 
+    from genexplore.core.parallel import steady_heap
+
+    if not args.plain_heap:
+        steady_heap()  # as the CLI runs
     import numpy as np
     import torch
 
@@ -48,6 +56,8 @@ def main() -> None:
               f"clock; CPU s by part: " + ", ".join(f"{k} {v:.2f}" for k, v in parts.items() if v >= 0.005),
               flush=True)
     out["load_avg_after"] = os.getloadavg()[0]
+    out["system_cpu_s"] = os.times().system
+    print(f"system CPU of the process: {out['system_cpu_s']:.2f} s")
     print(f"load average {out['load_avg_before']:.2f} -> {out['load_avg_after']:.2f}")
     if args.json:
         with open(args.json, "w") as fh:

@@ -291,6 +291,9 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--time-cap-s", type=float, default=400.0, help="simulated seconds of the profiled trial")
     ap.add_argument("--top", type=int, default=25, help="functions listed per profile table")
     args = ap.parse_args(argv)
+    from genexplore.core.parallel import steady_heap
+
+    steady_heap()  # the heap setting the CLI runs with, so the figures are the CLI's
     if args.profile == "mission":
         return profile_mission(args.setting, args.time_cap_s, args.top)
     started = dt.datetime.now(dt.timezone.utc)

@@ -165,3 +165,17 @@ def test_local_workers_run_one_thread_pools():
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def test_steady_heap_sets_the_thresholds_where_glibc_is():
+    import os
+
+    from genexplore.core.parallel import steady_heap
+
+    try:
+        glibc = os.confstr("CS_GNU_LIBC_VERSION").startswith("glibc")
+    except (ValueError, OSError):
+        glibc = False
+    assert steady_heap() is glibc  # applied with glibc, a no-op (False) elsewhere
+    big = bytearray(8 << 20)  # allocations still work (below the new mmap threshold)
+    assert len(big) == 8 << 20

@@ -88,6 +88,9 @@ def _one_line(text: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI, mapping user errors to one line and exit code 2."""
+    from genexplore.core.parallel import steady_heap
+
+    steady_heap()  # large blocks from the heap, not fresh pages per prediction
     try:
         # With standalone_mode=False click does not raise the ``Exit`` a command raises
         # (``typer.Exit(1)``, ``ctx.exit(1)``): it catches it and *returns* its exit code, so

@@ -120,10 +120,43 @@ def one_thread_per_worker() -> None:
     threadpool_limits(limits=1)
 
 
+#: ``mallopt`` parameters of glibc (``malloc.h``) and the values :func:`steady_heap` sets
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+HEAP_MMAP_THRESHOLD_BYTES = 64 << 20
+HEAP_TRIM_THRESHOLD_BYTES = 256 << 20
+
+
+def steady_heap() -> bool:
+    """Serve blocks below 64 MiB from the heap and keep up to 256 MiB of freed heap, in this
+    process (glibc only; elsewhere nothing is changed).  Returns whether it was applied.
+
+    glibc maps each large block (from 128 KiB, a threshold it raises only up to 32 MiB as such
+    blocks are freed) straight from the kernel and unmaps it on free, so every prediction's
+    intermediate tensors (a few MiB each for ``lama``) come back as fresh pages the kernel must
+    fault in and zero: measured on the default 400 s trial, 0.9-1.0 s of system CPU per two
+    trials, against 0.45-0.5 s with these thresholds.  Values computed are the same; the
+    process keeps at most the trim threshold of freed memory it would otherwise return.  The
+    CLI sets it for its own process and every local worker (:func:`_init_worker`); a program
+    calling the library can call it too."""
+    import ctypes
+
+    try:
+        if not os.confstr("CS_GNU_LIBC_VERSION").startswith("glibc"):
+            return False
+        libc = ctypes.CDLL("libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError, ValueError):  # no glibc (confstr name unknown, no libc.so.6)
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    return bool(mallopt(_M_MMAP_THRESHOLD, HEAP_MMAP_THRESHOLD_BYTES)
+                and mallopt(_M_TRIM_THRESHOLD, HEAP_TRIM_THRESHOLD_BYTES))
+
+
 def _init_worker(shared: Any, parent_pid: int) -> None:
-    """Initializer of each local worker: one-thread pools, the jobs' shared value, and the
-    parent watchdog."""
+    """Initializer of each local worker: one-thread pools, a steady heap, the jobs' shared
+    value, and the parent watchdog."""
     one_thread_per_worker()
+    steady_heap()
     _set_shared(shared)
     watch_parent(parent_pid)
 
