@@ -28,9 +28,9 @@ def main() -> None:
                     help="leave glibc's heap thresholds at their defaults (no steady_heap)")
     args = ap.parse_args()
 
-    from genexplore.core.parallel import steady_heap
-
     if not args.plain_heap:
+        from genexplore.core.parallel import steady_heap
+
         steady_heap()  # as the CLI runs
     import numpy as np
     import torch
