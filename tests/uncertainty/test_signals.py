@@ -236,7 +236,7 @@ def test_register_signal_refuses_a_taken_name_and_make_signal_builds_a_plugin(mo
     with pytest.raises(InputError, match="unknown signal 'halved'"):
         SignalConfig(signal="halved")
     register_signal("halved", f"{__name__}:_Halved")  # a lazy target
-    assert available_signals() == (*SIGNAL_NAMES, ERROR_HEAD_SIGNAL, "halved")
+    assert available_signals() == (*SIGNAL_NAMES, "joint-box", ERROR_HEAD_SIGNAL, "halved")
     s = make_signal("halved", (1, 2))
     assert type(s) is _Halved and s.config.signal == "halved"
     s.update(np.array([[[0.5, 0.1]]]), _unknown((1, 2)))
@@ -262,15 +262,16 @@ def test_installed_signal_plugins_come_through_the_entry_point_group(monkeypatch
     monkeypatch.setattr(importlib.metadata, "entry_points",
                         lambda *, group: [ep for ep in eps if ep.group == group])
     assert SignalConfig(signal="halved").signal == "halved"  # found on first use
-    assert available_signals() == (*SIGNAL_NAMES, ERROR_HEAD_SIGNAL, "halved")
+    assert available_signals() == (*SIGNAL_NAMES, "joint-box", ERROR_HEAD_SIGNAL, "halved")
     assert type(make_signal("halved", (2, 2))) is _Halved
     assert type(make_signal("paper", (2, 2))) is GenerativeEntropy  # built-in names win
 
 
 def test_registry_lists_every_signal_and_paper_is_the_default():
-    assert available_signals() == ("paper", "predictive", "stream", "samples", "oracle", ERROR_HEAD_SIGNAL)
+    assert available_signals() == ("paper", "predictive", "stream", "samples", "oracle", "joint-box", ERROR_HEAD_SIGNAL)
     assert SignalConfig().signal == "paper"
-    assert SIGNALS.get("paper") is GenerativeEntropy and SIGNALS.names() == (*SIGNAL_NAMES, ERROR_HEAD_SIGNAL)
+    assert SIGNALS.get("paper") is GenerativeEntropy
+    assert SIGNALS.names() == (*SIGNAL_NAMES, "joint-box", ERROR_HEAD_SIGNAL)
     for name in available_signals():
         s = make_signal(name, (3, 4))
         assert isinstance(s, UncertaintySignal)

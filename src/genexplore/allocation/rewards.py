@@ -71,6 +71,7 @@ import numpy as np
 from genexplore.core.config import check_instance, check_int, check_number, check_positive
 from genexplore.core.errors import InputError
 from genexplore.core.registry import Registry
+from genexplore.uncertainty.joint import joint_box_entropy, outcome_groups  # noqa: F401 (re-exported)
 from genexplore.world.grid import OccupancyGrid
 
 
@@ -285,54 +286,6 @@ def _box_bounds(grid: OccupancyGrid, pos: np.ndarray, box_m: float):
     row, col = grid.world_to_cell(pos[:, 0], pos[:, 1])
     return (np.clip(row - half, 0, h), np.clip(row + half + 1, 0, h),
             np.clip(col - half, 0, w), np.clip(col + half + 1, 0, w), half)
-
-
-def outcome_groups(outcomes: np.ndarray, agreement: float) -> np.ndarray:
-    """Group ids ``[K]`` of the K boolean outcomes ``[K, n]``: in sample order, each joins the
-    first group whose first member it agrees with on at least ``agreement`` of the n cells,
-    else founds a new one (deterministic; with n = 0 every sample is one group)."""
-    k, n = outcomes.shape
-    ids = np.zeros(k, dtype=np.int64)
-    reps: list[np.ndarray] = []
-    need = agreement * n - 1e-9
-    for i in range(k):
-        for g, rep in enumerate(reps):
-            if np.count_nonzero(outcomes[i] == rep) >= need:
-                ids[i] = g
-                break
-        else:
-            ids[i] = len(reps)
-            reps.append(outcomes[i])
-    return ids
-
-
-def joint_box_entropy(samples: np.ndarray, unknown: np.ndarray, r0, r1, c0, c1,
-                      agreement: float = 0.9) -> tuple[np.ndarray, np.ndarray]:
-    """Per box ``(bits, disagree_cells)``: the entropy of the outcome groups' sizes
-    (:func:`outcome_groups` of the samples' thresholded unknown cells in the box) and the number
-    of the box's unknown cells on which the groups' first members are not all equal."""
-    samples = np.asarray(samples)
-    k = samples.shape[0]
-    bits = np.zeros(len(r0))
-    disagree = np.zeros(len(r0), dtype=np.int64)
-    if k < 2:
-        return bits, disagree
-    occupied = samples >= 0.5
-    for j in range(len(r0)):
-        box = (slice(int(r0[j]), int(r1[j])), slice(int(c0[j]), int(c1[j])))
-        cells = unknown[box]
-        if not cells.any():
-            continue
-        outcomes = occupied[(slice(None), *box)][:, cells]
-        ids = outcome_groups(outcomes, agreement)
-        sizes = np.bincount(ids)
-        if len(sizes) < 2:
-            continue
-        f = sizes / k
-        bits[j] = float(-(f * np.log2(f)).sum())
-        first = outcomes[[int(np.flatnonzero(ids == g)[0]) for g in range(len(sizes))]]
-        disagree[j] = int(np.count_nonzero((first != first[0]).any(axis=0)))
-    return bits, disagree
 
 
 @dataclass(frozen=True)

@@ -69,6 +69,10 @@ observed cells, ``reset()``), chosen by name (``SignalConfig.signal``,
   (``truth_cells``): a **ground-truth upper bound** for measuring how far a signal is from
   perfect, never a default and never available to a real robot.
 
+``joint-box`` (:mod:`genexplore.uncertainty.joint`): the entropy of the K samples' outcome
+groups in boxes of cells, given to the cells on which the groups differ (one building drawn by
+some samples counts once).
+
 One more is registered from above this layer: ``error-head``, a small CNN trained to estimate
 the oracle's binary error from the observation and the prediction
 (:mod:`genexplore.predictors.error_head`; a network with a checkpoint is a predictor's, so the
@@ -524,6 +528,8 @@ class OracleError(UncertaintySignal):
 for _cls in (GenerativeEntropy, PredictiveEntropy, StreamEntropy, SampleEntropy, OracleError):
     SIGNALS.register(_cls.name, _cls)
 del _cls
+# the joint entropy of the K samples per box (its module builds on this one, so it is a lazy entry)
+SIGNALS.register("joint-box", "genexplore.uncertainty.joint:JointBoxEntropy")
 
 
 def _check_signal_name(name: Any) -> None:
