@@ -64,16 +64,22 @@ def joint_box_entropy(samples: np.ndarray, unknown: np.ndarray, r0, r1, c0, c1,
         cells = unknown[box]
         if not cells.any():
             continue
-        outcomes = occupied[(slice(None), *box)][:, cells]
-        ids = outcome_groups(outcomes, agreement)
-        sizes = np.bincount(ids)
-        if len(sizes) < 2:
-            continue
-        f = sizes / k
-        bits[j] = float(-(f * np.log2(f)).sum())
-        first = outcomes[[int(np.flatnonzero(ids == g)[0]) for g in range(len(sizes))]]
-        disagree[j] = int(np.count_nonzero((first != first[0]).any(axis=0)))
+        bits[j], differ = box_stories(occupied[(slice(None), *box)][:, cells], agreement)
+        disagree[j] = int(np.count_nonzero(differ))
     return bits, disagree
+
+
+def box_stories(outcomes: np.ndarray, agreement: float) -> tuple[float, np.ndarray]:
+    """For the K boolean outcomes ``[K, n]`` of one box: the entropy (bits) of their
+    :func:`outcome_groups`' sizes, and the cells ``[n]`` on which the groups' first members
+    are not all equal (none when all K tell one story)."""
+    ids = outcome_groups(outcomes, agreement)
+    sizes = np.bincount(ids)
+    if len(sizes) < 2:
+        return 0.0, np.zeros(outcomes.shape[1], dtype=bool)
+    f = sizes / outcomes.shape[0]
+    first = outcomes[[int(np.flatnonzero(ids == g)[0]) for g in range(len(sizes))]]
+    return float(-(f * np.log2(f)).sum()), (first != first[0]).any(axis=0)
 
 
 class JointBoxEntropy(UncertaintySignal):
@@ -103,16 +109,9 @@ class JointBoxEntropy(UncertaintySignal):
                     cells = unknown[box]
                     if not cells.any():
                         continue
-                    outcomes = occupied[(slice(None), *box)][:, cells]
-                    ids = outcome_groups(outcomes, JOINT_AGREEMENT)
-                    sizes = np.bincount(ids)
-                    if len(sizes) < 2:
-                        continue
-                    f = sizes / k
-                    first = outcomes[[int(np.flatnonzero(ids == g)[0]) for g in range(len(sizes))]]
-                    differ = (first != first[0]).any(axis=0)
-                    values = np.zeros(outcomes.shape[1])
-                    values[differ] = float(-(f * np.log2(f)).sum())
+                    bits, differ = box_stories(occupied[(slice(None), *box)][:, cells], JOINT_AGREEMENT)
+                    values = np.zeros(len(differ))
+                    values[differ] = bits
                     field[box][cells] = values
         self._field = field
 
